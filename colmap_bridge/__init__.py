@@ -1,0 +1,20 @@
+"""colmap_bridge: calibrated multi-camera captures -> COLMAP reconstructions (millimetres).
+
+A few calls do what the ``colmap-bridge`` command does::
+
+    import colmap_bridge as cb
+    capture = cb.load_capture("capture/")
+    print(cb.validate_rig(capture.rig).format_text())
+    result = cb.import_rig("capture/", "workspace/")
+"""
+__version__ = "0.1.0"
+
+from .calibration import ReaderOptions, read_calibration  # noqa: E402
+from .cancel import CancelToken, Cancelled  # noqa: E402
+from .colmap_model import ImportOptions, SparseOptions, import_rig  # noqa: E402
+from .errors import BridgeError, CalibrationError, CaptureError, RigError, WorkspaceError  # noqa: E402
+from .rig import CaptureOptions, load_capture, read_rig, validate_rig, write_rig  # noqa: E402
+
+__all__ = ["BridgeError", "CalibrationError", "CancelToken", "Cancelled", "CaptureError", "CaptureOptions",
+           "ImportOptions", "ReaderOptions", "RigError", "SparseOptions", "WorkspaceError", "__version__",
+           "import_rig", "load_capture", "read_calibration", "read_rig", "validate_rig", "write_rig"]

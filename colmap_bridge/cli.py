@@ -1,0 +1,134 @@
+"""``colmap-bridge``: a thin command line over the Python API.
+
+Exit codes: 0 success; 1 the rig report has errors (validate-rig); 2 bad input (the message
+names the file and field); 130 cancelled.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__, atomic
+from .calibration.options import LengthUnit, PixelCentre, ReaderOptions, TkaDistortion, TkaScale
+from .cancel import CancelToken, Cancelled, cancel_on_sigint
+from .errors import BridgeError
+
+
+def _reader_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("calibration reading (defaults: the Tsai reading)")
+    g.add_argument("--pixel-centre", choices=[c.value for c in PixelCentre], default=PixelCentre.INTEGER.value,
+                   help="pixel convention of the calibration files: 'integer' centres (OpenCV's; COLMAP adds 0.5) "
+                        "or 'half' (already COLMAP's)")
+    g.add_argument("--tka-distortion", choices=[c.value for c in TkaDistortion], default=TkaDistortion.TSAI.value,
+                   help=".tka K/K2: 'tsai' (1/mm^2, 1/mm^4, distorted->undistorted) or 'opencv' (k1, k2)")
+    g.add_argument("--tka-scale", choices=[c.value for c in TkaScale], default=TkaScale.SX.value,
+                   help=".tka %%S: Tsai's horizontal scale factor sx, or ignored")
+    g.add_argument("--krt-unit", choices=[c.value for c in LengthUnit], default=LengthUnit.M.value,
+                   help="length unit of *_par.txt K/R/t files (Middlebury's are metres)")
+    g.add_argument("--frames", help="comma-separated frame keys to use (default: all)")
+
+
+def _capture_options(args):
+    from .rig.capture import CaptureOptions
+
+    reader = ReaderOptions(pixel_centre=PixelCentre(args.pixel_centre), tka_distortion=TkaDistortion(args.tka_distortion),
+                           tka_scale=TkaScale(args.tka_scale), krt_unit=LengthUnit(args.krt_unit))
+    frames = tuple(f.strip() for f in args.frames.split(",")) if args.frames else None
+    return CaptureOptions(reader=reader, frames=frames)
+
+
+def cmd_validate_rig(args) -> int:
+    from .rig import load_capture, validate_rig
+
+    capture = load_capture(args.capture, _capture_options(args))
+    report = validate_rig(capture.rig, working_radius_mm=args.working_radius)
+    print(report.format_text())
+    if args.json:
+        atomic.write_text(args.json, json.dumps(report.to_dict(), indent=2) + "\n")
+    return 0 if report.ok else 1
+
+
+def cmd_describe_rig(args) -> int:
+    from .rig import load_capture, write_rig
+
+    capture = load_capture(args.capture, _capture_options(args))
+    out = write_rig(args.output, capture.rig)
+    print(f"wrote {out} ({len(capture.rig.cameras)} cameras, {len(capture.rig.pairs)} vertical pairs)")
+    return 0
+
+
+def cmd_import_rig(args) -> int:
+    from tqdm import tqdm
+
+    from .colmap_model import ImportOptions, SparseOptions, import_rig
+    from .colmap_model.importer import STAGES
+
+    options = ImportOptions(capture=_capture_options(args), sparse=SparseOptions(max_num_features=args.max_features),
+                            working_radius_mm=args.working_radius, allow_invalid_rig=args.allow_invalid_rig)
+    bar = tqdm(total=len(STAGES), desc="import-rig", unit="stage", disable=args.quiet or None)
+
+    def on_stage(name: str) -> None:
+        if bar.n or name != STAGES[0]:
+            bar.update(1)
+        bar.set_postfix_str(name)
+
+    token = CancelToken()
+    with cancel_on_sigint(token):
+        try:
+            result = import_rig(args.capture, args.output, options, on_stage=on_stage, cancel=token)
+        finally:
+            bar.close()
+    s = result.summary
+    print(f"workspace {result.workspace}: {len(s['frames'])} frame(s), {len(s['cameras'])} cameras, "
+          f"{result.num_points3D} sparse points (median reprojection {result.median_reprojection_px:.3f} px)")
+    for name, cam in s["cameras"].items():
+        print(f"  {name:<8} {cam['model']:<12} max residual vs calibration {cam['max_residual_px']:.2e} px")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="colmap-bridge", description="Calibrated multi-camera captures -> COLMAP.")
+    parser.add_argument("--version", action="version", version=f"colmap-bridge {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("validate-rig", help="read a capture's calibration and print the rig report")
+    p.add_argument("capture", type=Path)
+    p.add_argument("--json", type=Path, help="also write the report as JSON here")
+    p.add_argument("--working-radius", type=float, help="radius of the working volume in mm (default: from the rig)")
+    _reader_args(p)
+    p.set_defaults(func=cmd_validate_rig)
+
+    p = sub.add_parser("describe-rig", help="write the capture's rig as an editable rig.toml")
+    p.add_argument("capture", type=Path)
+    p.add_argument("-o", "--output", type=Path, required=True)
+    _reader_args(p)
+    p.set_defaults(func=cmd_describe_rig)
+
+    p = sub.add_parser("import-rig", help="capture -> COLMAP dense workspace with the calibrated poses fixed")
+    p.add_argument("capture", type=Path)
+    p.add_argument("-o", "--output", type=Path, required=True, help="workspace folder (replaced atomically)")
+    p.add_argument("--working-radius", type=float, help="radius of the working volume in mm (default: from the rig)")
+    p.add_argument("--max-features", type=int, default=8192, help="SIFT features per image for the sparse points")
+    p.add_argument("--allow-invalid-rig", action="store_true", help="import even when the rig report has errors")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _reader_args(p)
+    p.set_defaults(func=cmd_import_rig)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except BridgeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (Cancelled, KeyboardInterrupt):
+        print("cancelled; nothing was written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""Capture folder -> COLMAP dense workspace with the calibrated poses, in one call."""
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, atomic
+from ..calibration.to_colmap import DEFAULT_TOLERANCE_PX
+from ..cancel import CancelToken
+from ..errors import RigError
+from ..rig.capture import Capture, CaptureOptions, load_capture
+from ..rig.rig_file import write_rig
+from ..rig.validate import Level, RigReport, validate_rig
+from .reconstruction import build_reconstruction
+from .sparse import SparseOptions, quiet_colmap, reprojection_errors, triangulate_sparse
+from .workspace import texture_image_names, undistort_to_workspace
+
+WORKSPACE_FILE = "workspace.json"
+STAGES = ("read capture", "validate rig", "build model", "sparse points", "undistort", "write")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImportOptions:
+    capture: CaptureOptions = CaptureOptions()
+    sparse: SparseOptions = SparseOptions()
+    tolerance_px: float = DEFAULT_TOLERANCE_PX
+    working_radius_mm: float | None = None
+    allow_invalid_rig: bool = False
+
+
+@dataclass
+class ImportResult:
+    workspace: Path
+    capture: Capture
+    report: RigReport
+    num_points3D: int
+    median_reprojection_px: float
+    summary: dict = field(default_factory=dict)
+
+
+def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOptions = ImportOptions(), *,
+               on_stage: Callable[[str], None] | None = None, cancel: CancelToken | None = None) -> ImportResult:
+    """Read, validate, model, triangulate and undistort a capture into ``workspace``.
+
+    The workspace appears whole or not at all: it is built beside its final place and
+    renamed over it at the end. Bad input raises a :class:`~colmap_bridge.errors.BridgeError`
+    before anything is written.
+    """
+    cancel = cancel or CancelToken()
+    stage = on_stage or (lambda _: None)
+    workspace = Path(workspace)
+    stage("read capture")
+    capture = load_capture(capture_dir, options.capture)
+    stage("validate rig")
+    report = validate_rig(capture.rig, working_radius_mm=options.working_radius_mm, tolerance_px=options.tolerance_px)
+    errors = [f for f in report.findings if f.level is Level.ERROR]
+    if errors and not options.allow_invalid_rig:
+        raise RigError(f"rig validation failed: {errors[0].subject}: {errors[0].message}"
+                       + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""), file=capture.root)
+    cancel.check()
+    quiet_colmap()
+    with atomic.atomic_dir(workspace) as tmp:
+        stage("build model")
+        rec, ids = build_reconstruction(capture, tolerance_px=options.tolerance_px)
+        distorted = tmp / "distorted"
+        cancel.check()
+        stage("sparse points")
+        rec = triangulate_sparse(rec, capture, distorted, options.sparse, cancel=cancel.colmap())
+        cancel.check()
+        stage("undistort")
+        undistort_to_workspace(distorted / "sparse", capture, tmp, cancel=cancel.colmap())
+        cancel.check()
+        stage("write")
+        errs = reprojection_errors(rec)
+        median = float(np.median(errs)) if len(errs) else float("nan")
+        write_rig(tmp / "rig.toml", capture.rig)
+        atomic.write_text(tmp / "rig_report.txt", report.format_text() + "\n")
+        summary = {
+            "format": "colmap-bridge-workspace", "version": 1, "bridge_version": __version__, "units": "mm",
+            "capture": str(Path(capture_dir).resolve()),
+            "frames": {f.key: {c: capture.image_name(p) for c, p in f.images.items()} for f in capture.frames},
+            "roles": {c: r.value for c, r in capture.rig.roles.items()},
+            "pairs": [[p.top, p.bottom] for p in capture.rig.pairs],
+            "texture_images": texture_image_names(capture),
+            "cameras": {c: {"camera_id": ids.camera_id[c], "model": f.model, "max_residual_px": f.max_residual_px}
+                        for c, f in ids.fits.items()},
+            "sparse": {"num_points3D": rec.num_points3D(), "median_reprojection_px": median},
+            "rig_report": report.to_dict(),
+        }
+        atomic.write_text(tmp / WORKSPACE_FILE, json.dumps(summary, indent=2) + "\n")
+    return ImportResult(workspace=workspace, capture=capture, report=report, num_points3D=summary["sparse"]["num_points3D"],
+                        median_reprojection_px=median, summary=summary)
