@@ -70,14 +70,14 @@ def cmd_import_rig(args) -> int:
     bar = tqdm(total=len(STAGES), desc="import-rig", unit="stage", disable=args.quiet or None)
 
     def on_stage(name: str) -> None:
-        if bar.n or name != STAGES[0]:
-            bar.update(1)
+        bar.update(STAGES.index(name) - bar.n)  # stages before this one are done
         bar.set_postfix_str(name)
 
     token = CancelToken()
     with cancel_on_sigint(token):
         try:
             result = import_rig(args.capture, args.output, options, on_stage=on_stage, cancel=token)
+            bar.update(len(STAGES) - bar.n)
         finally:
             bar.close()
     s = result.summary

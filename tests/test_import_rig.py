@@ -135,3 +135,57 @@ def test_middlebury_ring_imports(tmp_path):
     inside = np.all((xyz > lo - 5) & (xyz < hi + 5), axis=1)
     assert inside.mean() > 0.9
     assert np.median(reprojection_errors(pycolmap.Reconstruction(str(tmp_path / "ws" / "distorted" / "sparse")))) <= 0.5
+
+
+def test_colmap_stereo_fusion_reads_the_workspace(small_workspace, tmp_path):
+    """Ground-truth depth and normal maps written into the workspace fuse with COLMAP's own tool."""
+    from colmap_bridge.calibration.camera import CalibratedCamera
+    from colmap_bridge.colmap_model.maps import map_path, read_map, write_map
+    from colmap_bridge.synthetic import render
+
+    ws = small_workspace.workspace
+    rec = pycolmap.Reconstruction(str(ws / "sparse"))
+    scene = Ellipsoid()
+    for name in read_stereo_config(ws):
+        image = next(im for im in rec.images.values() if im.name == name)
+        cam = rec.cameras[image.camera_id]
+        m = image.cam_from_world().matrix()
+        fx, fy, cx, cy = cam.params
+        # COLMAP's dense maps are indexed by the ray through integer pixel (col, row), half a pixel from
+        # the sparse convention; shifting the principal point makes render() cast exactly those rays
+        pinhole = CalibratedCamera(name=name, width=cam.width, height=cam.height, fx=fx, fy=fy, cx=cx + 0.5,
+                                   cy=cy + 0.5, rotation=m[:, :3], translation=m[:, 3])
+        _, depth = render(pinhole, scene, colour=False, supersample=1)
+        rows, cols = np.mgrid[0:cam.height, 0:cam.width]
+        pts_cam = np.stack([(cols - cx) / fx, (rows - cy) / fy, np.ones_like(cols, float)], -1) * depth[..., None]
+        normals = scene.normal(((pts_cam.reshape(-1, 3) - m[:, 3]) @ m[:, :3])) @ m[:, :3].T
+        normals = np.where(depth.reshape(-1, 1) > 0, normals, 0).reshape(cam.height, cam.width, 3)
+        write_map(map_path(ws, name), depth)
+        write_map(map_path(ws, name, what="normal"), normals)
+        np.testing.assert_array_equal(read_map(map_path(ws, name, what="normal")), normals.astype(np.float32))
+    options = pycolmap.StereoFusionOptions()
+    options.min_num_pixels = 2  # single-pair surface counts on a rig of vertical pairs
+    fused = pycolmap.stereo_fusion(str(tmp_path / "fused.ply"), str(ws), input_type="geometric", options=options,
+                                  output_type="PLY")
+    assert (tmp_path / "fused.ply").stat().st_size > 0
+    xyz = np.array([p.xyz for p in fused.points3D.values()])
+    assert len(xyz) > 10000
+    a = np.asarray(scene.axes)
+    assert np.median(np.abs(np.linalg.norm(xyz / a, axis=1) - 1)) * a.min() < 0.05  # mm, exact maps
+
+
+def test_bmp_tiff_jpeg_grey_and_colour_images(small_capture, tmp_path):
+    import cv2
+
+    cap = shutil.copytree(small_capture, tmp_path / "cap")
+    suffixes = {"1A": ".bmp", "1B": ".bmp", "2A": ".tif", "2B": ".bmp", "1C": ".jpg", "2C": ".bmp"}
+    for p in sorted((cap / "frame_000").iterdir()):
+        cam = p.stem.split("_")[1]
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+        cv2.imwrite(str(p.with_suffix(suffixes[cam])), img)
+        p.unlink()
+    result = import_rig(cap, tmp_path / "ws")
+    assert sorted(Path(n).suffix for n in result.summary["frames"]["000"].values()) == sorted(suffixes.values())
+    assert result.num_points3D > 500 and result.median_reprojection_px <= 0.5
+    colour = cv2.imread(str(tmp_path / "ws" / "images" / "frame_000" / "TEXTURE_2C_000.bmp"), cv2.IMREAD_UNCHANGED)
+    assert colour.ndim == 3  # colour stays colour in the undistorted workspace

@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..calibration import ReaderOptions, read_calibration, sniff_format
+from ..calibration import CALIBRATION_SUFFIXES, ReaderOptions, read_calibration, sniff_format
 from ..calibration.camera import CalibratedCamera
 from ..errors import CaptureError
 from .images import image_size, is_image
@@ -74,10 +74,11 @@ def _read_cameras(root: Path, options: ReaderOptions) -> tuple[list[CalibratedCa
         if is_image(path) or path.name == RIG_FILE:
             continue
         fmt = sniff_format(path)
-        if fmt is None and (path.suffix.lower() in _EXPLICIT_TSAI or (dedicated and path.suffix.lower() in {".dat", ".txt", ".cam"})):
-            fmt = "tsai" if path.suffix.lower() in _EXPLICIT_TSAI else None
-            if fmt is None:
-                read_calibration(path, options)  # raises with the reason
+        suffix = path.suffix.lower()
+        if fmt is None and suffix in _EXPLICIT_TSAI:
+            fmt = "tsai"  # the reader says what is wrong with it
+        elif fmt is None and dedicated and suffix in CALIBRATION_SUFFIXES:
+            read_calibration(path, options)  # in calib/, an unreadable file is an error, not noise
         if fmt is None:
             continue
         for cam in read_calibration(path, options, fmt=fmt):
