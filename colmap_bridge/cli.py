@@ -88,6 +88,17 @@ def cmd_import_rig(args) -> int:
     return 0
 
 
+def cmd_evaluate(args) -> int:
+    from .evaluate import EvaluateOptions, evaluate
+
+    options = EvaluateOptions(tolerance_mm=args.tolerance, min_stereo_views=0 if args.all_ground_truth else 2,
+                              heatmap_max_mm=args.heatmap_max)
+    scores = evaluate(args.input, gt_mesh=args.gt, gt_depth=args.gt_depth, mask=args.mask, options=options,
+                      json_path=args.json, heatmap_path=args.heatmap)
+    print(scores.format_text())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="colmap-bridge", description="Calibrated multi-camera captures -> COLMAP.")
     parser.add_argument("--version", action="version", version=f"colmap-bridge {__version__}")
@@ -115,6 +126,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _reader_args(p)
     p.set_defaults(func=cmd_import_rig)
+
+    p = sub.add_parser("evaluate", help="score a point cloud, mesh or depth map against ground truth")
+    p.add_argument("input", type=Path, help="a .ply point cloud or mesh, or a depth map (.exr, COLMAP .bin)")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--gt", type=Path, help="ground-truth mesh (.ply, mm; face property stereo_views limits it to what "
+                                           "two stereo cameras saw)")
+    g.add_argument("--gt-depth", type=Path, help="ground-truth depth map of the same camera (.exr or .bin)")
+    p.add_argument("--mask", type=Path, help="with --gt-depth: only pixels where this image is non-zero count")
+    p.add_argument("--tolerance", type=float, help="mm (default 0.5 for surfaces, 1.0 for depth maps)")
+    p.add_argument("--all-ground-truth", action="store_true", help="count ground truth no two stereo cameras saw")
+    p.add_argument("--json", type=Path, help="write the scores as JSON here")
+    p.add_argument("--heatmap", type=Path, help="write an error picture (PNG) here")
+    p.add_argument("--heatmap-max", type=float, default=1.0, help="mm shown as the hottest colour")
+    p.set_defaults(func=cmd_evaluate)
     return parser
 
 

@@ -1,4 +1,4 @@
-"""``make demo``: the pipeline as far as it exists, on a synthetic face-rig capture.
+"""``make demo``: the pipeline as far as it exists, on the committed sample capture.
 
 Stages that have landed run; the report says which have not yet.
 """
@@ -10,32 +10,50 @@ import time
 from pathlib import Path
 
 from . import atomic, import_rig
-from .synthetic import synthesize_capture
+from .meshio import write_ply
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE = REPO / "samples" / "face_rig"
+NOT_YET = ["patch-match", "seed-grow", "fusion", "meshing", "blender import", "texture", "export"]
 
 
 def run(out: Path) -> int:
+    import numpy as np
+    import pycolmap
+
+    from .evaluate import EvaluateOptions, evaluate
+
+    sys.path.insert(0, str(REPO))
+    from samples.generator.ground_truth import ensure_ground_truth
+
     out = Path(out)
-    capture = out / "capture"
     t0 = time.perf_counter()
-    if not (capture / "calib").is_dir():
-        print(f"synthesizing a 1280x1024 six-camera face-rig capture in {capture} ...")
-        synthesize_capture(capture)
+    print(f"sample capture: {SAMPLE}")
+    gt = ensure_ground_truth(SAMPLE)
     t1 = time.perf_counter()
     print("importing the rig into a COLMAP workspace ...")
-    result = import_rig(capture, out / "workspace")
+    result = import_rig(SAMPLE, out / "workspace")
     t2 = time.perf_counter()
     print(result.report.format_text())
+    rec = pycolmap.Reconstruction(str(out / "workspace" / "sparse"))
+    sparse = write_ply(out / "sparse_points.ply", np.array([p.xyz for p in rec.points3D.values()]))
+    print("\nsparse points against the ground-truth mesh (all of it, since sparse points cover little):")
+    scores = evaluate(sparse, gt_mesh=gt / "ground_truth" / "frame_000" / "mesh.ply",
+                      options=EvaluateOptions(tolerance_mm=0.5, min_stereo_views=0),
+                      json_path=out / "sparse_scores.json", heatmap_path=out / "sparse_error.png")
+    print(scores.format_text())
+    t3 = time.perf_counter()
     report = {
-        "capture": str(capture), "workspace": str(result.workspace),
-        "sparse_points": result.num_points3D, "median_reprojection_px": result.median_reprojection_px,
-        "seconds": {"synthesize": round(t1 - t0, 2), "import_rig": round(t2 - t1, 2)},
-        "stages_not_yet_built": ["patch-match", "seed-grow", "fusion", "meshing", "blender import", "texture", "export"],
+        "capture": str(SAMPLE), "workspace": str(result.workspace), "sparse_points": result.num_points3D,
+        "median_reprojection_px": result.median_reprojection_px, "sparse_scores": scores.to_dict(),
+        "seconds": {"ground_truth": round(t1 - t0, 2), "import_rig": round(t2 - t1, 2), "evaluate": round(t3 - t2, 2)},
+        "stages_not_yet_built": NOT_YET,
     }
     atomic.write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
-    print(f"\nworkspace: {result.workspace}\nreport: {out / 'report.json'}")
+    print(f"\nworkspace: {result.workspace}\nreport: {out / 'report.json'}, error picture: {out / 'sparse_error.png'}")
     print(f"{result.num_points3D} sparse points, median reprojection {result.median_reprojection_px:.3f} px, "
-          f"import {t2 - t1:.1f} s")
-    print("not yet built (see the issues): " + ", ".join(report["stages_not_yet_built"]))
+          f"accuracy {scores.accuracy_mm:.3f} mm; import {t2 - t1:.1f} s")
+    print("not yet built (see the issues): " + ", ".join(NOT_YET))
     return 0
 
 

@@ -114,3 +114,17 @@ def test_help_and_version():
         with pytest.raises(SystemExit) as e:
             main(argv)
         assert e.value.code == 0
+
+
+def test_a_misnamed_image_in_a_frame_folder_is_an_error_but_other_folders_are_ignored(small_capture, tmp_path, capsys):
+    import cv2
+    import numpy as np
+
+    cap = shutil.copytree(small_capture, tmp_path / "cap")
+    (cap / "markers").mkdir()
+    cv2.imwrite(str(cap / "markers" / "MARKERS_1A.png"), np.zeros((8, 8), np.uint8))
+    assert main(["validate-rig", str(cap)]) == 0
+    capsys.readouterr()
+    cv2.imwrite(str(cap / "frame_000" / "holiday.png"), np.zeros((8, 8), np.uint8))
+    assert main(["validate-rig", str(cap)]) == 2
+    assert "holiday.png" in capsys.readouterr().err

@@ -138,8 +138,10 @@ def load_capture(root: str | Path, options: CaptureOptions = CaptureOptions()) -
     frames: dict[str, dict[str, Path]] = {}
     prefix_roles: dict[str, tuple[Role, Path]] = {}
     for folder in _image_folders(root):
-        for path in sorted(p for p in folder.iterdir() if is_image(p)):
-            hit = _classify(path, root, cameras, by_image_name)
+        found = [(p, _classify(p, root, cameras, by_image_name)) for p in sorted(folder.iterdir()) if is_image(p)]
+        if folder != root and found and all(hit is None for _, hit in found):
+            continue  # a folder of other pictures (markers, masks), not a frame
+        for path, hit in found:
             if hit is None:
                 if folder == root:
                     continue

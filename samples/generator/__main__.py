@@ -1,0 +1,33 @@
+"""python -m samples.generator OUT [options]: write a sample rig capture with ground truth."""
+import argparse
+import sys
+import time
+
+from .generate import SampleSettings, generate
+from .subjects import SUBJECTS
+
+
+def main(argv=None) -> int:
+    d = SampleSettings()
+    p = argparse.ArgumentParser(prog="python -m samples.generator", description=__doc__)
+    p.add_argument("out")
+    p.add_argument("--subject", choices=list(SUBJECTS), default=d.subject)
+    p.add_argument("--frames", type=int, default=d.frames)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--width", type=int, default=d.width)
+    p.add_argument("--height", type=int, default=d.height)
+    p.add_argument("--format", dest="image_format", choices=["bmp", "png", "tif"], default=d.image_format)
+    p.add_argument("--samples", type=int, default=d.samples, help="Cycles anti-aliasing samples")
+    p.add_argument("--no-render", action="store_true", help="calibration and ground truth only")
+    p.add_argument("--ground-truth", help="write ground truth here instead of OUT/ground_truth")
+    a = p.parse_args(argv)
+    s = SampleSettings(subject=a.subject, frames=a.frames, seed=a.seed, width=a.width, height=a.height,
+                       image_format=a.image_format, samples=a.samples)
+    t = time.perf_counter()
+    out = generate(a.out, s, render=not a.no_render, ground_truth_dir=a.ground_truth)
+    print(f"wrote {out} in {time.perf_counter() - t:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
