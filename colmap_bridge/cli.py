@@ -99,6 +99,41 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_patch_match(args) -> int:
+    from tqdm import tqdm
+
+    from .colmap_model.workspace import read_stereo_config
+    from .mvs.patchmatch import PatchMatchOptions, patch_match
+
+    options = PatchMatchOptions(window_radius=args.window_radius, window_step=args.window_step,
+                                num_iterations=args.num_iterations, geom_consistency=not args.no_geom_consistency,
+                                max_image_size=args.max_image_size, depth_min=args.depth_min, depth_max=args.depth_max,
+                                filter_min_num_consistent=args.filter_min_num_consistent)
+    if not (args.workspace / "stereo" / "patch-match.cfg").is_file():
+        from .errors import WorkspaceError
+
+        raise WorkspaceError("not a COLMAP dense workspace (no stereo/patch-match.cfg)", file=args.workspace)
+    refs = len(read_stereo_config(args.workspace))
+    passes = 2 if options.geom_consistency else 1
+    bar = tqdm(total=refs * passes, desc="patch-match", unit="map", disable=args.quiet or None)
+
+    def on_image(kind: str, name: str) -> None:
+        bar.set_postfix_str(f"{kind} {name}")
+        bar.update(1)
+
+    token = CancelToken()
+    with cancel_on_sigint(token):
+        try:
+            timings = patch_match(args.workspace, options, backend=args.backend, force=args.force, on_image=on_image,
+                                  cancel=token)
+        finally:
+            bar.close()
+    for t in timings:
+        print(f"  {t.name:<36} photometric {t.photometric_s:6.1f} s  geometric {t.geometric_s:6.1f} s  "
+              f"{t.valid_pixels} valid pixels")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="colmap-bridge", description="Calibrated multi-camera captures -> COLMAP.")
     parser.add_argument("--version", action="version", version=f"colmap-bridge {__version__}")
@@ -126,6 +161,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     _reader_args(p)
     p.set_defaults(func=cmd_import_rig)
+
+    p = sub.add_parser("patch-match", help="PatchMatch depth and normal maps for a dense workspace (CPU or CUDA)")
+    p.add_argument("workspace", type=Path)
+    p.add_argument("--backend", choices=["auto", "cpu", "cuda"], default="auto",
+                   help="auto: COLMAP's CUDA PatchMatch when the CUDA build of pycolmap and a GPU are there, else ours")
+    p.add_argument("--window-radius", type=int, default=4)
+    p.add_argument("--window-step", type=int, default=2)
+    p.add_argument("--num-iterations", type=int, default=5)
+    p.add_argument("--no-geom-consistency", action="store_true", help="photometric pass only")
+    p.add_argument("--max-image-size", type=int, default=-1, help="downscale larger images to this (the fast preset)")
+    p.add_argument("--depth-min", type=float, default=-1.0, help="mm; default from the sparse points")
+    p.add_argument("--depth-max", type=float, default=-1.0)
+    p.add_argument("--filter-min-num-consistent", type=int, default=1,
+                   help="sources that must confirm a pixel (1 keeps what only the vertical partner sees)")
+    p.add_argument("--force", action="store_true", help="recompute maps that already exist")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_patch_match)
 
     p = sub.add_parser("evaluate", help="score a point cloud, mesh or depth map against ground truth")
     p.add_argument("input", type=Path, help="a .ply point cloud or mesh, or a depth map (.exr, COLMAP .bin)")

@@ -1,0 +1,78 @@
+"""CPU PatchMatch on the sample capture: seconds per image and accuracy against ground truth.
+
+    .venv/bin/python benchmarks/bench_patchmatch.py [--sizes -1,640]
+
+Accuracy counts ground-truth pixels seen by at least one other stereo camera (issue 4's measure).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from colmap_bridge import import_rig  # noqa: E402
+from colmap_bridge.calibration.camera import CalibratedCamera  # noqa: E402
+from colmap_bridge.colmap_model.maps import map_path, read_map  # noqa: E402
+from colmap_bridge.evaluate import rasterize, score_depth  # noqa: E402
+from colmap_bridge.evaluate.covisibility import covisible  # noqa: E402
+from colmap_bridge.meshio import read_mesh  # noqa: E402
+from colmap_bridge.mvs.patchmatch import CpuPatchMatch, PatchMatchOptions, patch_match  # noqa: E402
+from samples.generator.ground_truth import ensure_ground_truth  # noqa: E402
+
+SAMPLE = REPO / "samples" / "face_rig"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default="-1,640", help="max_image_size values (-1: full resolution)")
+    args = ap.parse_args()
+    import numba
+
+    print(f"numba threads: {numba.get_num_threads()}")
+    v, f = read_mesh(ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply")
+    with tempfile.TemporaryDirectory() as tmp:
+        ws = Path(tmp) / "ws"
+        import_rig(SAMPLE, ws)
+        # compile the kernels outside the timings
+        patch_match(ws, PatchMatchOptions(max_image_size=200, num_iterations=1, geom_iterations=1), force=True)
+        for size in (int(s) for s in args.sizes.split(",")):
+            options = replace(PatchMatchOptions(), max_image_size=size)
+            t0 = time.perf_counter()
+            timings = patch_match(ws, options, force=True)
+            wall = time.perf_counter() - t0
+            settings = {k: val for k, val in asdict(options).items() if k in (
+                "window_radius", "window_step", "num_iterations", "geom_iterations", "max_image_size",
+                "filter_min_num_consistent")}
+            print(f"\n== {'full resolution' if size < 0 else f'max_image_size {size}'}: {settings}")
+            pm = CpuPatchMatch(ws, options)
+            cams, gts = {}, {}
+            for name in pm.config:
+                view = pm.view(name)
+                h, w = view.image.shape
+                cams[name] = CalibratedCamera(name=name, width=w, height=h, fx=view.K[0, 0], fy=view.K[1, 1],
+                                              cx=view.K[0, 2], cy=view.K[1, 2], rotation=view.R, translation=view.t)
+                gts[name] = rasterize(cams[name], v, f, pixel_offset=0.0)[0]
+            rows = []
+            for t in timings:
+                mask = covisible(cams[t.name], gts[t.name], [(cams[o], gts[o]) for o in pm.config if o != t.name])
+                s = score_depth(read_map(map_path(ws, t.name, "geometric")), gts[t.name], mask=mask)
+                rows.append((t.photometric_s + t.geometric_s, s))
+                print(f"  {Path(t.name).stem:<16} {w}x{h}  photometric {t.photometric_s:5.2f} s  geometric {t.geometric_s:5.2f} s"
+                      f"  | median {s.median_abs_mm:.4f} mm, valid within 1 mm {s.valid_within_pct:5.1f} %, "
+                      f"> 2 mm {s.outliers_pct:4.2f} %")
+            sec = np.mean([r[0] for r in rows])
+            print(f"  mean: {sec:.2f} s per image (wall {wall:.1f} s for {len(rows)} images); median "
+                  f"{np.mean([r[1].median_abs_mm for r in rows]):.4f} mm, valid {np.mean([r[1].valid_within_pct for r in rows]):.1f} %, "
+                  f"outliers {np.mean([r[1].outliers_pct for r in rows]):.2f} %")
+
+
+if __name__ == "__main__":
+    main()

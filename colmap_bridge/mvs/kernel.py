@@ -1,0 +1,378 @@
+"""The PatchMatch CPU kernel (numba): plane hypotheses per pixel, bilateral-weighted NCC,
+red/black checkerboard propagation, random refinement, per-pixel view selection.
+
+Conventions: a pixel (col, row) is the ray K^-1 (col, row, 1) (COLMAP's dense convention);
+images are sampled with pixel index = position in every view, so the half-pixel offset of
+image content cancels. Depth is camera z (mm); normals are unit, in the reference camera
+frame, facing the camera.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+INVALID_COST = 2.0
+# a source joins the aggregated cost when it is within this of the best source's cost
+VIEW_AGREEMENT = 0.25
+# and keeps being evaluated at a pixel while it stays within this of the best
+VIEW_KEEP = 0.6
+
+
+@njit(cache=True, inline="always")
+def _hash(a: np.uint64) -> np.uint64:
+    # splitmix64: a deterministic random stream per (pixel, iteration, slot), whatever the threads
+    a = (a + np.uint64(0x9E3779B97F4A7C15))
+    a = (a ^ (a >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    a = (a ^ (a >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return a ^ (a >> np.uint64(31))
+
+
+@njit(cache=True, inline="always")
+def _uniform(seed, row, col, it, slot) -> float:
+    key = np.uint64(seed) * np.uint64(1000003) + np.uint64(row) * np.uint64(40009) + np.uint64(col)
+    key = key * np.uint64(131) + np.uint64(it) * np.uint64(17) + np.uint64(slot)
+    return (_hash(key) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, inline="always")
+def _normal_towards(nx, ny, nz, rx, ry, rz):
+    """Normalise (nx, ny, nz) and flip it to face the camera along the ray (rx, ry, rz)."""
+    norm = np.sqrt(nx * nx + ny * ny + nz * nz) + 1e-12
+    nx, ny, nz = nx / norm, ny / norm, nz / norm
+    if nx * rx + ny * ry + nz * rz > 0:
+        nx, ny, nz = -nx, -ny, -nz
+    return nx, ny, nz
+
+
+@njit(cache=True, inline="always")
+def _bilinear(img, u, v):
+    h, w = img.shape
+    if u < 0 or v < 0 or u > w - 1.001 or v > h - 1.001:
+        return -1.0
+    iu, iv = int(u), int(v)
+    fu, fv = u - iu, v - iv
+    return ((img[iv, iu] * (1 - fu) + img[iv, iu + 1] * fu) * (1 - fv)
+            + (img[iv + 1, iu] * (1 - fu) + img[iv + 1, iu + 1] * fu) * fv)
+
+
+@njit(cache=True, parallel=True)
+def reference_stats(ref, radius, step, sigma_color, sigma_spatial):
+    """Per pixel: the bilateral weights of its window, (H, W, K), and (3, H, W) sum of weights,
+    weighted mean and std of the reference window. The weights depend on the reference only,
+    so they are computed once instead of for every hypothesis."""
+    h, w = ref.shape
+    n = (2 * radius) // step + 1
+    stats = np.zeros((3, h, w), dtype=np.float32)
+    weights = np.zeros((h, w, n * n), dtype=np.float32)
+    ic = 1.0 / (2 * sigma_color * sigma_color)
+    isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
+    for row in prange(h):
+        for col in range(w):
+            if row < radius or col < radius or row >= h - radius or col >= w - radius:
+                continue
+            c = ref[row, col]
+            sw = swr = swrr = 0.0
+            k = 0
+            for dy in range(-radius, radius + 1, step):
+                for dx in range(-radius, radius + 1, step):
+                    r = ref[row + dy, col + dx]
+                    wgt = np.exp(-(r - c) * (r - c) * ic - (dx * dx + dy * dy) * isp)
+                    weights[row, col, k] = wgt
+                    k += 1
+                    sw += wgt
+                    swr += wgt * r
+                    swrr += wgt * r * r
+            mean = swr / sw
+            stats[0, row, col] = sw
+            stats[1, row, col] = mean
+            stats[2, row, col] = np.sqrt(max(swrr / sw - mean * mean, 0.0))
+    return stats, weights
+
+
+@njit(cache=True, inline="always")
+def _ncc_cost(ref, src, stats, weights, row, col, H, radius, step):
+    """1 - bilateral-weighted NCC between the reference window and its homography image in src."""
+    sw, mean_r, std_r = stats[0, row, col], stats[1, row, col], stats[2, row, col]
+    sws = swss = swrs = 0.0
+    k = 0
+    for dy in range(-radius, radius + 1, step):
+        y = row + dy
+        # the homography along a window row: numerator and denominator change linearly with x
+        x0 = col - radius
+        zx = H[2, 0] * x0 + H[2, 1] * y + H[2, 2]
+        ux = H[0, 0] * x0 + H[0, 1] * y + H[0, 2]
+        vx = H[1, 0] * x0 + H[1, 1] * y + H[1, 2]
+        for dx in range(-radius, radius + 1, step):
+            if zx <= 0:
+                return INVALID_COST
+            s = _bilinear(src, ux / zx, vx / zx)
+            if s < 0:
+                return INVALID_COST
+            wgt = weights[row, col, k]
+            k += 1
+            sws += wgt * s
+            swss += wgt * s * s
+            swrs += wgt * ref[y, col + dx] * s
+            zx += H[2, 0] * step
+            ux += H[0, 0] * step
+            vx += H[1, 0] * step
+    mean_s = sws / sw
+    var_s = swss / sw - mean_s * mean_s
+    if var_s < 1e-10 or std_r < 1e-5:
+        return INVALID_COST
+    ncc = (swrs / sw - mean_r * mean_s) / (std_r * np.sqrt(var_s))
+    return 1.0 - max(min(ncc, 1.0), -1.0)
+
+
+@njit(cache=True, inline="always")
+def _homography(K_src, R, t, Kinv, nx, ny, nz, dist, H):
+    """H = K_src (R + t n^T / dist) K_ref^-1 for the plane n . X = dist (reference camera frame)."""
+    M = np.empty((3, 3))
+    for i in range(3):
+        M[i, 0] = R[i, 0] + t[i] * nx / dist
+        M[i, 1] = R[i, 1] + t[i] * ny / dist
+        M[i, 2] = R[i, 2] + t[i] * nz / dist
+    tmp = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            tmp[i, j] = M[i, 0] * Kinv[0, j] + M[i, 1] * Kinv[1, j] + M[i, 2] * Kinv[2, j]
+    for i in range(3):
+        for j in range(3):
+            H[i, j] = K_src[i, 0] * tmp[0, j] + K_src[i, 1] * tmp[1, j] + K_src[i, 2] * tmp[2, j]
+
+
+@njit(cache=True, inline="always")
+def _project(R, t, K, x, y, z):
+    """Pixel (u, v) and depth of point (x, y, z) moved by (R, t) into the camera with intrinsics K."""
+    xs = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + t[0]
+    ys = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + t[1]
+    zs = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + t[2]
+    if zs <= 0:
+        return 0.0, 0.0, zs
+    return (K[0, 0] * xs + K[0, 2] * zs) / zs, (K[1, 1] * ys + K[1, 2] * zs) / zs, zs
+
+
+@njit(cache=True, inline="always")
+def _geometric_error(col, row, depth, Kinv, K_src, R, t, src_depth, K_ref, R_inv, t_inv):
+    """Forward-backward reprojection error (px) of the reference point through the source depth map."""
+    x = depth * (Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2])
+    y = depth * (Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2])
+    u, v, zs = _project(R, t, K_src, x, y, depth)
+    if zs <= 0:
+        return 1e9
+    iu, iv = int(np.floor(u + 0.5)), int(np.floor(v + 0.5))
+    h, w = src_depth.shape
+    if iu < 0 or iv < 0 or iu >= w or iv >= h:
+        return 1e9
+    ds = src_depth[iv, iu]
+    if ds <= 0:
+        return 1e9
+    # back-project the source pixel with the source depth, into the reference image
+    bx = ds * (iu - K_src[0, 2]) / K_src[0, 0]
+    by = ds * (iv - K_src[1, 2]) / K_src[1, 1]
+    pu, pv, rz = _project(R_inv, t_inv, K_ref, bx, by, ds)
+    if rz <= 0:
+        return 1e9
+    return np.sqrt((pu - col) ** 2 + (pv - row) ** 2)
+
+
+@njit(cache=True)
+def _hypothesis_cost(ref, srcs, stats, weights, row, col, d, nx, ny, nz, K_ref, Kinv, Ks, Rs, ts, radius, step,
+                     geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H, use):
+    """Aggregated cost of plane (d, n) at (row, col); fills per_view with each source's cost."""
+    rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
+    ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
+    dist = (nx * rx + ny * ry + nz) * d  # n . X with X = d (rx, ry, 1)
+    if dist >= -1e-9:
+        for s in range(srcs.shape[0]):
+            per_view[s] = INVALID_COST
+        return INVALID_COST
+    n_src = srcs.shape[0]
+    for s in range(n_src):
+        if not use[s]:
+            per_view[s] = INVALID_COST
+            continue
+        _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
+        c = _ncc_cost(ref, srcs[s], stats, weights, row, col, H, radius, step)
+        if geom and c < INVALID_COST:
+            e = _geometric_error(col, row, d, Kinv, Ks[s], Rs[s], ts[s], src_depths[s], K_ref, R_invs[s], t_invs[s])
+            c += geom_weight * min(e, geom_max)
+        per_view[s] = c
+    # view selection: the best source always counts; others only when they agree with it
+    # (occluded or foreshortened views must not drag a good match down)
+    best = INVALID_COST * 4
+    for s in range(n_src):
+        best = min(best, per_view[s])
+    total = 0.0
+    count = 0
+    for s in range(n_src):
+        if per_view[s] <= best + VIEW_AGREEMENT:
+            total += per_view[s]
+            count += 1
+    return total / count
+
+
+@njit(cache=True, inline="always")
+def _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, weights, row, col, K_ref, Kinv, Ks, Rs,
+               ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max):
+    """Evaluate hypotheses hyp[:count] = (d, nx, ny, nz); best = (cost, d, nx, ny, nz) is updated in place."""
+    for k in range(count):
+        c = _hypothesis_cost(ref, srcs, stats, weights, row, col, hyp[k, 0], hyp[k, 1], hyp[k, 2], hyp[k, 3], K_ref, Kinv,
+                             Ks, Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view,
+                             H, use)
+        if c < best[0]:
+            best[0] = c
+            for j in range(4):
+                best[j + 1] = hyp[k, j]
+            for s in range(srcs.shape[0]):
+                if use[s]:  # a skipped source keeps its last real cost
+                    best_view[s] = per_view[s]
+
+
+@njit(cache=True, parallel=True)
+def sweep(parity, it, seed, ref, srcs, stats, weights, active, depth, normal, cost, view_costs, K_ref, Kinv, Ks, Rs, ts,
+          radius, step, depth_min, depth_max, perturb, geom, src_depths, R_invs, t_invs, geom_weight, geom_max):
+    """One red or black half-sweep: propagate from neighbours, then refine randomly, in place."""
+    h, w = ref.shape
+    n_src = srcs.shape[0]
+    dirs = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])
+    for row in prange(h):
+        H = np.empty((3, 3))
+        per_view = np.empty(n_src)
+        cand = np.empty((8, 2), dtype=np.int64)
+        use = np.empty(n_src, dtype=np.bool_)
+        best_view = np.empty(n_src)
+        hyp = np.empty((8, 4))
+        best = np.empty(5)
+        start = (row + parity) % 2
+        for col in range(start, w, 2):
+            if not active[row, col]:
+                continue
+            # per-pixel view selection: sources far worse than the best one here (occluded, out of
+            # view, too foreshortened) are skipped until the pixel's winner changes
+            vbest = INVALID_COST
+            for s in range(n_src):
+                vbest = min(vbest, view_costs[s, row, col])
+            for s in range(n_src):
+                # early iterations explore with every source; later ones skip the hopeless
+                use[s] = perturb >= 0.25 or view_costs[s, row, col] <= vbest + VIEW_KEEP
+                best_view[s] = view_costs[s, row, col]
+            rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
+            ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
+            best[0], best[1] = cost[row, col], depth[row, col]
+            best[2], best[3], best[4] = normal[0, row, col], normal[1, row, col], normal[2, row, col]
+            # candidates of the other colour (ACMM): the 4 direct neighbours, and in each direction
+            # the cheapest of the pixels 3, 5, ..., 11 away (reading costs is cheap, evaluating is not)
+            nc = 0
+            for k in range(4):
+                cand[nc, 0], cand[nc, 1] = row + dirs[k, 0], col + dirs[k, 1]
+                nc += 1
+                far_cost, far_r, far_c = 1e9, -1, -1
+                for dist in range(3, 13, 2):
+                    r2, c2 = row + dirs[k, 0] * dist, col + dirs[k, 1] * dist
+                    if 0 <= r2 < h and 0 <= c2 < w and active[r2, c2] and cost[r2, c2] < far_cost:
+                        far_cost, far_r, far_c = cost[r2, c2], r2, c2
+                cand[nc, 0], cand[nc, 1] = far_r, far_c
+                nc += 1
+            count = 0
+            for k in range(nc):
+                r2, c2 = cand[k, 0], cand[k, 1]
+                if r2 < 0 or c2 < 0 or r2 >= h or c2 >= w or not active[r2, c2]:
+                    continue
+                # the neighbour's plane, intersected with this pixel's ray
+                nx, ny, nz = normal[0, r2, c2], normal[1, r2, c2], normal[2, r2, c2]
+                qx = Kinv[0, 0] * c2 + Kinv[0, 1] * r2 + Kinv[0, 2]
+                qy = Kinv[1, 0] * c2 + Kinv[1, 1] * r2 + Kinv[1, 2]
+                denom = nx * rx + ny * ry + nz
+                if abs(denom) < 1e-9:
+                    continue
+                d = depth[r2, c2] * (nx * qx + ny * qy + nz) / denom
+                if d < depth_min or d > depth_max:
+                    continue
+                hyp[count, 0], hyp[count, 1], hyp[count, 2], hyp[count, 3] = d, nx, ny, nz
+                count += 1
+            _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, weights, row, col, K_ref, Kinv, Ks,
+                       Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max)
+            # random refinement: a perturbed plane, a depth-only nudge, and a fresh random depth early on
+            count = 0
+            bd, bnx, bny, bnz = best[1], best[2], best[3], best[4]
+            for slot in range(3):
+                u1 = _uniform(seed, row, col, it * 2 + parity, slot * 4)
+                u2 = _uniform(seed, row, col, it * 2 + parity, slot * 4 + 1)
+                u3 = _uniform(seed, row, col, it * 2 + parity, slot * 4 + 2)
+                u4 = _uniform(seed, row, col, it * 2 + parity, slot * 4 + 3)
+                if slot == 0:
+                    d = bd * (1 + perturb * 0.02 * (2 * u1 - 1))
+                    nx, ny, nz = _normal_towards(bnx + perturb * (2 * u2 - 1), bny + perturb * (2 * u3 - 1),
+                                                 bnz + perturb * (2 * u4 - 1), rx, ry, 1.0)
+                elif slot == 1:
+                    d = bd * (1 + perturb * 0.002 * (2 * u1 - 1))
+                    nx, ny, nz = bnx, bny, bnz
+                else:
+                    if perturb < 0.25:
+                        continue
+                    d = depth_min + (depth_max - depth_min) * u1
+                    nx, ny, nz = bnx, bny, bnz
+                if d < depth_min or d > depth_max:
+                    continue
+                hyp[count, 0], hyp[count, 1], hyp[count, 2], hyp[count, 3] = d, nx, ny, nz
+                count += 1
+            _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, weights, row, col, K_ref, Kinv, Ks,
+                       Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max)
+            for s in range(n_src):
+                view_costs[s, row, col] = best_view[s]
+            cost[row, col], depth[row, col] = best[0], best[1]
+            normal[0, row, col], normal[1, row, col], normal[2, row, col] = best[2], best[3], best[4]
+
+
+@njit(cache=True, parallel=True)
+def initialise(seed, ref_shape_h, ref_shape_w, active, Kinv, depth_min, depth_max, depth, normal):
+    for row in prange(ref_shape_h):
+        for col in range(ref_shape_w):
+            if not active[row, col]:
+                continue
+            rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
+            ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
+            depth[row, col] = depth_min + (depth_max - depth_min) * _uniform(seed, row, col, 9999, 0)
+            # a random normal within ~60 degrees of facing the camera
+            nx = -rx + 1.2 * (2 * _uniform(seed, row, col, 9999, 1) - 1)
+            ny = -ry + 1.2 * (2 * _uniform(seed, row, col, 9999, 2) - 1)
+            nz = -1.0
+            nx, ny, nz = _normal_towards(nx, ny, nz, rx, ry, 1.0)
+            normal[0, row, col], normal[1, row, col], normal[2, row, col] = nx, ny, nz
+
+
+@njit(cache=True, parallel=True)
+def evaluate_all(ref, srcs, stats, weights, active, depth, normal, K_ref, Kinv, Ks, Rs, ts, radius, step, geom,
+                 src_depths, R_invs, t_invs, geom_weight, geom_max, cost, view_costs):
+    """Cost of the current hypotheses at every active pixel, and each source's own cost."""
+    h, w = ref.shape
+    n_src = srcs.shape[0]
+    for row in prange(h):
+        H = np.empty((3, 3))
+        per_view = np.empty(n_src)
+        use = np.ones(n_src, dtype=np.bool_)
+        for col in range(w):
+            if not active[row, col]:
+                cost[row, col] = INVALID_COST
+                for s in range(n_src):
+                    view_costs[s, row, col] = INVALID_COST
+                continue
+            cost[row, col] = _hypothesis_cost(ref, srcs, stats, weights, row, col, depth[row, col], normal[0, row, col],
+                                              normal[1, row, col], normal[2, row, col], K_ref, Kinv, Ks, Rs, ts, radius,
+                                              step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H,
+                                              use)
+            for s in range(n_src):
+                view_costs[s, row, col] = per_view[s]
+
+
+@njit(cache=True, parallel=True)
+def geometric_errors(depth, Kinv, K_ref, Ks, Rs, ts, src_depths, R_invs, t_invs, out):
+    """(S, H, W) forward-backward reprojection error of every valid pixel through each source depth map."""
+    h, w = depth.shape
+    for row in prange(h):
+        for col in range(w):
+            d = depth[row, col]
+            for s in range(Ks.shape[0]):
+                out[s, row, col] = 1e9 if d <= 0 else _geometric_error(col, row, d, Kinv, Ks[s], Rs[s], ts[s],
+                                                                        src_depths[s], K_ref, R_invs[s], t_invs[s])

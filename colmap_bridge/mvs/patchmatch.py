@@ -1,0 +1,293 @@
+"""PatchMatch multi-view stereo over a COLMAP workspace: our CPU kernel, or COLMAP's CUDA one.
+
+Reads ``stereo/patch-match.cfg`` and the undistorted model, writes
+``stereo/{depth,normal}_maps/<image>.{photometric,geometric}.bin`` exactly as COLMAP does, so
+``pycolmap.stereo_fusion`` and every tool downstream reads them unchanged. Finished maps are
+kept, so an interrupted run resumes where it stopped.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from enum import StrEnum
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..cancel import CancelToken
+from ..colmap_model.maps import map_path, read_map, write_map
+from ..colmap_model.workspace import read_stereo_config
+from ..errors import WorkspaceError
+from . import kernel
+
+
+class Backend(StrEnum):
+    AUTO = "auto"
+    CPU = "cpu"
+    CUDA = "cuda"
+
+
+@dataclass(frozen=True, kw_only=True)
+class PatchMatchOptions:
+    """Named like COLMAP's PatchMatchOptions; defaults chosen by benchmarks/bench_patchmatch.py for the CPU."""
+
+    window_radius: int = 4
+    window_step: int = 2
+    sigma_spatial: float = -1.0  # -1: the window radius
+    sigma_color: float = 0.2
+    num_iterations: int = 5
+    geom_consistency: bool = True
+    geom_iterations: int = 2
+    geom_consistency_regularizer: float = 0.3
+    geom_consistency_max_cost: float = 3.0
+    filter: bool = True
+    filter_min_ncc: float = 0.1
+    filter_min_triangulation_angle: float = 3.0
+    # one consistent source keeps surface that only the vertical partner sees (COLMAP's default is 2)
+    filter_min_num_consistent: int = 1
+    filter_geom_consistency_max_cost: float = 1.0
+    depth_min: float = -1.0  # -1: from the sparse points
+    depth_max: float = -1.0
+    max_image_size: int = -1
+    min_texture_std: float = 0.02  # windows flatter than this (intensity std, 0..1) are not matched
+    seed: int = 0
+
+
+@dataclass
+class ImageTiming:
+    name: str
+    photometric_s: float = 0.0
+    geometric_s: float = 0.0
+    valid_pixels: int = 0
+
+
+@dataclass
+class _View:
+    name: str
+    image: np.ndarray  # float32 grey 0..1
+    K: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    scale: float
+
+
+def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
+    image = next((im for im in rec.images.values() if im.name == name), None)
+    if image is None:
+        raise WorkspaceError(f"image {name!r} of patch-match.cfg is not in the sparse model", file=workspace / "sparse")
+    path = workspace / "images" / name
+    grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if grey is None:
+        raise WorkspaceError("cannot read the undistorted image", file=path)
+    cam = rec.cameras[image.camera_id]
+    fx, fy, cx, cy = cam.params[:4]
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    scale = 1.0
+    if max_size > 0 and max(grey.shape) > max_size:
+        scale = max_size / max(grey.shape)
+        grey = cv2.resize(grey, (round(grey.shape[1] * scale), round(grey.shape[0] * scale)), interpolation=cv2.INTER_AREA)
+        # pixel (col, row) is the ray through position (col, row): scale about the origin keeps that
+        K[:2] *= scale
+    m = image.cam_from_world().matrix()
+    return _View(name, grey.astype(np.float32) / 255.0, K, m[:, :3].copy(), m[:, 3].copy(), scale)
+
+
+def _relative(ref: _View, srcs: list[_View]):
+    Rs = np.stack([s.R @ ref.R.T for s in srcs])
+    ts = np.stack([s.t - R @ ref.t for s, R in zip(srcs, Rs)])
+    R_invs = np.transpose(Rs, (0, 2, 1)).copy()
+    t_invs = np.stack([-Ri @ t for Ri, t in zip(R_invs, ts)])
+    return Rs, ts, R_invs, t_invs
+
+
+def _depth_range(rec, view: _View, options: PatchMatchOptions) -> tuple[float, float]:
+    if options.depth_min > 0 and options.depth_max > options.depth_min:
+        return options.depth_min, options.depth_max
+    image = next(im for im in rec.images.values() if im.name == view.name)
+    ids = [p.point3D_id for p in image.points2D if p.has_point3D()]
+    if len(ids) < 10:
+        raise WorkspaceError(f"image {view.name} sees {len(ids)} sparse points; give depth_min/depth_max",
+                             field="depth range")
+    xyz = np.array([rec.points3D[i].xyz for i in ids])
+    z = (xyz @ view.R.T + view.t)[:, 2]
+    lo, hi = np.percentile(z, [1, 99])
+    margin = 0.25 * (hi - lo) + 0.02 * hi
+    return max(lo - margin, 1e-3), hi + margin
+
+
+def _triangulation_ok(ref: _View, srcs: list[_View], depth: np.ndarray, min_deg: float) -> np.ndarray:
+    """(S, H, W): the angle at the surface point between the two viewing rays is at least min_deg."""
+    h, w = depth.shape
+    rows, cols = np.mgrid[0:h, 0:w]
+    rays = np.stack([cols, rows, np.ones_like(cols)], -1) @ np.linalg.inv(ref.K).T
+    pts = rays * depth[..., None]  # reference camera frame; its centre is the origin
+    out = []
+    for s in srcs:
+        centre = -(s.R @ ref.R.T).T @ (s.t - (s.R @ ref.R.T) @ ref.t)  # source centre in the reference frame
+        a = -pts
+        b = centre - pts
+        cosang = np.einsum("hwc,hwc->hw", a, b) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1) + 1e-12)
+        out.append(cosang <= np.cos(np.radians(min_deg)))
+    return np.stack(out)
+
+
+class CpuPatchMatch:
+    def __init__(self, workspace: Path, options: PatchMatchOptions):
+        import pycolmap
+
+        self.workspace = Path(workspace)
+        self.options = options
+        self.config = read_stereo_config(self.workspace)
+        self.rec = pycolmap.Reconstruction(str(self.workspace / "sparse"))
+        self._views: dict[str, _View] = {}
+
+    def view(self, name: str) -> _View:
+        if name not in self._views:
+            self._views[name] = _load_view(self.workspace, self.rec, name, self.options.max_image_size)
+        return self._views[name]
+
+    def _setup(self, ref_name: str):
+        o = self.options
+        ref = self.view(ref_name)
+        srcs = [self.view(n) for n in self.config[ref_name]]
+        radius, step = o.window_radius, o.window_step
+        sigma_spatial = o.sigma_spatial if o.sigma_spatial > 0 else float(radius)
+        stats, weights = kernel.reference_stats(ref.image, radius, step, o.sigma_color, sigma_spatial)
+        active = stats[2] >= o.min_texture_std
+        Rs, ts, R_invs, t_invs = _relative(ref, srcs)
+        shape = ref.image.shape
+        srcs_img = np.zeros((len(srcs),) + shape, dtype=np.float32)
+        for i, s in enumerate(srcs):  # sources may differ in size; pad to the reference's
+            h, w = min(shape[0], s.image.shape[0]), min(shape[1], s.image.shape[1])
+            srcs_img[i, :h, :w] = s.image[:h, :w]
+        Ks = np.stack([s.K for s in srcs])
+        return ref, srcs, (stats, weights), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
+
+    def run_image(self, ref_name: str, geometric: bool) -> tuple[np.ndarray, np.ndarray, int]:
+        o = self.options
+        ref, srcs, window, active, Rs, ts, R_invs, t_invs, srcs_img, Ks = self._setup(ref_name)
+        Kinv = np.linalg.inv(ref.K)
+        dmin, dmax = _depth_range(self.rec, ref, o)
+        h, w = ref.image.shape
+        src_depths = np.zeros((len(srcs), h, w), dtype=np.float32)
+        if geometric:
+            for i, s in enumerate(srcs):
+                d = read_map(map_path(self.workspace, s.name, "photometric"))
+                src_depths[i, :min(h, d.shape[0]), :min(w, d.shape[1])] = d[:h, :w]
+            depth = read_map(map_path(self.workspace, ref_name, "photometric")).astype(np.float64)
+            normal = np.transpose(read_map(map_path(self.workspace, ref_name, "photometric", "normal")), (2, 0, 1)).astype(np.float64)
+            # pixels the photometric pass dropped start again from a random plane
+            seeded = depth > 0
+            d0 = np.zeros((h, w))
+            n0 = np.zeros((3, h, w))
+            kernel.initialise(o.seed + 1, h, w, active & ~seeded, Kinv, dmin, dmax, d0, n0)
+            depth = np.where(seeded, depth, d0)
+            normal = np.where(seeded[None], normal, n0)
+            iterations, first_it = o.geom_iterations, o.num_iterations
+        else:
+            depth = np.zeros((h, w))
+            normal = np.zeros((3, h, w))
+            kernel.initialise(o.seed, h, w, active, Kinv, dmin, dmax, depth, normal)
+            iterations, first_it = o.num_iterations, 0
+        cost = np.empty((h, w))
+        view_costs = np.empty((len(srcs), h, w))
+        cams = (ref.K, Kinv, Ks, Rs, ts, o.window_radius, o.window_step)
+        geo = (geometric, src_depths, R_invs, t_invs, o.geom_consistency_regularizer, o.geom_consistency_max_cost)
+        kernel.evaluate_all(ref.image, srcs_img, *window, active, depth, normal, *cams, *geo, cost, view_costs)
+        for it in range(first_it, first_it + iterations):
+            perturb = 0.5 ** it
+            for parity in (0, 1):
+                kernel.sweep(parity, it, o.seed, ref.image, srcs_img, *window, active, depth, normal, cost, view_costs,
+                             *cams, dmin, dmax, perturb, *geo)
+        if o.filter:
+            depth = self._filter(ref, srcs, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs,
+                                 src_depths if geometric else None)
+        normal_hw = np.transpose(normal, (1, 2, 0))
+        normal_hw[depth <= 0] = 0
+        return depth.astype(np.float32), normal_hw.astype(np.float32), int((depth > 0).sum())
+
+    def _filter(self, ref, srcs, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs, src_depths):
+        o = self.options
+        h, w = depth.shape
+        Kinv = np.linalg.inv(ref.K)
+        cost = np.empty((h, w))
+        photo = np.empty((len(srcs), h, w))
+        empty = np.zeros((len(srcs), h, w), dtype=np.float32)
+        kernel.evaluate_all(ref.image, srcs_img, *window, active, depth, normal, ref.K, Kinv, Ks, Rs, ts, o.window_radius,
+                            o.window_step, False, empty, R_invs, t_invs, 0.0, 0.0, cost, photo)
+        good = (1.0 - photo) >= o.filter_min_ncc
+        good &= _triangulation_ok(ref, srcs, depth, o.filter_min_triangulation_angle)
+        if src_depths is not None:
+            err = np.empty((len(srcs), h, w))
+            kernel.geometric_errors(depth, Kinv, ref.K, Ks, Rs, ts, src_depths, R_invs, t_invs, err)
+            good &= err <= o.filter_geom_consistency_max_cost
+        keep = active & (good.sum(axis=0) >= o.filter_min_num_consistent)
+        return np.where(keep, depth, 0.0)
+
+
+def cuda_available() -> bool:
+    import pycolmap
+
+    if not getattr(pycolmap, "has_cuda", False):
+        return False
+    try:
+        return pycolmap.get_num_cuda_devices() > 0
+    except AttributeError:
+        return True
+
+
+def _run_cuda(workspace: Path, options: PatchMatchOptions) -> None:
+    import pycolmap
+
+    po = pycolmap.PatchMatchOptions()
+    for key, value in asdict(options).items():
+        if hasattr(po, key) and key not in ("seed",):
+            setattr(po, key, value)
+    pycolmap.patch_match_stereo(str(workspace), options=po)
+
+
+def patch_match(workspace: str | Path, options: PatchMatchOptions = PatchMatchOptions(), *,
+                backend: Backend | str = Backend.AUTO, images: list[str] | None = None, force: bool = False,
+                on_image: Callable[[str, str], None] | None = None, cancel: CancelToken | None = None) -> list[ImageTiming]:
+    """Depth and normal maps for every reference image of ``patch-match.cfg`` (or ``images``).
+
+    Photometric maps for all images first (the geometric pass needs its sources'), then the
+    geometric pass. Maps that already exist are reused unless ``force``.
+    """
+    workspace = Path(workspace)
+    backend = Backend(backend)
+    if not (workspace / "stereo" / "patch-match.cfg").is_file():
+        raise WorkspaceError("not a COLMAP dense workspace (no stereo/patch-match.cfg)", file=workspace)
+    if backend is Backend.CUDA or (backend is Backend.AUTO and cuda_available()):
+        if not cuda_available():
+            raise WorkspaceError("the CUDA backend needs the pycolmap CUDA build and a GPU", file=workspace, field="backend")
+        _run_cuda(workspace, options)
+        return []
+    cancel = cancel or CancelToken()
+    pm = CpuPatchMatch(workspace, options)
+    names = images or list(pm.config)
+    unknown = [n for n in names if n not in pm.config]
+    if unknown:
+        raise WorkspaceError(f"image {unknown[0]!r} is not a reference image of patch-match.cfg", file=workspace, field="images")
+    needed = set(names) | {s for n in names for s in pm.config[n]} if options.geom_consistency else set(names)
+    timings = {n: ImageTiming(n) for n in names}
+    kinds = ["photometric"] + (["geometric"] if options.geom_consistency else [])
+    for kind in kinds:
+        todo = [n for n in pm.config if n in (needed if kind == "photometric" else names)]
+        for name in todo:
+            if not force and map_path(workspace, name, kind).is_file() and map_path(workspace, name, kind, "normal").is_file():
+                continue
+            cancel.check()
+            if on_image:
+                on_image(kind, name)
+            t = time.perf_counter()
+            depth, normal, valid = pm.run_image(name, geometric=(kind == "geometric"))
+            # normal first: the depth map's presence marks the pair complete
+            write_map(map_path(workspace, name, kind, "normal"), normal)
+            write_map(map_path(workspace, name, kind), depth)
+            if name in timings:
+                setattr(timings[name], f"{kind}_s", time.perf_counter() - t)
+                timings[name].valid_pixels = valid
+    return list(timings.values())
