@@ -74,5 +74,30 @@ def main() -> None:
                   f"outliers {np.mean([r[1].outliers_pct for r in rows]):.2f} %")
 
 
+def middlebury() -> None:
+    """Generality: neighbouring depth maps of Middlebury's dino ring agree (no ground truth there)."""
+    from colmap_bridge.evaluate.agreement import neighbour_agreement
+
+    data = REPO.parent / "shared" / "data" / "middlebury" / "dinoSparseRing"
+    names = ["dinoSR0004.png", "dinoSR0005.png", "dinoSR0006.png"]
+    with tempfile.TemporaryDirectory() as tmp:
+        ws = Path(tmp) / "ws"
+        import_rig(data, ws)
+        options = PatchMatchOptions(depth_min=500.0, depth_max=900.0)
+        t0 = time.perf_counter()
+        patch_match(ws, options, images=names)
+        print(f"\n== Middlebury dinoSparseRing (640x480, real, weak texture), {time.perf_counter() - t0:.1f} s")
+        pm = CpuPatchMatch(ws, options)
+        for name in names:
+            view = pm.view(name)
+            d = read_map(map_path(ws, name, "geometric"))
+            other = pm.view(pm.config[name][0])
+            share, landed = neighbour_agreement(d, view.K, view.R, view.t,
+                                                read_map(map_path(ws, other.name, "photometric")), other.K, other.R, other.t)
+            print(f"  {name}: {int((d > 0).sum())} depths; {share:.1%} of the {landed} that land on {other.name}'s map "
+                  f"agree within 1 % depth")
+
+
 if __name__ == "__main__":
     main()
+    middlebury()

@@ -14,7 +14,7 @@ from .meshio import write_ply
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "samples" / "face_rig"
-NOT_YET = ["patch-match", "seed-grow", "fusion", "meshing", "blender import", "texture", "export"]
+NOT_YET = ["seed-grow", "fusion", "meshing", "blender import", "texture", "export"]
 
 
 def run(out: Path) -> int:
@@ -43,10 +43,23 @@ def run(out: Path) -> int:
                       json_path=out / "sparse_scores.json", heatmap_path=out / "sparse_error.png")
     print(scores.format_text())
     t3 = time.perf_counter()
+    print("\nPatchMatch (CPU) on the stereo images ...")
+    from .mvs.patchmatch import PatchMatchOptions, patch_match
+
+    timings = patch_match(out / "workspace", PatchMatchOptions(), force=True,
+                          on_image=lambda kind, name: print(f"  {kind:<11} {name}"))
+    t4 = time.perf_counter()
+    depth_scores = _score_depth_maps(out / "workspace", gt / "ground_truth" / "frame_000" / "mesh.ply", out)
+    for name, sc in depth_scores.items():
+        print(f"  {name}: median {sc['median_abs_mm']:.3f} mm, {sc['valid_within_pct']:.1f} % within 1 mm, "
+              f"{sc['outliers_pct']:.2f} % beyond 2 mm")
     report = {
         "capture": str(SAMPLE), "workspace": str(result.workspace), "sparse_points": result.num_points3D,
         "median_reprojection_px": result.median_reprojection_px, "sparse_scores": scores.to_dict(),
-        "seconds": {"ground_truth": round(t1 - t0, 2), "import_rig": round(t2 - t1, 2), "evaluate": round(t3 - t2, 2)},
+        "depth_maps": depth_scores,
+        "seconds": {"ground_truth": round(t1 - t0, 2), "import_rig": round(t2 - t1, 2), "evaluate": round(t3 - t2, 2),
+                    "patch_match": round(t4 - t3, 2),
+                    "patch_match_per_image": {t.name: round(t.photometric_s + t.geometric_s, 2) for t in timings}},
         "stages_not_yet_built": NOT_YET,
     }
     atomic.write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
@@ -55,6 +68,34 @@ def run(out: Path) -> int:
           f"accuracy {scores.accuracy_mm:.3f} mm; import {t2 - t1:.1f} s")
     print("not yet built (see the issues): " + ", ".join(NOT_YET))
     return 0
+
+
+def _score_depth_maps(workspace: Path, gt_mesh: Path, out: Path) -> dict:
+    """Each geometric depth map against the true mesh rasterized into its camera (dense convention)."""
+    from .calibration.camera import CalibratedCamera
+    from .colmap_model.maps import map_path, read_map
+    from .evaluate import rasterize, score_depth
+    from .evaluate.covisibility import covisible
+    from .evaluate.heatmap import depth_heatmap
+    from .meshio import read_mesh
+    from .mvs.patchmatch import CpuPatchMatch, PatchMatchOptions
+
+    v, f = read_mesh(gt_mesh)
+    pm = CpuPatchMatch(workspace, PatchMatchOptions())
+    cams, gts = {}, {}
+    for name in pm.config:
+        view = pm.view(name)
+        h, w = view.image.shape
+        cams[name] = CalibratedCamera(name=name, width=w, height=h, fx=view.K[0, 0], fy=view.K[1, 1], cx=view.K[0, 2],
+                                      cy=view.K[1, 2], rotation=view.R, translation=view.t)
+        gts[name] = rasterize(cams[name], v, f, pixel_offset=0.0)[0]
+    scores = {}
+    for name in pm.config:
+        depth = read_map(map_path(workspace, name, "geometric"))
+        mask = covisible(cams[name], gts[name], [(cams[o], gts[o]) for o in pm.config if o != name])
+        scores[name] = score_depth(depth, gts[name], mask=mask).to_dict()
+        depth_heatmap(out / f"depth_error_{Path(name).stem}.png", depth, gts[name] * mask, max_mm=0.2)
+    return scores
 
 
 if __name__ == "__main__":

@@ -29,9 +29,9 @@ def matched(tmp_path_factory):
     return ws, timings
 
 
-def _scores(ws, kind):
+def _scores(ws, kind, options=OPTIONS, only=None):
     v, f = read_mesh(ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply")
-    pm = CpuPatchMatch(ws, OPTIONS)
+    pm = CpuPatchMatch(ws, options)
     cams, gts = {}, {}
     for name in pm.config:
         view = pm.view(name)
@@ -40,7 +40,7 @@ def _scores(ws, kind):
                                       cy=view.K[1, 2], rotation=view.R, translation=view.t)
         gts[name] = rasterize(cams[name], v, f, pixel_offset=0.0)[0]
     out = {}
-    for name in pm.config:
+    for name in (only or pm.config):
         mask = covisible(cams[name], gts[name], [(cams[o], gts[o]) for o in pm.config if o != name])
         out[name] = score_depth(read_map(map_path(ws, name, kind)), gts[name], mask=mask)
     return out
@@ -50,9 +50,9 @@ def test_geometric_maps_match_the_ground_truth(matched):
     ws, _ = matched
     for name, s in _scores(ws, "geometric").items():
         # at half resolution depth precision is about half that at full size
-        assert s.median_abs_mm < 0.3, (name, s)
-        assert s.valid_within_pct > 85, (name, s)
-        assert s.outliers_pct < 4, (name, s)
+        assert s.median_abs_mm < 0.2, (name, s)
+        assert s.valid_within_pct > 91, (name, s)
+        assert s.outliers_pct < 2.5, (name, s)
 
 
 def test_geometric_pass_removes_outliers(matched):
@@ -96,3 +96,41 @@ def test_cli_patch_match_and_bad_workspace(matched, tmp_path, capsys):
     assert main(["patch-match", str(tmp_path), "-q"]) == 2
     assert "patch-match.cfg" in capsys.readouterr().err
     assert main(["patch-match", str(ws), "--backend", "cuda", "-q"]) == (0 if pycolmap.has_cuda else 2)
+
+
+def test_full_resolution_meets_the_accuracy_targets(tmp_path):
+    """Issue 4's numbers on one full-size image (coarse-to-fine only runs at this size)."""
+    ws = tmp_path / "ws"
+    import_rig(SAMPLE, ws)
+    name = "frame_000/STEREO_2A_000.png"
+    patch_match(ws, PatchMatchOptions(), images=[name])
+    s = _scores(ws, "geometric", PatchMatchOptions(), only=[name])[name]
+    assert s.median_abs_mm <= 0.08, s
+    assert s.valid_within_pct >= 95.0, s
+    assert s.outliers_pct <= 1.0, s
+
+
+def test_middlebury_ring_neighbouring_depth_maps_agree(tmp_path):
+    """Real data, calibrated, weakly textured: a test of generality, not tuned for it."""
+    from colmap_bridge.evaluate.agreement import neighbour_agreement
+
+    from .conftest import MIDDLEBURY
+
+    ws = tmp_path / "ws"
+    import_rig(MIDDLEBURY, ws)
+    names = ["dinoSR0004.png", "dinoSR0005.png", "dinoSR0006.png"]
+    options = PatchMatchOptions(depth_min=500.0, depth_max=900.0)
+    patch_match(ws, options, images=names)
+    pm = CpuPatchMatch(ws, options)
+    shares = []
+    for name in names:
+        view = pm.view(name)
+        d = read_map(map_path(ws, name, "geometric"))
+        assert (d > 0).sum() > 5000  # the dino is matched, not just the background rejected
+        other = pm.view(pm.config[name][0])
+        share, landed = neighbour_agreement(d, view.K, view.R, view.t, read_map(map_path(ws, other.name, "photometric")),
+                                            other.K, other.R, other.t)
+        assert landed > 2000
+        shares.append(share)
+    # measured 0.66-0.91 (mean 0.78) when written; a guard against regressions, not a tuned target
+    assert min(shares) > 0.6 and np.mean(shares) > 0.7, shares

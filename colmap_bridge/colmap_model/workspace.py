@@ -19,6 +19,8 @@ from ..rig.pairs import convergence_deg
 
 # Source views further apart than this see too different a surface to help PatchMatch.
 MAX_SOURCE_ANGLE_DEG = 80.0
+# More sources cost time linearly and add little once the nearest few are in (rings, domes).
+MAX_SOURCES = 6
 
 
 def source_views(capture: Capture) -> dict[str, list[str]]:
@@ -34,7 +36,7 @@ def source_views(capture: Capture) -> dict[str, list[str]]:
         others = [n for a, n in sorted(others) if a <= MAX_SOURCE_ANGLE_DEG]
         if cam.name in partner:
             others = [partner[cam.name]] + [n for n in others if n != partner[cam.name]]
-        out[cam.name] = others
+        out[cam.name] = others[:MAX_SOURCES]
     return out
 
 

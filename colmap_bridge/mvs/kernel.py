@@ -376,3 +376,129 @@ def geometric_errors(depth, Kinv, K_ref, Ks, Rs, ts, src_depths, R_invs, t_invs,
             for s in range(Ks.shape[0]):
                 out[s, row, col] = 1e9 if d <= 0 else _geometric_error(col, row, d, Kinv, Ks[s], Rs[s], ts[s],
                                                                         src_depths[s], K_ref, R_invs[s], t_invs[s])
+
+
+@njit(cache=True, inline="always")
+def _ncc_cost_dense(ref, src, row, col, H, radius, ic, isp):
+    """1 - bilateral NCC over every pixel of the window (weights computed here: used only when polishing)."""
+    c = ref[row, col]
+    sw = swr = swrr = sws = swss = swrs = 0.0
+    for dy in range(-radius, radius + 1):
+        y = row + dy
+        x0 = col - radius
+        zx = H[2, 0] * x0 + H[2, 1] * y + H[2, 2]
+        ux = H[0, 0] * x0 + H[0, 1] * y + H[0, 2]
+        vx = H[1, 0] * x0 + H[1, 1] * y + H[1, 2]
+        for dx in range(-radius, radius + 1):
+            if zx <= 0:
+                return INVALID_COST
+            s = _bilinear(src, ux / zx, vx / zx)
+            if s < 0:
+                return INVALID_COST
+            r = ref[y, col + dx]
+            wgt = np.exp(-(r - c) * (r - c) * ic - (dx * dx + dy * dy) * isp)
+            sw += wgt
+            swr += wgt * r
+            swrr += wgt * r * r
+            sws += wgt * s
+            swss += wgt * s * s
+            swrs += wgt * r * s
+            zx += H[2, 0]
+            ux += H[0, 0]
+            vx += H[1, 0]
+    mean_r, mean_s = swr / sw, sws / sw
+    var_r, var_s = swrr / sw - mean_r * mean_r, swss / sw - mean_s * mean_s
+    if var_s < 1e-10 or var_r < 1e-10:
+        return INVALID_COST
+    ncc = (swrs / sw - mean_r * mean_s) / np.sqrt(var_r * var_s)
+    return 1.0 - max(min(ncc, 1.0), -1.0)
+
+
+@njit(cache=True, parallel=True)
+def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts, radius, sigma_color, sigma_spatial,
+           rel_step):
+    """Sub-step depth: the winning plane at depths d (1 + k rel_step), k = -1, 0, 1, scored with the dense
+    window and the sources that agreed with the winner; a parabola through them gives the depth (a
+    minimum at an end moves the depth one step that way)."""
+    h, w = ref.shape
+    n_src = srcs.shape[0]
+    ic = 1.0 / (2 * sigma_color * sigma_color)
+    isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
+    for row in prange(radius, h - radius):
+        H = np.empty((3, 3))
+        costs = np.empty(3)
+        for col in range(radius, w - radius):
+            d0 = depth[row, col]
+            if not active[row, col] or d0 <= 0:
+                continue
+            nx, ny, nz = normal[0, row, col], normal[1, row, col], normal[2, row, col]
+            rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
+            ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
+            vbest = INVALID_COST
+            for s in range(n_src):
+                vbest = min(vbest, view_costs[s, row, col])
+            for k in range(3):
+                d = d0 * (1 + (k - 1) * rel_step)
+                dist = (nx * rx + ny * ry + nz) * d
+                total = 0.0
+                count = 0
+                if dist < -1e-9:
+                    for s in range(n_src):
+                        if view_costs[s, row, col] > vbest + VIEW_AGREEMENT:
+                            continue
+                        _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
+                        total += _ncc_cost_dense(ref, srcs[s], row, col, H, radius, ic, isp)
+                        count += 1
+                costs[k] = total / count if count else INVALID_COST
+            a, b, c = costs[0], costs[1], costs[2]
+            if b > a or b > c:
+                depth[row, col] = d0 * (1 + (-1 if a < c else 1) * rel_step)
+                continue
+            curv = a - 2 * b + c
+            offset = 0.5 * (a - c) / curv if curv > 1e-12 else 0.0
+            depth[row, col] = d0 * (1 + offset * rel_step)
+
+
+@njit(cache=True, parallel=True)
+def triangulation_ok(depth, Kinv, centres, cos_max, out):
+    """(S, H, W): the rays from the reference and from each source meet at the surface point at an angle
+    whose cosine is at most cos_max (source centres in the reference camera frame)."""
+    h, w = depth.shape
+    for row in prange(h):
+        for col in range(w):
+            d = depth[row, col]
+            x = d * (Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2])
+            y = d * (Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2])
+            na = np.sqrt(x * x + y * y + d * d) + 1e-12
+            for s in range(centres.shape[0]):
+                bx, by, bz = centres[s, 0] - x, centres[s, 1] - y, centres[s, 2] - d
+                nb = np.sqrt(bx * bx + by * by + bz * bz) + 1e-12
+                out[s, row, col] = d > 0 and (-x * bx - y * by - d * bz) / (na * nb) <= cos_max
+
+
+@njit(cache=True, parallel=True)
+def upsample_planes(coarse_depth, coarse_normal, Kc_inv, scale, Kinv, active, depth, normal):
+    """Start a finer level from a coarser one: each pixel takes the plane of the coarse pixel at its
+    position (pixel index = image position in both, so positions scale by ``scale``) and intersects it
+    with its own ray."""
+    h, w = depth.shape
+    hc, wc = coarse_depth.shape
+    for row in prange(h):
+        for col in range(w):
+            if not active[row, col]:
+                continue
+            cr = min(max(int(row * scale + 0.5), 0), hc - 1)
+            cc = min(max(int(col * scale + 0.5), 0), wc - 1)
+            d = coarse_depth[cr, cc]
+            if d <= 0:
+                continue
+            nx, ny, nz = coarse_normal[0, cr, cc], coarse_normal[1, cr, cc], coarse_normal[2, cr, cc]
+            qx = Kc_inv[0, 0] * cc + Kc_inv[0, 1] * cr + Kc_inv[0, 2]
+            qy = Kc_inv[1, 0] * cc + Kc_inv[1, 1] * cr + Kc_inv[1, 2]
+            rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
+            ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
+            denom = nx * rx + ny * ry + nz
+            if abs(denom) < 1e-9:
+                continue
+            depth[row, col] = d * (nx * qx + ny * qy + nz) / denom
+            normal[0, row, col], normal[1, row, col], normal[2, row, col] = nx, ny, nz

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 from pathlib import Path
 
@@ -39,7 +39,7 @@ class PatchMatchOptions:
     sigma_color: float = 0.2
     num_iterations: int = 5
     geom_consistency: bool = True
-    geom_iterations: int = 2
+    geom_iterations: int = 1
     geom_consistency_regularizer: float = 0.3
     geom_consistency_max_cost: float = 3.0
     filter: bool = True
@@ -47,11 +47,23 @@ class PatchMatchOptions:
     filter_min_triangulation_angle: float = 3.0
     # one consistent source keeps surface that only the vertical partner sees (COLMAP's default is 2)
     filter_min_num_consistent: int = 1
-    filter_geom_consistency_max_cost: float = 1.0
+    filter_geom_consistency_max_cost: float = 1.5
     depth_min: float = -1.0  # -1: from the sparse points
     depth_max: float = -1.0
     max_image_size: int = -1
-    min_texture_std: float = 0.02  # windows flatter than this (intensity std, 0..1) are not matched
+    min_texture_std: float = 0.01  # windows flatter than this (intensity std, 0..1) are not matched
+    # final sub-step depth refinement with every pixel of the window (0 = off); relative depth step
+    polish_step: float = 0.0002
+    polish_radius: int = 3  # the dense window of the polish (every pixel, so smaller than window_radius)
+    # photometric iterations run first at half resolution (4x cheaper), then refined at full size
+    # drop pixels whose depth differs from their 5x5 median by more than this (mm; 0 = off): isolated
+    # wrong matches, which no single-pixel test catches
+    filter_median_max_diff: float = 2.0
+    coarse_iterations: int = 3
+    coarse_min_size: int = 600  # images smaller than this (longest side) start at full size
+    # Gaussian pre-smoothing (px) of every image: band-limits the texture so that bilinear
+    # sampling does not pull matches towards whole pixels ("pixel locking"); 0 = off
+    presmooth_sigma: float = 0.0
     seed: int = 0
 
 
@@ -73,7 +85,7 @@ class _View:
     scale: float
 
 
-def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
+def _load_view(workspace: Path, rec, name: str, max_size: int, presmooth: float = 0.0) -> _View:
     image = next((im for im in rec.images.values() if im.name == name), None)
     if image is None:
         raise WorkspaceError(f"image {name!r} of patch-match.cfg is not in the sparse model", file=workspace / "sparse")
@@ -87,11 +99,22 @@ def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
     scale = 1.0
     if max_size > 0 and max(grey.shape) > max_size:
         scale = max_size / max(grey.shape)
-        grey = cv2.resize(grey, (round(grey.shape[1] * scale), round(grey.shape[0] * scale)), interpolation=cv2.INTER_AREA)
-        # pixel (col, row) is the ray through position (col, row): scale about the origin keeps that
-        K[:2] *= scale
+        h0, w0 = grey.shape
+        grey = cv2.resize(grey, (round(w0 * scale), round(h0 * scale)), interpolation=cv2.INTER_AREA)
+        # image positions scale about the origin by the sizes' actual ratios, which rounding makes
+        # differ per axis and per camera (a shared factor shifts rows by up to a quarter pixel)
+        K[0] *= grey.shape[1] / w0
+        K[1] *= grey.shape[0] / h0
     m = image.cam_from_world().matrix()
-    return _View(name, grey.astype(np.float32) / 255.0, K, m[:, :3].copy(), m[:, 3].copy(), scale)
+    grey = grey.astype(np.float32) / 255.0
+    # Maps index rays by integer pixel, K^-1 (col, row, 1), while pixel (col, row) holds the image at
+    # (col + 0.5, row + 0.5). Shifting every image by half a pixel makes index = position for the
+    # content too, so reference and source agree whatever the local scale between them.
+    grey = cv2.warpAffine(grey, np.float32([[1, 0, 0.5], [0, 1, 0.5]]), (grey.shape[1], grey.shape[0]),
+                          flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    if presmooth > 0:
+        grey = cv2.GaussianBlur(grey, (0, 0), presmooth)
+    return _View(name, grey, K, m[:, :3].copy(), m[:, 3].copy(), scale)
 
 
 def _relative(ref: _View, srcs: list[_View]):
@@ -119,18 +142,10 @@ def _depth_range(rec, view: _View, options: PatchMatchOptions) -> tuple[float, f
 
 def _triangulation_ok(ref: _View, srcs: list[_View], depth: np.ndarray, min_deg: float) -> np.ndarray:
     """(S, H, W): the angle at the surface point between the two viewing rays is at least min_deg."""
-    h, w = depth.shape
-    rows, cols = np.mgrid[0:h, 0:w]
-    rays = np.stack([cols, rows, np.ones_like(cols)], -1) @ np.linalg.inv(ref.K).T
-    pts = rays * depth[..., None]  # reference camera frame; its centre is the origin
-    out = []
-    for s in srcs:
-        centre = -(s.R @ ref.R.T).T @ (s.t - (s.R @ ref.R.T) @ ref.t)  # source centre in the reference frame
-        a = -pts
-        b = centre - pts
-        cosang = np.einsum("hwc,hwc->hw", a, b) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1) + 1e-12)
-        out.append(cosang <= np.cos(np.radians(min_deg)))
-    return np.stack(out)
+    centres = np.stack([-(s.R @ ref.R.T).T @ (s.t - (s.R @ ref.R.T) @ ref.t) for s in srcs])  # in the reference frame
+    out = np.empty((len(srcs),) + depth.shape, dtype=np.bool_)
+    kernel.triangulation_ok(depth, np.linalg.inv(ref.K), centres, np.cos(np.radians(min_deg)), out)
+    return out
 
 
 class CpuPatchMatch:
@@ -145,7 +160,8 @@ class CpuPatchMatch:
 
     def view(self, name: str) -> _View:
         if name not in self._views:
-            self._views[name] = _load_view(self.workspace, self.rec, name, self.options.max_image_size)
+            self._views[name] = _load_view(self.workspace, self.rec, name, self.options.max_image_size,
+                                           self.options.presmooth_sigma)
         return self._views[name]
 
     def _setup(self, ref_name: str):
@@ -165,7 +181,19 @@ class CpuPatchMatch:
         Ks = np.stack([s.K for s in srcs])
         return ref, srcs, (stats, weights), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
 
-    def run_image(self, ref_name: str, geometric: bool) -> tuple[np.ndarray, np.ndarray, int]:
+    def _coarse(self, ref_name: str, size: int) -> "CpuPatchMatch":
+        if getattr(self, "_coarse_pm", None) is None:
+            o = self.options
+            self._coarse_pm = CpuPatchMatch.__new__(CpuPatchMatch)
+            self._coarse_pm.workspace, self._coarse_pm.config, self._coarse_pm.rec = self.workspace, self.config, self.rec
+            self._coarse_pm._views = {}
+            self._coarse_pm.options = replace(o, max_image_size=(size + 1) // 2, num_iterations=o.coarse_iterations,
+                                              coarse_iterations=0, filter=False, polish_step=0.0, geom_consistency=False)
+        return self._coarse_pm
+
+    def run_image(self, ref_name: str, geometric: bool, raw: bool = False):
+        """(depth (H, W), normal (H, W, 3), valid pixels); with ``raw`` the unfiltered planes
+        ((H, W) depth, (3, H, W) normal, K) for seeding a finer level."""
         o = self.options
         ref, srcs, window, active, Rs, ts, R_invs, t_invs, srcs_img, Ks = self._setup(ref_name)
         Kinv = np.linalg.inv(ref.K)
@@ -191,6 +219,11 @@ class CpuPatchMatch:
             normal = np.zeros((3, h, w))
             kernel.initialise(o.seed, h, w, active, Kinv, dmin, dmax, depth, normal)
             iterations, first_it = o.num_iterations, 0
+            if o.coarse_iterations > 0 and max(h, w) >= o.coarse_min_size:
+                coarse = self._coarse(ref_name, max(h, w))
+                cd, cn, ck = coarse.run_image(ref_name, geometric=False, raw=True)
+                kernel.upsample_planes(cd, cn, np.linalg.inv(ck), cd.shape[1] / w, Kinv, active, depth, normal)
+                iterations, first_it = max(o.num_iterations - o.coarse_iterations, 1), o.coarse_iterations
         cost = np.empty((h, w))
         view_costs = np.empty((len(srcs), h, w))
         cams = (ref.K, Kinv, Ks, Rs, ts, o.window_radius, o.window_step)
@@ -201,6 +234,12 @@ class CpuPatchMatch:
             for parity in (0, 1):
                 kernel.sweep(parity, it, o.seed, ref.image, srcs_img, *window, active, depth, normal, cost, view_costs,
                              *cams, dmin, dmax, perturb, *geo)
+        if raw:
+            return depth, normal, ref.K
+        if o.polish_step > 0 and geometric == o.geom_consistency:  # only the pass whose maps are the result
+            sig_s = o.sigma_spatial if o.sigma_spatial > 0 else float(o.window_radius)
+            kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, ref.K, Kinv, Ks, Rs, ts,
+                          o.polish_radius, o.sigma_color, sig_s, o.polish_step)
         if o.filter:
             depth = self._filter(ref, srcs, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs,
                                  src_depths if geometric else None)
@@ -224,7 +263,12 @@ class CpuPatchMatch:
             kernel.geometric_errors(depth, Kinv, ref.K, Ks, Rs, ts, src_depths, R_invs, t_invs, err)
             good &= err <= o.filter_geom_consistency_max_cost
         keep = active & (good.sum(axis=0) >= o.filter_min_num_consistent)
-        return np.where(keep, depth, 0.0)
+        depth = np.where(keep, depth, 0.0)
+        final = src_depths is not None or not o.geom_consistency  # the photometric maps feed the geometric pass
+        if o.filter_median_max_diff > 0 and final:
+            med = cv2.medianBlur(depth.astype(np.float32), 5)
+            depth = np.where((med > 0) & (np.abs(depth - med) > o.filter_median_max_diff), 0.0, depth)
+        return depth
 
 
 def cuda_available() -> bool:
