@@ -19,11 +19,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from colmap_bridge import import_rig  # noqa: E402
-from colmap_bridge.calibration.camera import CalibratedCamera  # noqa: E402
 from colmap_bridge.colmap_model.maps import map_path, read_map  # noqa: E402
-from colmap_bridge.evaluate import rasterize, score_depth  # noqa: E402
-from colmap_bridge.evaluate.covisibility import covisible  # noqa: E402
-from colmap_bridge.meshio import read_mesh  # noqa: E402
+from colmap_bridge.evaluate.workspace_depth import score_workspace_depth_maps  # noqa: E402
 from colmap_bridge.mvs.patchmatch import CpuPatchMatch, PatchMatchOptions, patch_match  # noqa: E402
 from samples.generator.ground_truth import ensure_ground_truth  # noqa: E402
 
@@ -37,7 +34,7 @@ def main() -> None:
     import numba
 
     print(f"numba threads: {numba.get_num_threads()}")
-    v, f = read_mesh(ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply")
+    gt_mesh = ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply"
     with tempfile.TemporaryDirectory() as tmp:
         ws = Path(tmp) / "ws"
         import_rig(SAMPLE, ws)
@@ -52,22 +49,14 @@ def main() -> None:
                 "window_radius", "window_step", "num_iterations", "geom_iterations", "max_image_size",
                 "filter_min_num_consistent")}
             print(f"\n== {'full resolution' if size < 0 else f'max_image_size {size}'}: {settings}")
-            pm = CpuPatchMatch(ws, options)
-            cams, gts = {}, {}
-            for name in pm.config:
-                view = pm.view(name)
-                h, w = view.image.shape
-                cams[name] = CalibratedCamera(name=name, width=w, height=h, fx=view.K[0, 0], fy=view.K[1, 1],
-                                              cx=view.K[0, 2], cy=view.K[1, 2], rotation=view.R, translation=view.t)
-                gts[name] = rasterize(cams[name], v, f, pixel_offset=0.0)[0]
+            scores = score_workspace_depth_maps(ws, gt_mesh, options=options)
             rows = []
             for t in timings:
-                mask = covisible(cams[t.name], gts[t.name], [(cams[o], gts[o]) for o in pm.config if o != t.name])
-                s = score_depth(read_map(map_path(ws, t.name, "geometric")), gts[t.name], mask=mask)
+                s, depth, _ = scores[t.name]
                 rows.append((t.photometric_s + t.geometric_s, s))
-                print(f"  {Path(t.name).stem:<16} {w}x{h}  photometric {t.photometric_s:5.2f} s  geometric {t.geometric_s:5.2f} s"
-                      f"  | median {s.median_abs_mm:.4f} mm, valid within 1 mm {s.valid_within_pct:5.1f} %, "
-                      f"> 2 mm {s.outliers_pct:4.2f} %")
+                print(f"  {Path(t.name).stem:<16} {depth.shape[1]}x{depth.shape[0]}  photometric {t.photometric_s:5.2f} s  "
+                      f"geometric {t.geometric_s:5.2f} s  | median {s.median_abs_mm:.4f} mm, valid within 1 mm "
+                      f"{s.valid_within_pct:5.1f} %, > 2 mm {s.outliers_pct:4.2f} %")
             sec = np.mean([r[0] for r in rows])
             print(f"  mean: {sec:.2f} s per image (wall {wall:.1f} s for {len(rows)} images); median "
                   f"{np.mean([r[1].median_abs_mm for r in rows]):.4f} mm, valid {np.mean([r[1].valid_within_pct for r in rows]):.1f} %, "

@@ -71,30 +71,13 @@ def run(out: Path) -> int:
 
 
 def _score_depth_maps(workspace: Path, gt_mesh: Path, out: Path) -> dict:
-    """Each geometric depth map against the true mesh rasterized into its camera (dense convention)."""
-    from .calibration.camera import CalibratedCamera
-    from .colmap_model.maps import map_path, read_map
-    from .evaluate import rasterize, score_depth
-    from .evaluate.covisibility import covisible
     from .evaluate.heatmap import depth_heatmap
-    from .meshio import read_mesh
-    from .mvs.patchmatch import CpuPatchMatch, PatchMatchOptions
+    from .evaluate.workspace_depth import score_workspace_depth_maps
 
-    v, f = read_mesh(gt_mesh)
-    pm = CpuPatchMatch(workspace, PatchMatchOptions())
-    cams, gts = {}, {}
-    for name in pm.config:
-        view = pm.view(name)
-        h, w = view.image.shape
-        cams[name] = CalibratedCamera(name=name, width=w, height=h, fx=view.K[0, 0], fy=view.K[1, 1], cx=view.K[0, 2],
-                                      cy=view.K[1, 2], rotation=view.R, translation=view.t)
-        gts[name] = rasterize(cams[name], v, f, pixel_offset=0.0)[0]
     scores = {}
-    for name in pm.config:
-        depth = read_map(map_path(workspace, name, "geometric"))
-        mask = covisible(cams[name], gts[name], [(cams[o], gts[o]) for o in pm.config if o != name])
-        scores[name] = score_depth(depth, gts[name], mask=mask).to_dict()
-        depth_heatmap(out / f"depth_error_{Path(name).stem}.png", depth, gts[name] * mask, max_mm=0.2)
+    for name, (sc, depth, gt) in score_workspace_depth_maps(workspace, gt_mesh).items():
+        scores[name] = sc.to_dict()
+        depth_heatmap(out / f"depth_error_{Path(name).stem}.png", depth, gt, max_mm=0.2)
     return scores
 
 

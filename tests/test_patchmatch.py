@@ -7,12 +7,9 @@ import pycolmap
 import pytest
 
 from colmap_bridge import import_rig
-from colmap_bridge.calibration.camera import CalibratedCamera
 from colmap_bridge.cli import main
 from colmap_bridge.colmap_model.maps import map_path, read_map
-from colmap_bridge.evaluate import rasterize, score_depth
-from colmap_bridge.evaluate.covisibility import covisible
-from colmap_bridge.meshio import read_mesh
+from colmap_bridge.evaluate.workspace_depth import score_workspace_depth_maps
 from colmap_bridge.mvs.patchmatch import CpuPatchMatch, PatchMatchOptions, patch_match
 from samples.generator.ground_truth import ensure_ground_truth
 
@@ -30,20 +27,8 @@ def matched(tmp_path_factory):
 
 
 def _scores(ws, kind, options=OPTIONS, only=None):
-    v, f = read_mesh(ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply")
-    pm = CpuPatchMatch(ws, options)
-    cams, gts = {}, {}
-    for name in pm.config:
-        view = pm.view(name)
-        h, w = view.image.shape
-        cams[name] = CalibratedCamera(name=name, width=w, height=h, fx=view.K[0, 0], fy=view.K[1, 1], cx=view.K[0, 2],
-                                      cy=view.K[1, 2], rotation=view.R, translation=view.t)
-        gts[name] = rasterize(cams[name], v, f, pixel_offset=0.0)[0]
-    out = {}
-    for name in (only or pm.config):
-        mask = covisible(cams[name], gts[name], [(cams[o], gts[o]) for o in pm.config if o != name])
-        out[name] = score_depth(read_map(map_path(ws, name, kind)), gts[name], mask=mask)
-    return out
+    gt = ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply"
+    return {n: r[0] for n, r in score_workspace_depth_maps(ws, gt, options=options, kind=kind, names=only).items()}
 
 
 def test_geometric_maps_match_the_ground_truth(matched):
