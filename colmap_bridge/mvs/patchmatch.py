@@ -61,9 +61,6 @@ class PatchMatchOptions:
     filter_median_max_diff: float = 2.0
     coarse_iterations: int = 3
     coarse_min_size: int = 600  # images smaller than this (longest side) start at full size
-    # Gaussian pre-smoothing (px) of every image: band-limits the texture so that bilinear
-    # sampling does not pull matches towards whole pixels ("pixel locking"); 0 = off
-    presmooth_sigma: float = 0.0
     seed: int = 0
 
 
@@ -85,7 +82,7 @@ class _View:
     scale: float
 
 
-def _load_view(workspace: Path, rec, name: str, max_size: int, presmooth: float = 0.0) -> _View:
+def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
     image = next((im for im in rec.images.values() if im.name == name), None)
     if image is None:
         raise WorkspaceError(f"image {name!r} of patch-match.cfg is not in the sparse model", file=workspace / "sparse")
@@ -112,8 +109,6 @@ def _load_view(workspace: Path, rec, name: str, max_size: int, presmooth: float 
     # content too, so reference and source agree whatever the local scale between them.
     grey = cv2.warpAffine(grey, np.float32([[1, 0, 0.5], [0, 1, 0.5]]), (grey.shape[1], grey.shape[0]),
                           flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    if presmooth > 0:
-        grey = cv2.GaussianBlur(grey, (0, 0), presmooth)
     return _View(name, grey, K, m[:, :3].copy(), m[:, 3].copy(), scale)
 
 
@@ -149,19 +144,20 @@ def _triangulation_ok(ref: _View, srcs: list[_View], depth: np.ndarray, min_deg:
 
 
 class CpuPatchMatch:
-    def __init__(self, workspace: Path, options: PatchMatchOptions):
+    def __init__(self, workspace: Path, options: PatchMatchOptions, *, _finer: "CpuPatchMatch | None" = None):
+        """``_finer``: build the coarse level of that matcher, sharing its model and configuration."""
         import pycolmap
 
         self.workspace = Path(workspace)
         self.options = options
-        self.config = read_stereo_config(self.workspace)
-        self.rec = pycolmap.Reconstruction(str(self.workspace / "sparse"))
+        self.config = _finer.config if _finer else read_stereo_config(self.workspace)
+        self.rec = _finer.rec if _finer else pycolmap.Reconstruction(str(self.workspace / "sparse"))
         self._views: dict[str, _View] = {}
+        self._coarse_pm: CpuPatchMatch | None = None
 
     def view(self, name: str) -> _View:
         if name not in self._views:
-            self._views[name] = _load_view(self.workspace, self.rec, name, self.options.max_image_size,
-                                           self.options.presmooth_sigma)
+            self._views[name] = _load_view(self.workspace, self.rec, name, self.options.max_image_size)
         return self._views[name]
 
     def _setup(self, ref_name: str):
@@ -181,14 +177,12 @@ class CpuPatchMatch:
         Ks = np.stack([s.K for s in srcs])
         return ref, srcs, (stats, weights), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
 
-    def _coarse(self, ref_name: str, size: int) -> "CpuPatchMatch":
-        if getattr(self, "_coarse_pm", None) is None:
+    def _coarse(self, size: int) -> "CpuPatchMatch":
+        if self._coarse_pm is None:
             o = self.options
-            self._coarse_pm = CpuPatchMatch.__new__(CpuPatchMatch)
-            self._coarse_pm.workspace, self._coarse_pm.config, self._coarse_pm.rec = self.workspace, self.config, self.rec
-            self._coarse_pm._views = {}
-            self._coarse_pm.options = replace(o, max_image_size=(size + 1) // 2, num_iterations=o.coarse_iterations,
-                                              coarse_iterations=0, filter=False, polish_step=0.0, geom_consistency=False)
+            coarse = replace(o, max_image_size=(size + 1) // 2, num_iterations=o.coarse_iterations, coarse_iterations=0,
+                             filter=False, polish_step=0.0, geom_consistency=False)
+            self._coarse_pm = CpuPatchMatch(self.workspace, coarse, _finer=self)
         return self._coarse_pm
 
     def run_image(self, ref_name: str, geometric: bool, raw: bool = False):
@@ -220,7 +214,7 @@ class CpuPatchMatch:
             kernel.initialise(o.seed, h, w, active, Kinv, dmin, dmax, depth, normal)
             iterations, first_it = o.num_iterations, 0
             if o.coarse_iterations > 0 and max(h, w) >= o.coarse_min_size:
-                coarse = self._coarse(ref_name, max(h, w))
+                coarse = self._coarse(max(h, w))
                 cd, cn, ck = coarse.run_image(ref_name, geometric=False, raw=True)
                 kernel.upsample_planes(cd, cn, np.linalg.inv(ck), cd.shape[1] / w, Kinv, active, depth, normal)
                 iterations, first_it = max(o.num_iterations - o.coarse_iterations, 1), o.coarse_iterations
