@@ -1,8 +1,6 @@
 """Single-channel float32 EXR images (depth maps in mm) through OpenEXR."""
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -15,20 +13,11 @@ def write_exr(path: str | Path, array: np.ndarray, channel: str = "Z") -> Path:
     """(H, W) float array -> float32 EXR with one channel, ZIP-compressed, written atomically."""
     import OpenEXR
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    fd, tmp = tempfile.mkstemp(prefix=f".tmp-{path.stem}-", suffix=".exr", dir=path.parent)
-    os.close(fd)
-    try:
-        with OpenEXR.File(header, {channel: np.ascontiguousarray(array, dtype=np.float32)}) as f:
-            f.write(tmp)
-        os.chmod(tmp, 0o666 & ~atomic._umask())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    with atomic.temp_file(path, suffix=".exr") as tmp, \
+            OpenEXR.File(header, {channel: np.ascontiguousarray(array, dtype=np.float32)}) as f:
+        f.write(str(tmp))
+    return Path(path)
 
 
 def read_exr(path: str | Path, channel: str | None = None) -> np.ndarray:

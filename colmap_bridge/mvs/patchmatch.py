@@ -55,13 +55,17 @@ class PatchMatchOptions:
     # final sub-step depth refinement with every pixel of the window (0 = off); relative depth step
     polish_step: float = 0.0002
     polish_radius: int = 3  # the dense window of the polish (every pixel, so smaller than window_radius)
-    # photometric iterations run first at half resolution (4x cheaper), then refined at full size
     # drop pixels whose depth differs from their 5x5 median by more than this (mm; 0 = off): isolated
     # wrong matches, which no single-pixel test catches
     filter_median_max_diff: float = 2.0
+    # photometric iterations run first at half resolution (4x cheaper), then refined at full size
     coarse_iterations: int = 3
     coarse_min_size: int = 600  # images smaller than this (longest side) start at full size
     seed: int = 0
+
+    @property
+    def spatial_sigma(self) -> float:
+        return self.sigma_spatial if self.sigma_spatial > 0 else float(self.window_radius)
 
 
 @dataclass
@@ -79,7 +83,6 @@ class _View:
     K: np.ndarray
     R: np.ndarray
     t: np.ndarray
-    scale: float
 
 
 def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
@@ -93,7 +96,6 @@ def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
     cam = rec.cameras[image.camera_id]
     fx, fy, cx, cy = cam.params[:4]
     K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
-    scale = 1.0
     if max_size > 0 and max(grey.shape) > max_size:
         scale = max_size / max(grey.shape)
         h0, w0 = grey.shape
@@ -109,7 +111,7 @@ def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
     # content too, so reference and source agree whatever the local scale between them.
     grey = cv2.warpAffine(grey, np.float32([[1, 0, 0.5], [0, 1, 0.5]]), (grey.shape[1], grey.shape[0]),
                           flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return _View(name, grey, K, m[:, :3].copy(), m[:, 3].copy(), scale)
+    return _View(name, grey, K, m[:, :3].copy(), m[:, 3].copy())
 
 
 def _relative(ref: _View, srcs: list[_View]):
@@ -135,11 +137,13 @@ def _depth_range(rec, view: _View, options: PatchMatchOptions) -> tuple[float, f
     return max(lo - margin, 1e-3), hi + margin
 
 
-def _triangulation_ok(ref: _View, srcs: list[_View], depth: np.ndarray, min_deg: float) -> np.ndarray:
-    """(S, H, W): the angle at the surface point between the two viewing rays is at least min_deg."""
-    centres = np.stack([-(s.R @ ref.R.T).T @ (s.t - (s.R @ ref.R.T) @ ref.t) for s in srcs])  # in the reference frame
-    out = np.empty((len(srcs),) + depth.shape, dtype=np.bool_)
-    kernel.triangulation_ok(depth, np.linalg.inv(ref.K), centres, np.cos(np.radians(min_deg)), out)
+def _triangulation_ok(Kinv: np.ndarray, t_invs: np.ndarray, depth: np.ndarray, min_deg: float) -> np.ndarray:
+    """(S, H, W): the angle at the surface point between the two viewing rays is at least min_deg.
+
+    ``t_invs`` (from :func:`_relative`) are the source centres in the reference camera frame.
+    """
+    out = np.empty((len(t_invs),) + depth.shape, dtype=np.bool_)
+    kernel.triangulation_ok(depth, Kinv, t_invs, np.cos(np.radians(min_deg)), out)
     return out
 
 
@@ -164,9 +168,7 @@ class CpuPatchMatch:
         o = self.options
         ref = self.view(ref_name)
         srcs = [self.view(n) for n in self.config[ref_name]]
-        radius, step = o.window_radius, o.window_step
-        sigma_spatial = o.sigma_spatial if o.sigma_spatial > 0 else float(radius)
-        stats, weights = kernel.reference_stats(ref.image, radius, step, o.sigma_color, sigma_spatial)
+        stats, weights = kernel.reference_stats(ref.image, o.window_radius, o.window_step, o.sigma_color, o.spatial_sigma)
         active = stats[2] >= o.min_texture_std
         Rs, ts, R_invs, t_invs = _relative(ref, srcs)
         shape = ref.image.shape
@@ -231,29 +233,28 @@ class CpuPatchMatch:
         if raw:
             return depth, normal, ref.K
         if o.polish_step > 0 and geometric == o.geom_consistency:  # only the pass whose maps are the result
-            sig_s = o.sigma_spatial if o.sigma_spatial > 0 else float(o.window_radius)
             kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, ref.K, Kinv, Ks, Rs, ts,
-                          o.polish_radius, o.sigma_color, sig_s, o.polish_step)
+                          o.polish_radius, o.sigma_color, o.spatial_sigma, o.polish_step)
         if o.filter:
-            depth = self._filter(ref, srcs, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs,
+            depth = self._filter(ref, Kinv, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs,
                                  src_depths if geometric else None)
         normal_hw = np.transpose(normal, (1, 2, 0))
         normal_hw[depth <= 0] = 0
         return depth.astype(np.float32), normal_hw.astype(np.float32), int((depth > 0).sum())
 
-    def _filter(self, ref, srcs, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs, src_depths):
+    def _filter(self, ref, Kinv, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs, src_depths):
         o = self.options
         h, w = depth.shape
-        Kinv = np.linalg.inv(ref.K)
+        n_src = len(srcs_img)
         cost = np.empty((h, w))
-        photo = np.empty((len(srcs), h, w))
-        empty = np.zeros((len(srcs), h, w), dtype=np.float32)
+        photo = np.empty((n_src, h, w))
+        empty = np.zeros((n_src, h, w), dtype=np.float32)
         kernel.evaluate_all(ref.image, srcs_img, *window, active, depth, normal, ref.K, Kinv, Ks, Rs, ts, o.window_radius,
                             o.window_step, False, empty, R_invs, t_invs, 0.0, 0.0, cost, photo)
         good = (1.0 - photo) >= o.filter_min_ncc
-        good &= _triangulation_ok(ref, srcs, depth, o.filter_min_triangulation_angle)
+        good &= _triangulation_ok(Kinv, t_invs, depth, o.filter_min_triangulation_angle)
         if src_depths is not None:
-            err = np.empty((len(srcs), h, w))
+            err = np.empty((n_src, h, w))
             kernel.geometric_errors(depth, Kinv, ref.K, Ks, Rs, ts, src_depths, R_invs, t_invs, err)
             good &= err <= o.filter_geom_consistency_max_cost
         keep = active & (good.sum(axis=0) >= o.filter_min_num_consistent)

@@ -139,9 +139,9 @@ def render_markers(out: Path, cameras, points: np.ndarray, s: SampleSettings) ->
     cycles.new_scene(samples=max(s.samples, 64), seed=s.seed)
     import bpy
 
-    from .subjects import _grid
+    from .subjects import sphere_grid
 
-    d, f = _grid(12, 24)
+    d, f = sphere_grid(12, 24)
     verts = np.concatenate([p + d * MARKER_RADIUS_MM for p in points])
     faces = np.concatenate([f + k * len(d) for k in range(len(points))])
     obj = cycles.add_mesh("markers", verts, faces)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _grid(n_theta: int, n_phi: int) -> tuple[np.ndarray, np.ndarray]:
+def sphere_grid(n_theta: int, n_phi: int) -> tuple[np.ndarray, np.ndarray]:
     """Unit-sphere directions on a latitude/longitude grid plus its triangles (poles included)."""
     theta = np.linspace(0, np.pi, n_theta + 1)[1:-1]  # from +y (top) down
     phi = np.linspace(-np.pi, np.pi, n_phi, endpoint=False)  # 0 faces +z
@@ -33,7 +33,7 @@ def _bump(x, y, cx, cy, sx, sy, h):
 
 def face(resolution: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A life-size head with a face: nose, eye sockets, brows, cheeks, lips, chin (about 150 x 210 x 190 mm)."""
-    d, faces = _grid(180 * resolution, 360 * resolution)
+    d, faces = sphere_grid(180 * resolution, 360 * resolution)
     axes = np.array([75.0, 105.0, 92.0])
     base = d * axes
     x, y, z = base[:, 0], base[:, 1], base[:, 2]
@@ -53,7 +53,7 @@ def face(resolution: int = 1) -> tuple[np.ndarray, np.ndarray]:
 
 def blob(resolution: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A lumpy sculpture (radius about 95 mm): low-frequency harmonics, nothing face-like."""
-    d, faces = _grid(180 * resolution, 360 * resolution)
+    d, faces = sphere_grid(180 * resolution, 360 * resolution)
     theta = np.arccos(np.clip(d[:, 1], -1, 1))
     phi = np.arctan2(d[:, 0], d[:, 2])
     r = 95.0 * (1 + 0.10 * np.sin(3 * theta) * np.cos(2 * phi) + 0.06 * np.cos(5 * phi) * np.sin(theta) ** 2
