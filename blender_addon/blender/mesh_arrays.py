@@ -1,0 +1,66 @@
+"""Blender meshes to and from numpy arrays, without per-element Python loops (foreach_get/set)."""
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+
+def mesh_from_arrays(name: str, vertices: np.ndarray, faces: np.ndarray | None = None, *,
+                     corner_uv: np.ndarray | None = None, vertex_colors: np.ndarray | None = None,
+                     color_name: str = "Col") -> bpy.types.Mesh:
+    """A new mesh datablock from (n,3) vertices, optional (m,3) triangles, per-corner UVs (m*3,2)
+    and per-vertex colours (n,3|4) in 0..1 (stored as a float colour attribute on points)."""
+    vertices = np.ascontiguousarray(vertices, dtype=np.float32).reshape(-1, 3)
+    faces = np.zeros((0, 3), np.int32) if faces is None else np.ascontiguousarray(faces, np.int32).reshape(-1, 3)
+    mesh = bpy.data.meshes.new(name)
+    mesh.vertices.add(len(vertices))
+    mesh.vertices.foreach_set("co", vertices.ravel())
+    if len(faces):
+        mesh.loops.add(faces.size)
+        mesh.loops.foreach_set("vertex_index", faces.ravel())
+        mesh.polygons.add(len(faces))
+        mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
+    if corner_uv is not None:
+        layer = mesh.uv_layers.new(name="UVMap")
+        layer.data.foreach_set("uv", np.ascontiguousarray(corner_uv, np.float32).ravel())
+    if vertex_colors is not None:
+        colors = np.ones((len(vertices), 4), np.float32)
+        given = np.asarray(vertex_colors, np.float32).reshape(len(vertices), -1)
+        colors[:, : given.shape[1]] = given
+        attr = mesh.color_attributes.new(color_name, "FLOAT_COLOR", "POINT")
+        attr.data.foreach_set("color", colors.ravel())
+    mesh.update(calc_edges=True)
+    mesh.validate(clean_customdata=False)
+    return mesh
+
+
+def arrays_from_mesh(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(n,3) float64 vertices and (m,3) int triangles; polygons with more corners are fanned."""
+    vertices = np.empty(len(mesh.vertices) * 3, np.float32)
+    mesh.vertices.foreach_get("co", vertices)
+    corners = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", corners)
+    starts = np.empty(len(mesh.polygons), np.int32)
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_start", starts)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    # Fan each n-gon from its first corner: n-2 triangles per polygon.
+    fans = np.maximum(sizes - 2, 0)
+    poly = np.repeat(np.arange(len(starts)), fans)
+    k = np.arange(fans.sum()) - np.repeat(np.cumsum(fans) - fans, fans)
+    base = starts[poly]
+    tris = np.stack([corners[base], corners[base + k + 1], corners[base + k + 2]], axis=1)
+    return vertices.reshape(-1, 3).astype(np.float64), tris.astype(np.int64)
+
+
+def replace_geometry(mesh: bpy.types.Mesh, vertices: np.ndarray, faces: np.ndarray) -> None:
+    """Swap a mesh's geometry in place (keeps the datablock, its users and materials)."""
+    fresh = mesh_from_arrays("__tmp__", vertices, faces)
+    import bmesh
+
+    bm = bmesh.new()
+    bm.from_mesh(fresh)
+    bm.to_mesh(mesh)
+    bm.free()
+    bpy.data.meshes.remove(fresh)
+    mesh.update()
