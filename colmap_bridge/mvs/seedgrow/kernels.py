@@ -1,0 +1,629 @@
+"""Compiled kernels of the seed-and-grow matcher, all in rectified coordinates.
+
+A reference pixel (x, y) matches the target pixel (x, y - s): s is the disparity along the
+column. Patches are sampled on a (2n+1)^2 grid with a step, so an enlarged patch costs the same
+as the fixed one. Sub-pixel matching is a least-squares fit of an affine disparity
+s + sx*u + sy*v and a gain/offset (Gauss-Newton), the patch warp the slanted surface causes.
+"""
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+from numba import njit, prange
+
+NOT_SEEN = 1  # cross-pair status: the other pair cannot see the point (outside, occluded, no match)
+CONSISTENT = 2
+INCONSISTENT = 0  # the pairs disagree and the other pair's fit is the better one: the point goes
+DISPUTED = 3  # the pairs disagree but this pair's fit is the better one: the point stays
+
+
+@njit(cache=True, inline="always")
+def _inside(valid, x, y, reach):
+    h, w = valid.shape
+    if x - reach < 0 or y - reach < 0 or x + reach >= w or y + reach >= h:
+        return False
+    return valid[y, x]
+
+
+@njit(cache=True)
+def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg):
+    """NCC of the reference patch at (x, y) with the target patch at (x, y - s), warped by the
+    disparity gradient (sx, sy) across the patch (linear interpolation along the column).
+    Samples at or below the backdrop level ``bg`` in either image are left out, so patches on
+    the silhouette correlate the subject only; at least half the samples must remain."""
+    h = B.shape[0]
+    reach = n * step
+    if not _inside(vA, x, y, reach) or A[y, x] <= bg:
+        return -2.0
+    sa = 0.0
+    saa = 0.0
+    sb = 0.0
+    sbb = 0.0
+    sab = 0.0
+    m = 0
+    for j in range(-n, n + 1):
+        v = j * step
+        ya = y + v
+        for i in range(-n, n + 1):
+            u = i * step
+            xa = x + u
+            yb = ya - (s + sx * u + sy * v)
+            if yb < 0.0 or yb >= h - 1:
+                return -2.0
+            y0 = int(yb)
+            if not vB[y0, xa]:
+                return -2.0
+            t = yb - y0
+            a = A[ya, xa]
+            b = B[y0, xa] * (1.0 - t) + B[y0 + 1, xa] * t
+            if a <= bg or b <= bg:
+                continue
+            m += 1
+            sa += a
+            saa += a * a
+            sb += b
+            sbb += b * b
+            sab += a * b
+    if 2 * m < (2 * n + 1) ** 2:
+        return -2.0
+    va = saa - sa * sa / m
+    vb = sbb - sb * sb / m
+    if va < min_std * min_std * m or vb < min_std * min_std * m:
+        return -2.0
+    return (sab - sa * sb / m) / np.sqrt(va * vb)
+
+
+@njit(cache=True, inline="always")
+def _parabola(cm, c0, cp):
+    den = cm - 2.0 * c0 + cp
+    if den >= 0.0:
+        return 0.0
+    off = 0.5 * (cm - cp) / den
+    return min(0.5, max(-0.5, off))
+
+
+@njit(cache=True)
+def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg):
+    """Best of the disparities guess + k (|k| <= search, following the slope two more steps if
+    the best is at the end), refined by a parabola; patches warped by (sx, sy).
+    Returns (disparity, ncc)."""
+    lo = -search
+    hi = search
+    best = -3.0
+    kb = lo
+    for k in range(lo, hi + 1):
+        v = ncc_at(A, B, vA, vB, x, y, guess + k, sx, sy, n, step, min_std, bg)
+        if v > best:
+            best = v
+            kb = k
+    for _ in range(2):
+        if kb == lo:
+            lo -= 1
+            v = ncc_at(A, B, vA, vB, x, y, guess + lo, sx, sy, n, step, min_std, bg)
+            if v > best:
+                best = v
+                kb = lo
+            else:
+                break
+        elif kb == hi:
+            hi += 1
+            v = ncc_at(A, B, vA, vB, x, y, guess + hi, sx, sy, n, step, min_std, bg)
+            if v > best:
+                best = v
+                kb = hi
+            else:
+                break
+        else:
+            break
+    if best < -1.0:
+        return np.nan, -2.0
+    cm = ncc_at(A, B, vA, vB, x, y, guess + kb - 1, sx, sy, n, step, min_std, bg)
+    cp = ncc_at(A, B, vA, vB, x, y, guess + kb + 1, sx, sy, n, step, min_std, bg)
+    if cm < -1.0 or cp < -1.0:
+        return guess + kb, best
+    return guess + kb + _parabola(cm, best, cp), best
+
+
+@njit(cache=True)
+def match_adaptive(A, B, vA, vB, x, y, guess, sx, sy, search, levels, adaptive, min_std, bg):
+    """match_near with the fixed patch, then larger patches while the correlation stays below
+    ``adaptive``. ``levels`` rows are (n, step). Returns (disparity, ncc, level)."""
+    s, c = match_near(A, B, vA, vB, x, y, guess, sx, sy, search, levels[0, 0], levels[0, 1], min_std, bg)
+    lvl = 0
+    for k in range(1, levels.shape[0]):
+        if c >= adaptive:
+            break
+        s2, c2 = match_near(A, B, vA, vB, x, y, guess, sx, sy, search, levels[k, 0], levels[k, 1], min_std, bg)
+        if c2 > c:
+            s, c, lvl = s2, c2, k
+    return s, c, lvl
+
+
+@njit(cache=True, inline="always")
+def _lerp_col(img, x, yf):
+    y0 = int(np.floor(yf))
+    t = yf - y0
+    return img[y0, x] * (1.0 - t) + img[y0 + 1, x] * t
+
+
+@njit(cache=True)
+def _solve5(M, r):
+    """Gaussian elimination with partial pivoting for the 5x5 normal equations."""
+    a = M.copy()
+    b = r.copy()
+    for c in range(5):
+        p = c
+        for i in range(c + 1, 5):
+            if abs(a[i, c]) > abs(a[p, c]):
+                p = i
+        if abs(a[p, c]) < 1e-12:
+            return False
+        if p != c:
+            for j in range(5):
+                a[c, j], a[p, j] = a[p, j], a[c, j]
+            b[c], b[p] = b[p], b[c]
+        for i in range(c + 1, 5):
+            f = a[i, c] / a[c, c]
+            for j in range(c, 5):
+                a[i, j] -= f * a[c, j]
+            b[i] -= f * b[c]
+    for c in range(4, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, 5):
+            acc -= a[c, j] * b[j]
+        b[c] = acc / a[c, c]
+    r[:] = b
+    return True
+
+
+@njit(cache=True)
+def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out):
+    """Gauss-Newton fit of the target patch to the reference one.
+
+    Unknowns: disparity s, its gradients (sx, sy) across the patch, gain and offset. ``out``
+    receives (s, sx, sy, gain, chi2_raw, ncc) with chi2_raw = sum r^2 / (1 + gain^2), the
+    residual in units of one image's noise variance, scaled to the full patch when backdrop
+    samples (<= bg) were left out. Returns False when the fit leaves the image or diverges.
+    """
+    h, w = B.shape
+    reach = n * step
+    if not _inside(vA, x, y, reach):
+        return False
+    full = (2 * n + 1) ** 2
+    s, sx, sy = s0, sx0, sy0
+    M = np.zeros((5, 5))
+    g = np.zeros(5)
+    # gain and offset start from the patches' moments at the starting warp
+    gain = 1.0
+    off = 0.0
+    for it in range(iterations + 1):
+        sa = 0.0
+        saa = 0.0
+        sb = 0.0
+        sbb = 0.0
+        sab = 0.0
+        m = 0
+        M[:, :] = 0.0
+        g[:] = 0.0
+        for j in range(-n, n + 1):
+            v = j * step
+            ya = y + v
+            for i in range(-n, n + 1):
+                u = i * step
+                xa = x + u
+                yb = ya - (s + sx * u + sy * v)
+                if yb < 0.0 or yb >= h - 1 or not vB[int(yb), xa]:
+                    return False
+                a = A[ya, xa]
+                b = _lerp_col(B, xa, yb)
+                if a <= bg or b <= bg:
+                    continue
+                m += 1
+                sa += a
+                saa += a * a
+                sb += b
+                sbb += b * b
+                sab += a * b
+                if it == 0:
+                    continue
+                gy = _lerp_col(Bgy, xa, yb)
+                r = a - gain * b - off
+                # d(gain*b + off)/d(s, sx, sy, gain, off); b moves against the disparity
+                j0 = -gain * gy
+                jac = (j0, j0 * u, j0 * v, b, 1.0)
+                for p in range(5):
+                    g[p] += jac[p] * r
+                    for q in range(p, 5):
+                        M[p, q] += jac[p] * jac[q]
+        if 2 * m < full:
+            return False
+        va = saa - sa * sa / m
+        vb = sbb - sb * sb / m
+        if va <= 0.0 or vb <= 0.0:
+            return False
+        if it == 0:
+            gain = np.sqrt(va / vb)
+            off = (sa - gain * sb) / m
+            continue
+        for p in range(5):
+            for q in range(p):
+                M[p, q] = M[q, p]
+        if not _solve5(M, g):
+            return False
+        s += g[0]
+        sx += g[1]
+        sy += g[2]
+        gain += g[3]
+        off += g[4]
+        if abs(s - s0) > 2.0 or abs(sx) > 2.0 or abs(sy) > 2.0 or gain <= 0.0:
+            return False
+    # residual and correlation at the final warp
+    sa = 0.0
+    saa = 0.0
+    sb = 0.0
+    sbb = 0.0
+    sab = 0.0
+    rr = 0.0
+    m = 0
+    for j in range(-n, n + 1):
+        v = j * step
+        ya = y + v
+        for i in range(-n, n + 1):
+            u = i * step
+            xa = x + u
+            yb = ya - (s + sx * u + sy * v)
+            if yb < 0.0 or yb >= h - 1 or not vB[int(yb), xa]:
+                return False
+            a = A[ya, xa]
+            b = _lerp_col(B, xa, yb)
+            if a <= bg or b <= bg:
+                continue
+            m += 1
+            sa += a
+            saa += a * a
+            sb += b
+            sbb += b * b
+            sab += a * b
+            r = a - gain * b - off
+            rr += r * r
+    if 2 * m < full:
+        return False
+    va = saa - sa * sa / m
+    vb = sbb - sb * sb / m
+    if va <= 0.0 or vb <= 0.0:
+        return False
+    out[0] = s
+    out[1] = sx
+    out[2] = sy
+    out[3] = gain
+    out[4] = rr / (1.0 + gain * gain) * full / m
+    out[5] = (sab - sa * sb / m) / np.sqrt(va * vb)
+    return True
+
+
+@njit(cache=True, parallel=True)
+def search_seeds(A, B, vA, vB, xs, ys, dmin, dmax, n, step, min_std, bg, out):
+    """Full search along each seed's column between disparities dmin..dmax (per seed).
+    ``out`` rows: (disparity, ncc, second-best ncc away from the peak)."""
+    for k in prange(xs.shape[0]):
+        best = -3.0
+        kb = -1
+        lo = int(np.floor(dmin[k]))
+        hi = int(np.ceil(dmax[k]))
+        scores = np.full(hi - lo + 1, -3.0)
+        for d in range(lo, hi + 1):
+            v = ncc_at(A, B, vA, vB, xs[k], ys[k], float(d), 0.0, 0.0, n, step, min_std, bg)
+            scores[d - lo] = v
+            if v > best:
+                best = v
+                kb = d
+        second = -3.0
+        for d in range(lo, hi + 1):
+            if abs(d - kb) > 2 and scores[d - lo] > second:
+                second = scores[d - lo]
+        s = float(kb)
+        if lo < kb < hi:
+            s += _parabola(scores[kb - 1 - lo], best, scores[kb + 1 - lo])
+        out[k, 0] = s
+        out[k, 1] = best
+        out[k, 2] = second
+
+
+@njit(cache=True, nogil=True)
+def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, levels, adaptive, min_ncc, search, max_step, min_std, bg,
+         iterations, max_chi2_raw, fit, level, cancel_flag):
+    """Best-first growth: the best match in the queue is accepted; each unmatched 8-neighbour is
+    predicted from its disparity and fitted warp, matched there with the warped patch, refined by
+    least squares and queued by its correlation. Each pixel is matched once, by the best
+    neighbour that reaches it first (a failed pixel is retried from up to three neighbours). ``fit[y, x]`` receives (s, sx, sy, gain, chi2_raw, ncc) of
+    accepted pixels (nan elsewhere). Returns the number of accepted pixels."""
+    h, w = level.shape
+    cand = np.full((h, w, 6), np.nan)
+    cand_l = np.zeros((h, w), dtype=np.int8)
+    state = np.zeros((h, w), dtype=np.uint8)  # 0 untouched, 1 queued, 2 accepted, 3 failed
+    tries = np.zeros((h, w), dtype=np.uint8)
+    max_tries = 3
+    heap = [(0.0, 0)]
+    heap.pop()
+    for k in range(seed_x.shape[0]):
+        x, y = seed_x[k], seed_y[k]
+        if state[y, x] == 0 or seed_fit[k, 5] > cand[y, x, 5]:
+            state[y, x] = 1
+            cand[y, x] = seed_fit[k]
+            heapq.heappush(heap, (-seed_fit[k, 5], y * w + x))
+    accepted = 0
+    res = np.empty(6)
+    tmp = np.empty(6)
+    while len(heap) > 0:
+        neg, idx = heapq.heappop(heap)
+        y = idx // w
+        x = idx - y * w
+        if state[y, x] != 1:
+            continue
+        state[y, x] = 2
+        fit[y, x] = cand[y, x]
+        level[y, x] = cand_l[y, x]
+        s, gx, gy = cand[y, x, 0], cand[y, x, 1], cand[y, x, 2]
+        accepted += 1
+        if (accepted & 0xFFFF) == 0 and cancel_flag[0]:
+            break
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                nx = x + dx
+                ny = y + dy
+                if (dx == 0 and dy == 0) or nx < 0 or ny < 0 or nx >= w or ny >= h:
+                    continue
+                # a pixel that failed may succeed from another neighbour's prediction, a few times
+                if state[ny, nx] == 1 or state[ny, nx] == 2 or tries[ny, nx] >= max_tries or not vA[ny, nx]:
+                    continue
+                state[ny, nx] = 3
+                tries[ny, nx] += 1
+                guess = s + gx * dx + gy * dy
+                # the prediction is usually within a tenth of a pixel: fit there first, and search
+                # only where that fit is poor
+                l2 = level[y, x]
+                good = lsm(A, B, Bgy, vA, vB, nx, ny, guess, gx, gy, levels[l2, 0], levels[l2, 1], iterations, bg, res)
+                if not good or res[5] < adaptive or res[4] > max_chi2_raw:
+                    # a poor fit: search near the prediction with every patch size (larger ones for
+                    # weak texture, the smaller one for strongly warped, oblique surface) and keep
+                    # the best fit that passes
+                    best = -3.0
+                    for lv in range(levels.shape[0]):
+                        s2, c2 = match_near(A, B, vA, vB, nx, ny, guess, gx, gy, search, levels[lv, 0], levels[lv, 1],
+                                            min_std, bg)
+                        if c2 < min_ncc or abs(s2 - guess) > max_step:
+                            continue
+                        if not lsm(A, B, Bgy, vA, vB, nx, ny, s2, gx, gy, levels[lv, 0], levels[lv, 1], iterations, bg, tmp):
+                            continue
+                        if tmp[5] > best and tmp[4] <= max_chi2_raw and abs(tmp[0] - guess) <= max_step:
+                            best = tmp[5]
+                            l2 = lv
+                            res[:] = tmp
+                    if best < min_ncc:
+                        continue
+                elif abs(res[0] - guess) > max_step:
+                    continue
+                state[ny, nx] = 1
+                cand[ny, nx] = res
+                cand_l[ny, nx] = l2
+                heapq.heappush(heap, (-res[5], ny * w + nx))
+    return accepted
+
+
+@njit(cache=True, parallel=True)
+def refine_all(A, B, Bgy, vA, vB, disparity, level, levels, iterations, bg, out, ok):
+    """Least-squares refinement of every grown pixel, started from the grown disparity and its
+    local gradients. ``out[y, x]`` = (s, sx, sy, gain, chi2_raw, ncc)."""
+    h, w = disparity.shape
+    for y in prange(h):
+        res = np.empty(6)
+        for x in range(w):
+            s = disparity[y, x]
+            if not np.isfinite(s):
+                continue
+            sx = 0.0
+            sy = 0.0
+            if 0 < x < w - 1 and np.isfinite(disparity[y, x - 1]) and np.isfinite(disparity[y, x + 1]):
+                sx = 0.5 * (disparity[y, x + 1] - disparity[y, x - 1])
+            if 0 < y < h - 1 and np.isfinite(disparity[y - 1, x]) and np.isfinite(disparity[y + 1, x]):
+                sy = 0.5 * (disparity[y + 1, x] - disparity[y - 1, x])
+            lv = level[y, x]
+            if lsm(A, B, Bgy, vA, vB, x, y, s, sx, sy, levels[lv, 0], levels[lv, 1], iterations, bg, res):
+                for k in range(6):
+                    out[y, x, k] = res[k]
+                ok[y, x] = True
+
+
+@njit(cache=True, parallel=True)
+def polish_all(A, B, Bgy, vA, vB, fit, n, step, iterations, bg, max_change):
+    """Final least-squares fit of every accepted pixel with a small dense patch, started from its
+    growth fit: the wide matching patch is robust, but over its span the surface bends beyond an
+    affine warp, which a small patch does not see. Only the disparity and its gradients change."""
+    h, w = fit.shape[:2]
+    for y in prange(h):
+        res = np.empty(6)
+        for x in range(w):
+            s = fit[y, x, 0]
+            if not np.isfinite(s):
+                continue
+            if lsm(A, B, Bgy, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], n, step, iterations, bg, res) \
+                    and abs(res[0] - s) <= max_change:
+                fit[y, x, 0] = res[0]
+                fit[y, x, 1] = res[1]
+                fit[y, x, 2] = res[2]
+
+
+@njit(cache=True, inline="always")
+def _bilinear_valid(img, u, v):
+    """Bilinear sample where all four neighbours are finite, else nan."""
+    h, w = img.shape
+    x0 = int(np.floor(u))
+    y0 = int(np.floor(v))
+    if x0 < 0 or y0 < 0 or x0 + 1 >= w or y0 + 1 >= h:
+        return np.nan
+    a = img[y0, x0]
+    b = img[y0, x0 + 1]
+    c = img[y0 + 1, x0]
+    d = img[y0 + 1, x0 + 1]
+    if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and np.isfinite(d)):
+        return np.nan
+    tx = u - x0
+    ty = v - y0
+    return (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty
+
+
+@njit(cache=True, inline="always")
+def _project(Rm, c, K, X0, X1, X2):
+    p0 = Rm[0, 0] * (X0 - c[0]) + Rm[0, 1] * (X1 - c[1]) + Rm[0, 2] * (X2 - c[2])
+    p1 = Rm[1, 0] * (X0 - c[0]) + Rm[1, 1] * (X1 - c[1]) + Rm[1, 2] * (X2 - c[2])
+    p2 = Rm[2, 0] * (X0 - c[0]) + Rm[2, 1] * (X1 - c[1]) + Rm[2, 2] * (X2 - c[2])
+    return p0, p1, p2, K[0, 0] * p0 / p2 + K[0, 2], K[1, 1] * p1 / p2 + K[1, 2]
+
+
+@njit(cache=True)
+def _triangulate_gn(obs, Rs, cs, Ks, nobs, X, sigma, iterations):
+    """Gauss-Newton on a world point from pixel observations in several pinhole views; returns
+    the chi-squared of the reprojection residuals (in units of sigma^2)."""
+    for it in range(iterations + 1):
+        H = np.zeros((3, 3))
+        g = np.zeros(3)
+        chi2 = 0.0
+        for k in range(nobs):
+            Rm = Rs[k]
+            p0, p1, p2, u, v = _project(Rm, cs[k], Ks[k], X[0], X[1], X[2])
+            ru = obs[k, 0] - u
+            rv = obs[k, 1] - v
+            chi2 += (ru * ru + rv * rv) / (sigma * sigma)
+            if it == iterations:
+                continue
+            fx = Ks[k][0, 0]
+            fy = Ks[k][1, 1]
+            iz = 1.0 / p2
+            for q in range(3):
+                ju = fx * (Rm[0, q] - p0 * iz * Rm[2, q]) * iz
+                jv = fy * (Rm[1, q] - p1 * iz * Rm[2, q]) * iz
+                g[q] += ju * ru + jv * rv
+                for r in range(3):
+                    jur = fx * (Rm[0, r] - p0 * iz * Rm[2, r]) * iz
+                    jvr = fy * (Rm[1, r] - p1 * iz * Rm[2, r]) * iz
+                    H[q, r] += ju * jur + jv * jvr
+        if it == iterations:
+            return chi2
+        dx = np.linalg.solve(H, g)
+        X += dx
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _baseline_of(rect_R, c_ref, c_tgt):
+    return (rect_R[1, 0] * (c_tgt[0] - c_ref[0]) + rect_R[1, 1] * (c_tgt[1] - c_ref[1])
+            + rect_R[1, 2] * (c_tgt[2] - c_ref[2]))
+
+
+@njit(cache=True, parallel=True)
+def cross_check(depth, chi2, rect_R, c_ref, c_tgt, K, o_depth, o_chi2, o_R, o_cref, o_ctgt, o_K, o_baseline,
+                oA, oB, oBgy, ovA, ovB, levels, min_ncc, max_chi2_raw, noise_scale, iterations, bg,
+                precision, occlusion, sigma, status, refined, chi2_geo):
+    """Check every point of one pair against the other pair.
+
+    The other pair's own depth map is used where it has a depth at the point's projection; where
+    it has none, the point is matched in the other pair's images. Agreement within ``precision``
+    mm makes the point CONSISTENT and re-triangulates it from all four views (Gauss-Newton).
+    On disagreement (or the other pair seeing surface behind the point: free space) one of the
+    two is wrong: the one with the larger photometric chi-squared (``chi2``, ``o_chi2``) is
+    INCONSISTENT, the other DISPUTED. Anything the other pair cannot see is NOT_SEEN.
+    """
+    h, w = depth.shape
+    oh, ow = o_depth.shape
+    f = K[1, 1]
+    Rs = np.empty((4, 3, 3))
+    cs = np.empty((4, 3))
+    Ks = np.empty((4, 3, 3))
+    for k in range(2):
+        Rs[k] = rect_R
+        Rs[k + 2] = o_R
+        Ks[k] = K
+        Ks[k + 2] = o_K
+    cs[0] = c_ref
+    cs[1] = c_tgt
+    cs[2] = o_cref
+    cs[3] = o_ctgt
+    for y in prange(h):
+        obs = np.empty((4, 2))
+        X = np.empty(3)
+        res = np.empty(6)
+        for x in range(w):
+            z = depth[y, x]
+            if not np.isfinite(z):
+                continue
+            refined[y, x] = z
+            status[y, x] = NOT_SEEN
+            # world point of the reference pixel
+            r0 = (x - K[0, 2]) / K[0, 0] * z
+            r1 = (y - K[1, 2]) / K[1, 1] * z
+            for q in range(3):
+                X[q] = c_ref[q] + rect_R[0, q] * r0 + rect_R[1, q] * r1 + rect_R[2, q] * z
+            p0, p1, p2, u, v = _project(o_R, o_cref, o_K, X[0], X[1], X[2])
+            if p2 <= 0 or u < 0 or v < 0 or u > ow - 1 or v > oh - 1 or not ovA[int(v + 0.5), int(u + 0.5)]:
+                continue
+            ray = np.sqrt(p0 * p0 + p1 * p1 + p2 * p2) / p2
+            zo = _bilinear_valid(o_depth, u, v)
+            if np.isfinite(zo):
+                sd = o_K[1, 1] * o_baseline / zo
+                ou, ov = u, v
+                o_fit = o_chi2[int(v + 0.5), int(u + 0.5)]
+            else:
+                # no depth of its own there: fit the other pair's patches at the predicted
+                # disparity; only a good fit is a match, anything else cannot confirm or refute
+                ui = int(u + 0.5)
+                vi = int(v + 0.5)
+                if not lsm(oA, oB, oBgy, ovA, ovB, ui, vi, o_K[1, 1] * o_baseline / p2, 0.0, 0.0, levels[0, 0],
+                           levels[0, 1], iterations, bg, res) or res[5] < min_ncc or res[4] > max_chi2_raw:
+                    continue
+                # the fitted disparity plane, read at the exact projection
+                sd = res[0] + res[1] * (u - ui) + res[2] * (v - vi)
+                zo = o_K[1, 1] * o_baseline / sd
+                ou, ov = u, v
+                o_fit = res[4] * noise_scale
+            if zo < p2 - occlusion:
+                continue  # the other pair sees nearer surface there: the point is hidden from it
+            if abs(zo - p2) * ray > precision:
+                # nan (no fit known there) never wins against a known fit
+                status[y, x] = DISPUTED if chi2[y, x] <= o_fit or not np.isfinite(o_fit) else INCONSISTENT
+                continue
+            status[y, x] = CONSISTENT
+            obs[0, 0] = x
+            obs[0, 1] = y
+            obs[1, 0] = x  # rectified: the target sees the point in the same column
+            obs[1, 1] = y - f * _baseline_of(rect_R, c_ref, c_tgt) / z
+            obs[2, 0] = ou
+            obs[2, 1] = ov
+            obs[3, 0] = ou
+            obs[3, 1] = ov - sd
+            chi2_geo[y, x] = _triangulate_gn(obs, Rs, cs, Ks, 4, X, sigma, 2)
+            refined[y, x] = (rect_R[2, 0] * (X[0] - c_ref[0]) + rect_R[2, 1] * (X[1] - c_ref[1])
+                             + rect_R[2, 2] * (X[2] - c_ref[2]))
+
+
+@njit(cache=True)
+def invert_columns(disparity, out):
+    """The target view's disparity map from the reference one: along each column the reference
+    row y maps to target row y - s(y); rows between two matched neighbours are interpolated when
+    the two are continuous (the surface is not torn between them)."""
+    h, w = disparity.shape
+    for x in range(w):
+        for y in range(h - 1):
+            s0 = disparity[y, x]
+            s1 = disparity[y + 1, x]
+            if not (np.isfinite(s0) and np.isfinite(s1)):
+                continue
+            t0 = y - s0
+            t1 = y + 1 - s1
+            if t1 <= t0 or t1 - t0 > 2.0:
+                continue
+            lo = int(np.ceil(t0))
+            hi = int(np.floor(t1))
+            for r in range(max(lo, 0), min(hi, h - 1) + 1):
+                a = (r - t0) / (t1 - t0)
+                out[r, x] = s0 + a * (s1 - s0)

@@ -1,0 +1,348 @@
+"""Seed-and-grow matching of a workspace's vertical stereo pairs, frame by frame.
+
+Per frame: rectify every pair; seeds from a regular 3D grid, searched along their whole column,
+kept when unique, well fitted (chi-squared) and, where the other pair sees them, confirmed by
+it; best-first growth; least-squares refinement of every grown pixel; the chi-squared,
+skew, cross-pair and local-median checks; maps written for both cameras of each pair.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor, TimeoutError
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ... import atomic
+from ...cancel import CancelToken
+from ...colmap_model.maps import map_path
+from . import kernels
+from .options import SeedGrowOptions
+from .outputs import KIND, camera_maps, write_camera_maps, write_pair_ply
+from .rectify import RectifiedPair, rectify
+from .views import PairJob, WorkspaceViews
+
+
+@dataclass
+class PairState:
+    job: PairJob
+    pair: RectifiedPair
+    tgt_gy: np.ndarray
+    ref_valid: np.ndarray  # eroded: a whole patch of the largest size fits
+    tgt_valid: np.ndarray
+    z: np.ndarray | None = None  # rectified reference depth (mm), nan = none
+    confidence: np.ndarray | None = None
+    chi2: np.ndarray | None = None
+    stats: dict = field(default_factory=dict)
+
+
+def patch_levels(options: SeedGrowOptions) -> np.ndarray:
+    """(n, step) per patch size, sampled on a (2n+1)^2 grid: the fixed diameter (9x9 samples),
+    1.5x and 2x it up to maxpatchdiameter (same cost), and a small dense 7x7 patch for oblique
+    surface, where the two views' patches differ by more than an affine warp."""
+    d0 = options.fixedpatchdiameter
+    rows = [(4, max(1, d0 // 8))]
+    for factor in (1.5, 2.0):
+        d = int(round(d0 * factor))
+        if d <= options.maxpatchdiameter and max(1, d // 8) > rows[-1][1]:
+            rows.append((4, d // 8))
+    rows.append((3, 1))
+    return np.array(rows, dtype=np.int64)
+
+
+def _prepare(views: WorkspaceViews, job: PairJob, reach: int) -> PairState:
+    pair = rectify(views.view(job.frame, job.ref), views.view(job.frame, job.tgt))
+    kernel = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+    ref_valid = cv2.erode(pair.ref_valid.astype(np.uint8), kernel).astype(bool)
+    tgt_valid = cv2.erode(pair.tgt_valid.astype(np.uint8), kernel).astype(bool)
+    gy = np.zeros_like(pair.tgt_image)
+    gy[1:-1] = 0.5 * (pair.tgt_image[2:] - pair.tgt_image[:-2])
+    return PairState(job, pair, gy, ref_valid, tgt_valid)
+
+
+def seed_pixels(state: PairState, options: SeedGrowOptions):
+    """Grid points of the seed volume seen by both cameras: their reference pixels and the
+    disparity range of the volume along each pixel's ray."""
+    o = options
+    axes = [np.arange(lo, hi + 1e-9, o.seedspacing) for lo, hi in
+            ((o.seed_xmin, o.seed_xmax), (o.seed_ymin, o.seed_ymax), (o.seed_zmin, o.seed_zmax))]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    pair = state.pair
+    uv, z = pair.project_ref(grid)
+    uvt, zt = pair.project_tgt(grid)
+    h, w = pair.shape
+    xi, yi = np.round(uv[:, 0]).astype(np.int64), np.round(uv[:, 1]).astype(np.int64)
+    xt, yt = np.round(uvt[:, 0]).astype(np.int64), np.round(uvt[:, 1]).astype(np.int64)
+    inside = (z > 0) & (zt > 0) & (xi >= 0) & (yi >= 0) & (xi < w) & (yi < h) & (xt >= 0) & (yt >= 0) & (xt < w) & (yt < h)
+    inside[inside] = state.ref_valid[yi[inside], xi[inside]] & state.tgt_valid[yt[inside], xt[inside]]
+    keys = np.unique(yi[inside] * w + xi[inside])
+    ys, xs = keys // w, keys % w
+    # depth interval of the seed box along each pixel's ray (slab intersection in world space)
+    K = pair.K
+    rays = np.stack([(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones(len(xs))], -1)
+    dirs = rays @ pair.rect_from_world  # world direction per unit of rectified depth
+    lo = np.array([o.seed_xmin, o.seed_ymin, o.seed_zmin])
+    hi = np.array([o.seed_xmax, o.seed_ymax, o.seed_zmax])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - pair.ref.centre) / dirs
+        t2 = (hi - pair.ref.centre) / dirs
+    near = np.nanmax(np.minimum(t1, t2), axis=1).clip(min=1.0)
+    far = np.nanmin(np.maximum(t1, t2), axis=1)
+    keep = far > near
+    xs, ys, near, far = xs[keep], ys[keep], near[keep], far[keep]
+    return xs, ys, pair.disparity_of_depth(far), pair.disparity_of_depth(near)
+
+
+def _search_seeds(state: PairState, options: SeedGrowOptions, levels: np.ndarray):
+    xs, ys, dmin, dmax = seed_pixels(state, options)
+    pair = state.pair
+    n, step = levels[0]
+    found = np.zeros((len(xs), 3))
+    kernels.search_seeds(pair.ref_image, pair.tgt_image, state.ref_valid, state.tgt_valid, xs, ys, dmin, dmax,
+                         n, step, options.min_texture, options.background_level, found)
+    good = (found[:, 1] >= options.min_ncc_seed) & (found[:, 2] < options.seed_uniqueness * found[:, 1])
+    state.stats.update(seed_candidates=int(len(xs)), seeds_correlated=int(good.sum()))
+    return xs[good], ys[good], found[good, 0], found[good, 1]
+
+
+def _refine_points(state: PairState, xs, ys, s, levels, options):
+    """Least-squares fit at given pixels (the seeds); rows (s, sx, sy, gain, chi2_raw, ncc), ok."""
+    pair = state.pair
+    disparity = np.full(pair.shape, np.nan, np.float32)
+    disparity[ys, xs] = s
+    out = np.full(pair.shape + (6,), np.nan)
+    ok = np.zeros(pair.shape, bool)
+    kernels.refine_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, disparity,
+                       np.zeros(pair.shape, np.int8), levels, options.lsm_iterations, options.background_level, out, ok)
+    return out[ys, xs], ok[ys, xs]
+
+
+def _fit_ok(fit: np.ndarray, ok: np.ndarray, options: SeedGrowOptions, chi2_limit: float) -> np.ndarray:
+    keep = ok.copy()
+    if options.chi2_check:
+        keep &= fit[..., 4] / options.pixelnoise ** 2 <= chi2_limit
+    return keep
+
+
+def skew_error(fit: np.ndarray) -> np.ndarray:
+    """How far each fitted patch warp (sx, sy) is from the disparity gradient of the refined map
+    around it (px/px): a correct match on a smooth surface warps its patch as its neighbours say."""
+    s = fit[..., 0]
+    gx = np.full(s.shape, np.nan)
+    gy = np.full(s.shape, np.nan)
+    gx[:, 1:-1] = 0.5 * (s[:, 2:] - s[:, :-2])
+    gy[1:-1] = 0.5 * (s[2:] - s[:-2])
+    err = np.fmax(np.abs(fit[..., 1] - gx), np.abs(fit[..., 2] - gy))
+    # pixels without both neighbours on an axis are judged by the other axis alone
+    return np.where(np.isfinite(err), err, 0.0)
+
+
+def _cross(state: PairState, other: PairState, z: np.ndarray, chi2: np.ndarray, levels, options):
+    """kernels.cross_check of ``z`` (this pair's rectified depth, with its chi-squared) against ``other``."""
+    p, q = state.pair, other.pair
+    status = np.full(z.shape, -1, np.int8)
+    refined = np.full(z.shape, np.nan)
+    chi2_geo = np.zeros(z.shape)
+    o_depth = other.z if other.z is not None else np.full(q.shape, np.nan)
+    o_chi2 = other.chi2 if other.chi2 is not None else np.full(q.shape, np.nan)
+    noise = 1.0 / options.pixelnoise ** 2
+    kernels.cross_check(z, chi2, p.rect_from_world, p.ref.centre, p.tgt.centre, p.K, o_depth, o_chi2,
+                        q.rect_from_world, q.ref.centre, q.tgt.centre, q.K, q.baseline, q.ref_image, q.tgt_image,
+                        other.tgt_gy, other.ref_valid, other.tgt_valid, levels, options.min_ncc_confirm,
+                        options.growchi2sigmalimit / noise, noise, options.lsm_iterations, options.background_level,
+                        options.precisionlimit, options.occlusion_margin, options.pixelsigma, status, refined, chi2_geo)
+    return status, refined, chi2_geo
+
+
+def _seeds(state: PairState, others: list[PairState], options: SeedGrowOptions, levels):
+    xs, ys, s, score = _search_seeds(state, options, levels)
+    fit, ok = _refine_points(state, xs, ys, s, levels, options)
+    keep = _fit_ok(fit, ok, options, options.seedchi2sigmalimit)
+    xs, ys, fit = xs[keep], ys[keep], fit[keep]
+    if options.cross_check and others and len(xs):
+        z = np.full(state.pair.shape, np.nan)
+        z[ys, xs] = state.pair.depth_of_disparity(fit[:, 0])
+        bad = np.zeros(len(xs), bool)
+        chi2 = fit[:, 4] / options.pixelnoise ** 2
+        chi2_map = np.full(z.shape, np.nan)
+        chi2_map[ys, xs] = chi2
+        for other in others:
+            status, _, chi2_geo = _cross(state, other, z, chi2_map, levels, options)
+            bad |= status[ys, xs] == kernels.INCONSISTENT
+            chi2 = chi2 + chi2_geo[ys, xs]
+        if options.chi2_check:
+            bad |= chi2 > options.seedchi2sigmalimit
+        xs, ys, fit = xs[~bad], ys[~bad], fit[~bad]
+    state.stats["seeds"] = int(len(xs))
+    return xs, ys, np.ascontiguousarray(fit)
+
+
+def _grow(state: PairState, seeds, options: SeedGrowOptions, levels, cancel_flag):
+    pair = state.pair
+    fit = np.full(pair.shape + (6,), np.nan)
+    level = np.zeros(pair.shape, np.int8)
+    xs, ys, seed_fit = seeds
+    max_chi2 = options.growchi2sigmalimit * options.pixelnoise ** 2 if options.chi2_check else np.inf
+    state.stats["grown"] = int(kernels.grow(
+        pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, xs.astype(np.int64),
+        ys.astype(np.int64), seed_fit, levels, options.adaptive, options.min_ncc_grow, options.grow_search,
+        options.max_disparity_step, options.min_texture, options.background_level, options.lsm_iterations, max_chi2,
+        fit, level, cancel_flag))
+    if options.polish_diameter > 0:
+        kernels.polish_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, fit,
+                           options.polish_diameter // 2, 1, options.lsm_iterations, options.background_level, 0.5)
+    keep = np.isfinite(fit[..., 0]) & (skew_error(fit) <= options.maxskewerror)
+    state.stats["after_skew"] = int(keep.sum())
+    state.z = np.where(keep, pair.depth_of_disparity(np.where(keep, fit[..., 0], 1.0)), np.nan)
+    state.confidence = np.where(keep, np.clip(fit[..., 5], 0, 1), np.nan)
+    state.chi2 = np.where(keep, fit[..., 4] / options.pixelnoise ** 2, np.nan)
+
+
+def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
+    """Cross-pair check of every grown point against the other pairs' maps (all computed before
+    any is changed), then the chi-squared with the geometric term and the local median."""
+    results = []
+    for state in states:
+        z = state.z.copy()
+        chi2 = state.chi2.copy()
+        if options.cross_check:
+            for other in states:
+                if other is state:
+                    continue
+                status, refined, chi2_geo = _cross(state, other, state.z, state.chi2, levels, options)
+                consistent = status == kernels.CONSISTENT
+                z = np.where(status == kernels.INCONSISTENT, np.nan, np.where(consistent, refined, z))
+                chi2 = chi2 + np.where(consistent, chi2_geo, 0)
+                state.stats[f"consistent_with_{other.job.ref}"] = int(consistent.sum())
+                state.stats[f"inconsistent_with_{other.job.ref}"] = int((status == kernels.INCONSISTENT).sum())
+                state.stats[f"disputed_with_{other.job.ref}"] = int((status == kernels.DISPUTED).sum())
+        if options.chi2_check:
+            z = np.where(chi2 > options.growchi2sigmalimit, np.nan, z)
+        if options.median_max_diff > 0:
+            zz = np.nan_to_num(z).astype(np.float32)
+            med = cv2.medianBlur(zz, 5)
+            z = np.where((med > 0) & (np.abs(zz - med) > options.median_max_diff), np.nan, z)
+        results.append(z)
+    for state, z in zip(states, results):
+        state.z = z
+        state.confidence = np.where(np.isfinite(z), state.confidence, np.nan)
+        state.stats["points"] = int(np.isfinite(z).sum())
+
+
+def _target_maps(state: PairState) -> tuple[np.ndarray, np.ndarray]:
+    """The target camera's rectified depth and confidence, by inverting the reference disparities
+    (the confidence is the one of the reference pixel each target pixel matched)."""
+    pair = state.pair
+    s = pair.disparity_of_depth(state.z).astype(np.float64)
+    out = np.full(pair.shape, np.nan)
+    kernels.invert_columns(s, out)
+    h, w = pair.shape
+    rows, cols = np.nonzero(np.isfinite(out))
+    ref_rows = np.clip(np.round(rows + out[rows, cols]).astype(np.int64), 0, h - 1)
+    confidence = np.full(pair.shape, np.nan)
+    confidence[rows, cols] = state.confidence[ref_rows, cols]
+    return pair.depth_of_disparity(out), confidence
+
+
+@dataclass
+class SeedGrowResult:
+    frames_done: list[str]
+    frames_skipped: list[str]
+    pairs: dict[str, dict]  # label -> statistics
+    seconds: float
+
+
+def _record_path(workspace: Path, frame: str) -> Path:
+    return workspace / "stereo" / KIND / f"frame_{frame}.json"
+
+
+def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = SeedGrowOptions(), *,
+                cancel: CancelToken | None = None) -> list[PairState]:
+    """Seed-and-grow for one frame's pairs, in memory (no files written)."""
+    cancel = cancel or CancelToken()
+    levels = patch_levels(options)
+    reach = int(levels[-1, 0] * levels[-1, 1]) + 1
+    jobs = [j for j in views.jobs() if j.frame == frame]
+    states = [_prepare(views, job, reach) for job in jobs]
+    flag = np.zeros(1, np.bool_)
+    seeds = []
+    for state in states:
+        t = time.perf_counter()
+        cancel.check()
+        seeds.append(_seeds(state, [s for s in states if s is not state], options, levels))
+        state.stats["seed_s"] = time.perf_counter() - t
+
+    def grow(state, seed):
+        t = time.perf_counter()
+        _grow(state, seed, options, levels, flag)
+        state.stats["grow_s"] = time.perf_counter() - t
+
+    # growth is sequential per pair (best-first) and releases the GIL: one thread per pair
+    with ThreadPoolExecutor(max_workers=max(1, min(len(states), os.cpu_count() or 1))) as pool:
+        futures = [pool.submit(grow, state, seed) for state, seed in zip(states, seeds)]
+        try:
+            for f in futures:
+                while True:
+                    try:
+                        f.result(timeout=0.2)
+                        break
+                    except TimeoutError:
+                        if cancel.cancelled:
+                            flag[0] = True
+        finally:
+            flag[0] = flag[0] or cancel.cancelled
+    cancel.check()
+    cancel.check()
+    t = time.perf_counter()
+    _final_checks(states, options, levels)
+    for state in states:
+        state.stats["check_s"] = (time.perf_counter() - t) / len(states)
+    return states
+
+
+def write_frame(workspace: Path, states: list[PairState]) -> None:
+    for state in states:
+        pair = state.pair
+        z_tgt, conf_tgt = _target_maps(state)
+        for view, R, z, conf in ((pair.ref, pair.R_ref, state.z, state.confidence), (pair.tgt, pair.R_tgt, z_tgt, conf_tgt)):
+            depth, normal, confidence = camera_maps(view, R, pair.K, z, conf)
+            write_camera_maps(workspace, view, depth, normal, confidence)
+        write_pair_ply(workspace / "stereo" / KIND / f"{state.job.frame}_{state.job.ref}_{state.job.tgt}.ply",
+                       pair, state.z, state.confidence)
+
+
+def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(), *, frames: list[str] | None = None,
+              force: bool = False, progress: bool = True, cancel: CancelToken | None = None) -> SeedGrowResult:
+    """Depth, normal and confidence maps (``stereo/{depth,normal,confidence}_maps/<image>.seedgrow.bin``)
+    for both cameras of every vertical pair, and one PLY per pair (``stereo/seedgrow/``).
+
+    A frame whose maps exist and were made with the same options is skipped unless ``force``.
+    """
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    workspace = Path(workspace)
+    views = WorkspaceViews(workspace)
+    all_frames = sorted({j.frame for j in views.jobs()})
+    todo = frames or all_frames
+    done, skipped, stats = [], [], {}
+    record = options.to_dict()
+    for frame in tqdm(todo, desc="seed-and-grow", unit="frame", disable=not progress):
+        rec_path = _record_path(workspace, frame)
+        names = [views.image_name(frame, c) for j in views.jobs() if j.frame == frame for c in (j.ref, j.tgt)]
+        if not force and rec_path.is_file() and json.loads(rec_path.read_text()).get("options") == record \
+                and all(map_path(workspace, n, KIND).is_file() for n in names):
+            skipped.append(frame)
+            continue
+        states = match_frame(views, frame, options, cancel=cancel)
+        write_frame(workspace, states)
+        frame_stats = {s.job.label: s.stats for s in states}
+        stats.update(frame_stats)
+        # the record goes last: a frame without it is redone
+        atomic.write_text(rec_path, json.dumps({"options": record, "pairs": frame_stats}, indent=2))
+        done.append(frame)
+    return SeedGrowResult(done, skipped, stats, time.perf_counter() - t0)

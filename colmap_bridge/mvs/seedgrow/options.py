@@ -1,0 +1,112 @@
+"""Seed-and-grow options, named as the legacy face system's parameter file names them.
+
+The legacy names keep their meaning and defaults; the remaining fields are ours and say what the
+legacy description leaves open (thresholds it did not print, the noise model of its chi-squared).
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+from ...errors import BridgeError
+
+LEGACY_NAMES = ("seed_xmin", "seed_xmax", "seed_ymin", "seed_ymax", "seed_zmin", "seed_zmax", "seedspacing",
+                "fixedpatchdiameter", "adaptive", "precisionlimit", "maxskewerror", "seedchi2sigmalimit",
+                "growchi2sigmalimit")
+# Keys of the legacy file that belong to later stages (meshing, holes, smoothing): accepted, not used here.
+OTHER_STAGE_NAMES = ("maxedgelen", "ftype", "maxpatchdiameter")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SeedGrowOptions:
+    # Seed volume (world mm, the calibration's frame) and the spacing of its regular grid.
+    seed_xmin: float = -300.0
+    seed_xmax: float = 300.0
+    seed_ymin: float = -300.0
+    seed_ymax: float = 300.0
+    seed_zmin: float = -300.0
+    seed_zmax: float = 300.0
+    seedspacing: float = 80.0
+    # Correlation patch (pixels) and the NCC below which a larger patch is tried.
+    fixedpatchdiameter: int = 16
+    adaptive: float = 0.85
+    # Two stereo pairs' points for the same surface must agree within this (mm).
+    precisionlimit: float = 0.35
+    # Largest disparity gradient (pixels of disparity per pixel) of the patch warp: beyond it the
+    # surface is too oblique for the two views' patches to be compared.
+    maxskewerror: float = 0.35
+    seedchi2sigmalimit: float = 200.0
+    growchi2sigmalimit: float = 1000.0
+
+    # --- ours ---
+    maxpatchdiameter: int = 32  # adaptive enlargement stops here
+    pixelnoise: float = 1.0  # image noise sigma (grey levels of 255) of the chi-squared's photometric term
+    pixelsigma: float = 0.1  # reprojection sigma (px) of the chi-squared's geometric term
+    min_ncc_seed: float = 0.9
+    seed_uniqueness: float = 0.9  # the second-best peak must stay below this share of the best
+    min_ncc_grow: float = 0.6
+    grow_search: int = 1  # integer disparities tried either side of the neighbour's
+    max_disparity_step: float = 1.0  # largest disparity change between 8-neighbours (px)
+    # grey level at or below which a pixel is the dark backdrop and stays out of correlation
+    # windows (patches on the silhouette then match the subject alone); 0 = off
+    background_level: float = 8.0
+    min_texture: float = 2.0  # patches flatter than this (grey-level std) are not matched
+    lsm_iterations: int = 3
+    # the last fit of every point uses a small dense patch (px; 0 = off): measured on the sample,
+    # 11 px gives a third less disparity error than the 16 px matching patch
+    polish_diameter: int = 11
+    median_max_diff: float = 2.0  # mm from the 5x5 median depth (0 = off), as PatchMatch's filter
+    min_ncc_confirm: float = 0.8  # a fit in the other pair below this neither confirms nor refutes a point
+    cross_check: bool = True
+    chi2_check: bool = True
+    occlusion_margin: float = 3.0  # mm: the other pair's surface this much nearer means it cannot see the point
+
+    def __post_init__(self):
+        for lo, hi in (("seed_xmin", "seed_xmax"), ("seed_ymin", "seed_ymax"), ("seed_zmin", "seed_zmax")):
+            if getattr(self, lo) >= getattr(self, hi):
+                raise BridgeError(f"{lo} must be below {hi}", field=lo)
+        if self.seedspacing <= 0:
+            raise BridgeError("must be positive", field="seedspacing")
+        if not 4 <= self.fixedpatchdiameter <= self.maxpatchdiameter:
+            raise BridgeError(f"must be between 4 and maxpatchdiameter ({self.maxpatchdiameter})",
+                              field="fixedpatchdiameter")
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+_LINE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*[=:\s]\s*([^#;]+?)\s*(?:[#;].*)?$")
+
+
+def read_parameter_file(path: str | Path, base: SeedGrowOptions = SeedGrowOptions()) -> SeedGrowOptions:
+    """Options from a ``name value`` / ``name = value`` file as the legacy system wrote them."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise BridgeError(f"cannot read: {e.strerror}", file=path) from None
+    known = {f.name: f.type for f in fields(SeedGrowOptions)}
+    values = {}
+    for number, line in enumerate(text.splitlines(), 1):
+        if not line.strip() or line.lstrip()[0] in "#;[":
+            continue
+        m = _LINE.match(line)
+        if not m:
+            raise BridgeError(f"line {number}: expected 'name value'", file=path)
+        name, raw = m.group(1).lower(), m.group(2)
+        if name in OTHER_STAGE_NAMES and name not in known:
+            continue
+        if name not in known:
+            raise BridgeError(f"unknown parameter (seed-and-grow knows {', '.join(LEGACY_NAMES)} and more)",
+                              file=path, field=name)
+        kind = known[name]
+        try:
+            values[name] = (raw.lower() in ("1", "true", "yes", "on")) if kind == "bool" else \
+                int(float(raw)) if kind == "int" else float(raw)
+        except ValueError:
+            raise BridgeError(f"expected a number, got {raw!r}", file=path, field=name) from None
+    try:
+        return replace(base, **values)
+    except BridgeError as e:
+        raise BridgeError(e.message, file=path, field=e.field) from None

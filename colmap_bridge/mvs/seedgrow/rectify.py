@@ -1,0 +1,111 @@
+"""Vertical rectification of a stereo pair: epipolar lines become image columns.
+
+Rectified images use OpenCV's pixel convention (index = position); the workspace's COLMAP
+intrinsics are shifted by half a pixel on the way in and the maps are expressed back in COLMAP's
+dense convention on the way out (outputs.py).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class View:
+    """An undistorted workspace image with its COLMAP PINHOLE intrinsics and pose (world mm)."""
+
+    name: str
+    camera: str
+    image: np.ndarray  # float32 grey levels 0..255
+    K: np.ndarray  # COLMAP convention: the top-left pixel's centre is (0.5, 0.5)
+    R: np.ndarray  # cam_from_world
+    t: np.ndarray
+
+    @property
+    def centre(self) -> np.ndarray:
+        return -self.R.T @ self.t
+
+    @property
+    def K_index(self) -> np.ndarray:
+        """Intrinsics for array indices (OpenCV's convention)."""
+        K = self.K.copy()
+        K[:2, 2] -= 0.5
+        return K
+
+
+@dataclass
+class RectifiedPair:
+    ref: View
+    tgt: View
+    K: np.ndarray  # shared rectified intrinsics (index convention)
+    R_ref: np.ndarray  # rect_from_cam of each view; rect_from_world = R_x @ view.R
+    R_tgt: np.ndarray
+    baseline: float  # b_y: target centre minus reference centre along the rectified y axis (mm)
+    ref_image: np.ndarray
+    tgt_image: np.ndarray
+    ref_valid: np.ndarray  # bool: the rectified pixel comes from inside the original image
+    tgt_valid: np.ndarray
+
+    @property
+    def rect_from_world(self) -> np.ndarray:
+        return self.R_ref @ self.ref.R
+
+    @property
+    def f(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.ref_image.shape
+
+    def disparity_of_depth(self, z):
+        """Rectified rows: a point at rectified depth z appears at y_tgt = y_ref - disparity."""
+        return self.f * self.baseline / np.asarray(z, dtype=np.float64)
+
+    def depth_of_disparity(self, d):
+        return self.f * self.baseline / np.asarray(d, dtype=np.float64)
+
+    def project_ref(self, X: np.ndarray) -> np.ndarray:
+        """World points (N,3) -> rectified reference pixels (N,2) and rectified depth (N,)."""
+        p = (X - self.ref.centre) @ self.rect_from_world.T
+        uv = p @ self.K.T
+        return uv[:, :2] / uv[:, 2:], p[:, 2]
+
+    def project_tgt(self, X: np.ndarray) -> np.ndarray:
+        p = (X - self.tgt.centre) @ self.rect_from_world.T
+        uv = p @ self.K.T
+        return uv[:, :2] / uv[:, 2:], p[:, 2]
+
+
+def rectify(ref: View, tgt: View) -> RectifiedPair:
+    """Rectify a vertical pair with cv2.stereoRectify (rotations) and a shared pinhole that keeps
+    the original resolution and every pixel of both images."""
+    R = tgt.R @ ref.R.T
+    T = tgt.t - R @ ref.t
+    h, w = ref.image.shape
+    zero = np.zeros(5)
+    R1, R2, *_ = cv2.stereoRectify(ref.K_index, zero, tgt.K_index, zero, (w, h), R, T, flags=cv2.CALIB_ZERO_DISPARITY, alpha=-1)
+    if abs(T[1]) < abs(T[0]):
+        raise ValueError(f"{ref.camera}/{tgt.camera} is not a vertical pair (baseline mostly along x)")
+    f = float(np.mean([ref.K[0, 0], ref.K[1, 1], tgt.K[0, 0], tgt.K[1, 1]]))
+    # Frame both images' corners, so no matchable pixel is cropped.
+    corners = []
+    for view, Rr in ((ref, R1), (tgt, R2)):
+        vh, vw = view.image.shape
+        c = np.array([[0, 0, 1], [vw - 1, 0, 1], [0, vh - 1, 1], [vw - 1, vh - 1, 1]], float)
+        rays = (Rr @ np.linalg.inv(view.K_index) @ c.T).T
+        corners.append(f * rays[:, :2] / rays[:, 2:])
+    corners = np.concatenate(corners)
+    lo, hi = np.floor(corners.min(0)), np.ceil(corners.max(0))
+    K = np.array([[f, 0, -lo[0]], [0, f, -lo[1]], [0, 0, 1.0]])
+    size = (int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1)
+    images, valids = [], []
+    for view, Rr in ((ref, R1), (tgt, R2)):
+        mx, my = cv2.initUndistortRectifyMap(view.K_index, zero, Rr, K, size, cv2.CV_32FC1)
+        images.append(cv2.remap(view.image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0))
+        vh, vw = view.image.shape
+        valids.append((mx >= 0) & (my >= 0) & (mx <= vw - 1) & (my <= vh - 1))
+    baseline = float((R1 @ ref.R @ (tgt.centre - ref.centre))[1])
+    return RectifiedPair(ref, tgt, K, R1, R2, baseline, images[0], images[1], valids[0], valids[1])
