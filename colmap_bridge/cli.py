@@ -134,6 +134,26 @@ def cmd_patch_match(args) -> int:
     return 0
 
 
+def cmd_seed_grow(args) -> int:
+    from dataclasses import replace
+
+    from .mvs.seedgrow import SeedGrowOptions, read_parameter_file, seed_grow
+    from .mvs.seedgrow.options import parse_assignments
+
+    options = read_parameter_file(args.params) if args.params else SeedGrowOptions()
+    options = replace(options, **parse_assignments(args.set or []))
+    token = CancelToken()
+    with cancel_on_sigint(token):
+        result = seed_grow(args.workspace, options, frames=args.frames.split(",") if args.frames else None,
+                           force=args.force, progress=not args.quiet, cancel=token)
+    for label, st in result.pairs.items():
+        print(f"  {label:<14} seeds {st['seeds']:>4}  grown {st['grown']:>8}  kept {st['points']:>8}  "
+              f"({st['seed_s'] + st['grow_s'] + st['check_s']:.1f} s)")
+    if result.frames_skipped:
+        print(f"  unchanged, kept: frames {', '.join(result.frames_skipped)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="colmap-bridge", description="Calibrated multi-camera captures -> COLMAP.")
     parser.add_argument("--version", action="version", version=f"colmap-bridge {__version__}")
@@ -178,6 +198,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="recompute maps that already exist")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_patch_match)
+
+    p = sub.add_parser("seed-grow", help="seed-and-grow depth maps for the vertical stereo pairs of a dense workspace")
+    p.add_argument("workspace", type=Path)
+    p.add_argument("--params", type=Path, help="parameter file with the legacy names (seed_xmin ... growchi2sigmalimit)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one option (repeatable)")
+    p.add_argument("--frames", help="comma-separated frame names (default: all)")
+    p.add_argument("--force", action="store_true", help="recompute frames whose maps exist with the same options")
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_seed_grow)
 
     p = sub.add_parser("evaluate", help="score a point cloud, mesh or depth map against ground truth")
     p.add_argument("input", type=Path, help="a .ply point cloud or mesh, or a depth map (.exr, COLMAP .bin)")

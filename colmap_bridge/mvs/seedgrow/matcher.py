@@ -20,6 +20,7 @@ import numpy as np
 from ... import atomic
 from ...cancel import CancelToken
 from ...colmap_model.maps import map_path
+from ...errors import WorkspaceError
 from . import kernels
 from .options import SeedGrowOptions
 from .outputs import KIND, camera_maps, write_camera_maps, write_pair_ply
@@ -327,7 +328,13 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
     t0 = time.perf_counter()
     workspace = Path(workspace)
     views = WorkspaceViews(workspace)
+    if not views.jobs():
+        raise WorkspaceError("the workspace has no vertical stereo pair with images", file=workspace / "workspace.json",
+                             field="pairs")
     all_frames = sorted({j.frame for j in views.jobs()})
+    unknown = [f for f in frames or [] if f not in all_frames]
+    if unknown:
+        raise WorkspaceError(f"no such frame {unknown[0]!r} (frames: {', '.join(all_frames)})", field="frames")
     todo = frames or all_frames
     done, skipped, stats = [], [], {}
     record = options.to_dict()

@@ -76,6 +76,31 @@ class SeedGrowOptions:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+def _convert(name: str, kind: str, raw: str, *, file: Path | None = None):
+    try:
+        if kind == "bool":
+            if raw.lower() not in ("0", "1", "true", "false", "yes", "no", "on", "off"):
+                raise ValueError
+            return raw.lower() in ("1", "true", "yes", "on")
+        return int(float(raw)) if kind == "int" else float(raw)
+    except ValueError:
+        raise BridgeError(f"expected {'true/false' if kind == 'bool' else 'a number'}, got {raw!r}", file=file,
+                          field=name) from None
+
+
+def parse_assignments(items: list[str]) -> dict:
+    """``["seedspacing=40", ...]`` (the command line's --set) -> typed option values."""
+    known = {f.name: f.type for f in fields(SeedGrowOptions)}
+    out = {}
+    for item in items:
+        name, sep, raw = item.partition("=")
+        name = name.strip().lower()
+        if not sep or name not in known:
+            raise BridgeError(f"expected NAME=VALUE with a seed-and-grow option name, got {item!r}", field="--set")
+        out[name] = _convert(name, known[name], raw.strip())
+    return out
+
+
 _LINE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*[=:\s]\s*([^#;]+?)\s*(?:[#;].*)?$")
 
 
@@ -100,12 +125,7 @@ def read_parameter_file(path: str | Path, base: SeedGrowOptions = SeedGrowOption
         if name not in known:
             raise BridgeError(f"unknown parameter (seed-and-grow knows {', '.join(LEGACY_NAMES)} and more)",
                               file=path, field=name)
-        kind = known[name]
-        try:
-            values[name] = (raw.lower() in ("1", "true", "yes", "on")) if kind == "bool" else \
-                int(float(raw)) if kind == "int" else float(raw)
-        except ValueError:
-            raise BridgeError(f"expected a number, got {raw!r}", file=path, field=name) from None
+        values[name] = _convert(name, known[name], raw, file=path)
     try:
         return replace(base, **values)
     except BridgeError as e:
