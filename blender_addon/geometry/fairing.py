@@ -1,0 +1,62 @@
+"""Fairing: move free vertices so the surface is as smooth as its fixed surroundings allow.
+
+order 1 solves the Laplace equation (membrane, meets the surroundings with C0 continuity);
+order 2 solves the bi-Laplace equation (thin plate, C1: the tangent planes of the fixed ring
+carry into the patch). Both use uniform weights, which suit patches refined to the density of
+their boundary; the fixed ring must include the one-ring of the boundary for order 2.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import topology
+from .sparse import GraphLaplacian, conjugate_gradient
+
+
+def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int = 2,
+         tol: float = 1e-9, max_iterations: int = 5000) -> tuple[np.ndarray, int]:
+    """New (n, 3) vertices where the ``free`` vertex indices solve Delta^order x = 0.
+
+    faces : (m, 3) every face touching a free vertex or a vertex adjacent to one (the rest of the
+        mesh does not influence the solution and may be left out).
+    Returns (vertices, CG iterations).
+    """
+    if order not in (1, 2):
+        raise ValueError(f"order={order} but expected 1 (Laplacian) or 2 (bi-Laplacian)")
+    vertices = np.array(vertices, dtype=np.float64)
+    free = np.unique(np.asarray(free, dtype=np.int64))
+    if len(free) == 0 or len(faces) == 0:
+        return vertices, 0
+    used, local_faces = np.unique(np.asarray(faces).ravel(), return_inverse=True)
+    local_faces = local_faces.reshape(-1, 3)
+    n = len(used)
+    free_local = np.searchsorted(used, free)
+    if np.any(free_local >= n) or np.any(used[np.minimum(free_local, n - 1)] != free):
+        raise ValueError("every free vertex must belong to one of the given faces")
+    lap = GraphLaplacian.from_edges(n, topology.unique_edges(local_faces))
+    deg = np.maximum(lap.degree, 1)
+    x = vertices[used]
+    is_free = np.zeros(n, bool)
+    is_free[free_local] = True
+
+    def operator(z: np.ndarray) -> np.ndarray:
+        if order == 1:
+            return -lap.apply(z)
+        return lap.apply(lap.apply(z) / deg[:, None])
+
+    def matvec(u: np.ndarray) -> np.ndarray:
+        z = np.zeros((n, 3))
+        z[free_local] = u
+        return operator(z)[free_local]
+
+    fixed = np.where(is_free[:, None], 0.0, x)
+    b = -operator(fixed)[free_local]
+    if order == 1:
+        diagonal = deg[free_local]
+    else:
+        # diag(K D^-1 K)_i = deg_i + sum over neighbours j of 1 / deg_j
+        inv_nb = np.bincount(lap.rows, weights=1.0 / deg[lap.cols], minlength=n)
+        diagonal = (deg + inv_nb)[free_local]
+    u, iterations = conjugate_gradient(matvec, b, x[free_local], 1.0 / diagonal, tol, max_iterations)
+    vertices[free] = u
+    return vertices, iterations

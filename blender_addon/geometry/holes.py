@@ -1,0 +1,275 @@
+"""Hole filling that keeps an open scan open: the outer border stays, holes inside are closed
+by Liepa's triangulate-refine-fair method.
+
+Pipeline per hole: minimum-weight triangulation of its loop (``triangulate``), refinement to the
+boundary's edge density with Delaunay edge swaps (``refine``), then a bi-Laplacian fairing
+solve with the surrounding one-ring fixed (``fairing``) so the patch continues the surface's
+tangent planes. Refinement and fairing run on all holes at once.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, asdict
+from enum import Enum
+
+import numpy as np
+
+from . import topology
+from .boundary import LoopStats, find_boundary_loops, loop_stats
+from .fairing import fair
+from .refine import DENSITY, delaunay_flips, refine_patches
+from .triangulate import triangulate_hole
+
+
+class OuterBorder(str, Enum):
+    """Which boundary loops count as the scan's outer border (never filled)."""
+
+    LARGEST = "largest"  # the single largest loop of the mesh (legacy behaviour)
+    PER_ISLAND = "per_island"  # the largest loop of every connected piece
+    NONE = "none"  # no border: every loop is a hole candidate (closed objects)
+
+
+@dataclass(kw_only=True)
+class HoleOptions:
+    """What to fill and how (lengths in mm)."""
+
+    max_edges: int = 600  # holes with more boundary edges are skipped
+    max_diameter_mm: float = 40.0  # holes wider than this are skipped
+    # legacy ``maxedgelen``: new edges aim at no more than this length; holes whose boundary has a
+    # longer edge are skipped (they are gaps between far-apart samples, not holes)
+    maxedgelen: float | None = None
+    outer_border: OuterBorder | str = OuterBorder.LARGEST
+    border_measure: str = "perimeter"  # or "diameter": how "largest" is decided
+    refine: bool = True
+    density: float = DENSITY
+    fairing_order: int = 2  # 0 none, 1 Laplacian (C0), 2 bi-Laplacian (C1)
+    max_triangulation_loop: int = 120  # longer loops are first cut by chords
+
+    def __post_init__(self):
+        self.outer_border = OuterBorder(self.outer_border)
+        if self.border_measure not in ("perimeter", "diameter"):
+            raise ValueError(f"border_measure={self.border_measure!r} but expected 'perimeter' or 'diameter'")
+        if self.fairing_order not in (0, 1, 2):
+            raise ValueError(f"fairing_order={self.fairing_order} but expected 0, 1 or 2")
+        if self.max_edges < 3:
+            raise ValueError(f"max_edges={self.max_edges} but expected at least 3")
+
+
+@dataclass(kw_only=True)
+class HoleRecord:
+    index: int
+    stats: LoopStats
+    filled: bool = False
+    reason: str = ""  # why it was skipped
+    new_vertices: int = 0
+    new_faces: int = 0
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["stats"] = self.stats.to_dict()
+        return d
+
+
+@dataclass(kw_only=True)
+class HoleReport:
+    """What :func:`fill_holes` found and did."""
+
+    loops_found: int = 0
+    borders: list[LoopStats] = field(default_factory=list)
+    holes: list[HoleRecord] = field(default_factory=list)
+    fairing_iterations: int = 0
+
+    @property
+    def holes_found(self) -> int:
+        return len(self.holes)
+
+    @property
+    def filled(self) -> list[HoleRecord]:
+        return [h for h in self.holes if h.filled]
+
+    @property
+    def skipped(self) -> list[HoleRecord]:
+        return [h for h in self.holes if not h.filled]
+
+    def to_dict(self) -> dict:
+        return {"loops_found": self.loops_found, "holes_found": self.holes_found,
+                "filled": len(self.filled), "skipped": len(self.skipped),
+                "new_vertices": sum(h.new_vertices for h in self.holes),
+                "new_faces": sum(h.new_faces for h in self.holes),
+                "fairing_iterations": self.fairing_iterations,
+                "borders": [b.to_dict() for b in self.borders],
+                "holes": [h.to_dict() for h in self.holes]}
+
+    def summary(self) -> str:
+        lines = [f"{self.holes_found} holes found, {len(self.filled)} filled, {len(self.skipped)} skipped; "
+                 f"{len(self.borders)} outer border loop(s) left open"]
+        reasons: dict[str, int] = {}
+        for h in self.skipped:
+            reasons[h.reason] = reasons.get(h.reason, 0) + 1
+        lines += [f"  skipped {count}: {reason}" for reason, count in sorted(reasons.items())]
+        if self.filled:
+            lines.append(f"  added {sum(h.new_vertices for h in self.holes)} vertices, "
+                         f"{sum(h.new_faces for h in self.holes)} triangles")
+        return "\n".join(lines)
+
+
+def _borders(loops, stats, faces, n_vertices, options: HoleOptions) -> set[int]:
+    if not loops or options.outer_border is OuterBorder.NONE:
+        return set()
+    size = np.array([getattr(s, options.border_measure) for s in stats])
+    if options.outer_border is OuterBorder.LARGEST:
+        return {int(np.argmax(size))}
+    island_of_face = topology.face_components(faces, n_vertices)
+    island_of_vertex = np.full(n_vertices, -1, np.int64)
+    island_of_vertex[faces.ravel()] = np.repeat(island_of_face, 3)
+    island = island_of_vertex[[int(l[0]) for l in loops]]
+    order = np.lexsort((-size, island))
+    first = np.r_[True, island[order][1:] != island[order][:-1]]
+    return {int(i) for i in order[first]}
+
+
+def _skip_reason(s: LoopStats, options: HoleOptions) -> str:
+    if s.edge_count > options.max_edges:
+        return f"more than {options.max_edges} boundary edges"
+    if s.diameter > options.max_diameter_mm:
+        return f"wider than {options.max_diameter_mm:g} mm"
+    if options.maxedgelen is not None and s.max_edge_length > options.maxedgelen:
+        return f"a boundary edge is longer than maxedgelen {options.maxedgelen:g} mm"
+    return ""
+
+
+class _MeshIndex:
+    """Lookups into the original mesh shared by all holes."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        n = len(vertices)
+        self.n = n
+        a, b = topology.half_edges(faces)
+        d = topology.directed_keys(a, b, n)
+        self.directed_order = np.argsort(d)
+        self.directed_sorted = d[self.directed_order]
+        self.face_normal = topology.face_normals(vertices, faces)
+        edges = topology.unique_edges(faces)
+        self.edge_sorted = np.sort(topology.edge_keys(edges[:, 0], edges[:, 1], n))
+        length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+        count = np.bincount(edges.ravel(), minlength=n)
+        total = np.bincount(edges.ravel(), weights=np.repeat(length, 2), minlength=n)
+        self.mean_edge = total / np.maximum(count, 1)
+
+    def outside_normals(self, loop: np.ndarray) -> np.ndarray:
+        """Normal of the mesh face owning each loop edge (l[j], l[j+1]) (which it runs as l[j+1] -> l[j])."""
+        key = topology.directed_keys(np.roll(loop, -1), loop, self.n)
+        pos = np.minimum(np.searchsorted(self.directed_sorted, key), len(self.directed_sorted) - 1)
+        hit = self.directed_sorted[pos] == key
+        normals = np.zeros((len(loop), 3))
+        normals[hit] = self.face_normal[self.directed_order[pos[hit]] // 3]
+        return normals
+
+    def existing_chords(self, loop: np.ndarray) -> np.ndarray:
+        """(L, L) bool: loop vertex pairs joined by a mesh edge (the loop's own edges excluded)."""
+        L = len(loop)
+        key = topology.edge_keys(loop[:, None], loop[None, :], self.n)
+        pos = np.minimum(np.searchsorted(self.edge_sorted, key), len(self.edge_sorted) - 1)
+        exists = self.edge_sorted[pos] == key
+        idx = np.arange(L)
+        exists[idx, (idx + 1) % L] = exists[(idx + 1) % L, idx] = False
+        exists[idx, idx] = False
+        return exists
+
+
+def fill_holes(vertices, faces, options: HoleOptions | None = None):
+    """Fill the holes of a triangle mesh, leaving its outer border open.
+
+    vertices : (n, 3) float, mm. faces : (m, 3) int triangles.
+    Returns (vertices (n + k, 3) float64 with new vertices appended, faces (m + j, 3) int64 with
+    new triangles appended, HoleReport). Inputs are not modified.
+    """
+    options = options or HoleOptions()
+    vertices = topology.as_vertices(vertices)
+    faces = topology.as_faces(faces)
+    n = len(vertices)
+    report = HoleReport()
+    loops = find_boundary_loops(faces, n)
+    report.loops_found = len(loops)
+    if not loops:
+        return vertices, faces, report
+    stats = [loop_stats(vertices, l) for l in loops]
+    borders = _borders(loops, stats, faces, n, options)
+    report.borders = [stats[i] for i in sorted(borders)]
+    todo = []
+    for i, (loop, s) in enumerate(zip(loops, stats)):
+        if i in borders:
+            continue
+        record = HoleRecord(index=len(report.holes), stats=s, reason=_skip_reason(s, options))
+        report.holes.append(record)
+        if not record.reason:
+            todo.append((record, loop))
+    if not todo:
+        return vertices, faces, report
+
+    index = _MeshIndex(vertices, faces)
+    # one batch of patches: each hole gets its own copy of its loop vertices
+    points, sigma, patch_faces, locked, global_of_loop, hole_of_vertex = [], [], [], [], [], []
+    offset = 0
+    for h, (record, loop) in enumerate(todo):
+        chords = index.existing_chords(loop)
+        tris = triangulate_hole(vertices[loop], index.outside_normals(loop), chords,
+                                options.max_triangulation_loop)
+        points.append(vertices[loop])
+        target = index.mean_edge[loop]
+        if options.maxedgelen is not None:
+            target = np.minimum(target, options.maxedgelen)
+        sigma.append(target)
+        patch_faces.append(tris + offset)
+        i, k = np.nonzero(np.triu(chords))
+        locked.append(np.stack([i, k], 1) + offset)
+        global_of_loop.append(loop)
+        hole_of_vertex.append(np.full(len(loop), h))
+        offset += len(loop)
+    n_loop = offset
+    points, sigma = np.vstack(points), np.concatenate(sigma)
+    patch_faces = np.vstack(patch_faces)
+    locked = np.vstack(locked)
+    global_of_loop = np.concatenate(global_of_loop)
+    hole_of_vertex = np.concatenate(hole_of_vertex)
+    if options.refine:
+        locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], n_loop)
+        points, sigma, patch_faces = refine_patches(points, sigma, patch_faces, locked_keys, options.density)
+    n_new = len(points) - n_loop
+    to_global = np.concatenate([global_of_loop, n + np.arange(n_new)])
+    new_vertices = np.vstack([vertices, points[n_loop:]])
+    if options.fairing_order and n_new:
+        in_loop = np.zeros(n, bool)
+        in_loop[global_of_loop] = True
+        ring_faces = faces[in_loop[faces].any(axis=1)]
+        free = n + np.arange(n_new)
+        for rounds in range(2):
+            new_vertices, its = fair(new_vertices, np.vstack([ring_faces, to_global[patch_faces]]), free,
+                                     options.fairing_order)
+            report.fairing_iterations += its
+            if rounds == 0:
+                points[n_loop:] = new_vertices[n:]
+                locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], len(points))
+                patch_faces, flips = delaunay_flips(points, patch_faces, locked_keys)
+                if flips == 0:
+                    break
+    new_faces = to_global[patch_faces]
+    face_hole, new_vertex_hole = _hole_of_patch_elements(patch_faces, hole_of_vertex, len(points))
+    counts_f = np.bincount(face_hole, minlength=len(todo))
+    counts_v = np.bincount(new_vertex_hole, minlength=len(todo))
+    for h, (record, _) in enumerate(todo):
+        record.filled = True
+        record.new_faces = int(counts_f[h])
+        record.new_vertices = int(counts_v[h])
+    return new_vertices, np.vstack([faces, new_faces]), report
+
+
+def _hole_of_patch_elements(patch_faces, hole_of_loop_vertex, n_points):
+    """Hole index of every patch face and every new vertex (each hole's patch is one piece)."""
+    m = len(patch_faces)
+    label = topology.face_components(patch_faces, n_points)
+    vertex_label = np.zeros(n_points, np.int64)
+    vertex_label[patch_faces.ravel()] = np.repeat(label, 3)
+    n_loop = len(hole_of_loop_vertex)
+    hole_of_label = np.zeros(m + n_points, np.int64)
+    hole_of_label[vertex_label[:n_loop]] = hole_of_loop_vertex
+    return hole_of_label[label], hole_of_label[vertex_label[n_loop:]]
