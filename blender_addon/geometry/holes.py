@@ -16,7 +16,7 @@ import numpy as np
 from . import topology
 from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .fairing import fair
-from .refine import DENSITY, delaunay_flips, refine_patches
+from .refine import DENSITY, improve_patches, refine_patches, tangential_relaxation
 from .triangulate import triangulate_hole
 
 
@@ -42,6 +42,7 @@ class HoleOptions:
     refine: bool = True
     density: float = DENSITY
     fairing_order: int = 2  # 0 none, 1 Laplacian (C0), 2 bi-Laplacian (C1)
+    quality_rounds: int = 1  # remesh-and-fair rounds after the first fairing
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
     def __post_init__(self):
@@ -60,7 +61,10 @@ class HoleRecord:
     stats: LoopStats
     filled: bool = False
     reason: str = ""  # why it was skipped
+    # the hole's new vertices and faces are the ranges [first, first + count) of the output arrays
+    first_vertex: int = 0
     new_vertices: int = 0
+    first_face: int = 0
     new_faces: int = 0
 
     def to_dict(self) -> dict:
@@ -154,6 +158,7 @@ class _MeshIndex:
         count = np.bincount(edges.ravel(), minlength=n)
         total = np.bincount(edges.ravel(), weights=np.repeat(length, 2), minlength=n)
         self.mean_edge = total / np.maximum(count, 1)
+        self.valence = count
 
     def outside_normals(self, loop: np.ndarray) -> np.ndarray:
         """Normal of the mesh face owning each loop edge (l[j], l[j+1]) (which it runs as l[j+1] -> l[j])."""
@@ -231,36 +236,60 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None):
     locked = np.vstack(locked)
     global_of_loop = np.concatenate(global_of_loop)
     hole_of_vertex = np.concatenate(hole_of_vertex)
+    locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], n_loop)
     if options.refine:
-        locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], n_loop)
         points, sigma, patch_faces = refine_patches(points, sigma, patch_faces, locked_keys, options.density)
-    n_new = len(points) - n_loop
-    to_global = np.concatenate([global_of_loop, n + np.arange(n_new)])
-    new_vertices = np.vstack([vertices, points[n_loop:]])
-    if options.fairing_order and n_new:
+    if options.fairing_order and len(points) > n_loop:
         in_loop = np.zeros(n, bool)
         in_loop[global_of_loop] = True
         ring_faces = faces[in_loop[faces].any(axis=1)]
-        free = n + np.arange(n_new)
-        for rounds in range(2):
-            new_vertices, its = fair(new_vertices, np.vstack([ring_faces, to_global[patch_faces]]), free,
-                                     options.fairing_order)
+        fairing = _PatchFairing(vertices, ring_faces, global_of_loop, options.fairing_order)
+        points, report.fairing_iterations = fairing(points, patch_faces)
+        for _ in range(options.quality_rounds if options.refine else 0):
+            # remesh on the faired shape, whose edges decide the final triangle quality, and fair again
+            points, sigma, patch_faces = improve_patches(points, sigma, patch_faces, n_loop, locked_keys)
+            points, its = fairing(points, patch_faces)
             report.fairing_iterations += its
-            if rounds == 0:
-                points[n_loop:] = new_vertices[n:]
-                locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], len(points))
-                patch_faces, flips = delaunay_flips(points, patch_faces, locked_keys)
-                if flips == 0:
-                    break
-    new_faces = to_global[patch_faces]
+        if options.refine:
+            points = tangential_relaxation(points, patch_faces, n_loop)
+    n_new = len(points) - n_loop
+    to_global = np.concatenate([global_of_loop, n + np.arange(n_new)])
+    new_vertices = np.vstack([vertices, points[n_loop:]])
+    # group the appended vertices and faces by hole so each hole owns one contiguous range
     face_hole, new_vertex_hole = _hole_of_patch_elements(patch_faces, hole_of_vertex, len(points))
+    vertex_order = np.argsort(new_vertex_hole, kind="stable")
+    renumber = np.arange(len(to_global))
+    renumber[n_loop + vertex_order] = n_loop + np.arange(n_new)
+    face_order = np.argsort(face_hole, kind="stable")
+    new_faces = to_global[renumber[patch_faces[face_order]]]
+    new_vertices[n:] = new_vertices[n + vertex_order]
     counts_f = np.bincount(face_hole, minlength=len(todo))
     counts_v = np.bincount(new_vertex_hole, minlength=len(todo))
+    first_f = len(faces) + np.r_[0, np.cumsum(counts_f)[:-1]]
+    first_v = n + np.r_[0, np.cumsum(counts_v)[:-1]]
     for h, (record, _) in enumerate(todo):
         record.filled = True
-        record.new_faces = int(counts_f[h])
-        record.new_vertices = int(counts_v[h])
+        record.new_faces, record.first_face = int(counts_f[h]), int(first_f[h])
+        record.new_vertices, record.first_vertex = int(counts_v[h]), int(first_v[h])
     return new_vertices, np.vstack([faces, new_faces]), report
+
+
+class _PatchFairing:
+    """Fairs the new vertices of all patches, with the loops and their one-ring held fixed."""
+
+    def __init__(self, vertices, ring_faces, global_of_loop, order):
+        self.vertices, self.ring_faces, self.order = vertices, ring_faces, order
+        self.global_of_loop = global_of_loop
+
+    def __call__(self, points, patch_faces):
+        n, n_loop = len(self.vertices), len(self.global_of_loop)
+        to_global = np.concatenate([self.global_of_loop, n + np.arange(len(points) - n_loop)])
+        merged = np.vstack([self.vertices, points[n_loop:]])
+        faired, its = fair(merged, np.vstack([self.ring_faces, to_global[patch_faces]]),
+                           n + np.arange(len(points) - n_loop), self.order)
+        points = points.copy()
+        points[n_loop:] = faired[n:]
+        return points, its
 
 
 def _hole_of_patch_elements(patch_faces, hole_of_loop_vertex, n_points):

@@ -35,15 +35,12 @@ def _corner_angle(p: np.ndarray, q: np.ndarray, apex: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
-def delaunay_flips(points: np.ndarray, faces: np.ndarray, locked_keys: np.ndarray | None = None,
-                   max_passes: int = 100) -> tuple[np.ndarray, int]:
-    """Swap interior edges whose opposite angles sum to more than pi, until none is left.
+def _flip_edges(points: np.ndarray, faces: np.ndarray, locked_keys, gain, max_passes: int):
+    """Swap interior edges while ``gain(a, b, c1, c2, faces)`` is positive for them.
 
-    points : (n, 3); faces : (m, 3) patch faces (their boundary edges are never touched).
-    locked_keys : undirected edge keys (``topology.edge_keys`` with n = len(points)) that must
-        not be created, e.g. mesh edges outside the patch joining two of its boundary vertices.
-    Each pass flips an independent set of edges (no face takes part in two flips).
-    Returns (faces, number of flips).
+    An edge a -> b (face a b c1) / b -> a (face b a c2) becomes c1 - c2. Each pass flips an
+    independent set (no face takes part twice, highest gain first) and never creates an edge
+    that exists already or is locked. Returns (faces, number of flips).
     """
     faces = np.array(faces, dtype=np.int64)
     n = len(points)
@@ -53,41 +50,93 @@ def delaunay_flips(points: np.ndarray, faces: np.ndarray, locked_keys: np.ndarra
         h1, h2, keys = _interior_edges(faces, n)
         if len(h1) == 0:
             break
-        a, b = faces.ravel()[h1], faces.ravel()[h2]  # edge a -> b in face f1, b -> a in face f2
+        a, b = faces.ravel()[h1], faces.ravel()[h2]
         f1, f2 = h1 // 3, h2 // 3
         c1 = faces[f1, (h1 % 3 + 2) % 3]
         c2 = faces[f2, (h2 % 3 + 2) % 3]
-        excess = (_corner_angle(points[a], points[b], points[c1])
-                  + _corner_angle(points[a], points[b], points[c2]) - np.pi)
+        g = gain(a, b, c1, c2, faces)
         new_keys = topology.edge_keys(c1, c2, n)
-        want = (excess > 1e-9) & (c1 != c2) & ~np.isin(new_keys, keys) & ~np.isin(new_keys, locked)
+        want = (g > 1e-9) & (c1 != c2) & ~np.isin(new_keys, keys) & ~np.isin(new_keys, locked)
         if not want.any():
             break
         cand = np.nonzero(want)[0]
-        # independent set: an edge flips when it has the largest excess on both of its faces
-        priority = excess[cand] + 1e-12 * np.arange(len(cand)) / max(len(cand), 1)
+        priority = g[cand] + 1e-12 * np.arange(len(cand)) / max(len(cand), 1)
         best = np.full(len(faces), -np.inf)
         np.maximum.at(best, f1[cand], priority)
         np.maximum.at(best, f2[cand], priority)
         sel = cand[(best[f1[cand]] == priority) & (best[f2[cand]] == priority)]
         _, first = np.unique(new_keys[sel], return_index=True)
         sel = sel[np.sort(first)]
-        aa, bb, cc1, cc2 = faces.ravel()[h1[sel]], faces.ravel()[h2[sel]], c1[sel], c2[sel]
+        aa, bb, cc1, cc2 = a[sel], b[sel], c1[sel], c2[sel]
         faces[f1[sel]] = np.stack([aa, cc2, cc1], axis=1)
         faces[f2[sel]] = np.stack([cc2, bb, cc1], axis=1)
         total += len(sel)
     return faces, total
 
 
+def delaunay_flips(points: np.ndarray, faces: np.ndarray, locked_keys: np.ndarray | None = None,
+                   max_passes: int = 100) -> tuple[np.ndarray, int]:
+    """Swap interior edges whose opposite angles sum to more than pi, until none is left.
+
+    points : (n, 3); faces : (m, 3) patch faces (their boundary edges are never touched).
+    locked_keys : undirected edge keys (``topology.edge_keys`` with n = len(points)) that must
+        not be created, e.g. mesh edges outside the patch joining two of its boundary vertices.
+    Returns (faces, number of flips).
+    """
+    def excess(a, b, c1, c2, faces):
+        return (_corner_angle(points[a], points[b], points[c1])
+                + _corner_angle(points[a], points[b], points[c2]) - np.pi)
+    return _flip_edges(points, faces, locked_keys, excess, max_passes)
+
+
+def split_long_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray, limit: float = 4.0 / 3.0,
+                     max_passes: int = 20):
+    """Split interior edges longer than ``limit`` times the mean sigma of their ends at the midpoint.
+
+    Patch boundary edges are left alone (they belong to the surrounding mesh). Each pass splits
+    an independent set (no face takes part twice). Returns (points, sigma, faces).
+    """
+    points = np.array(points, dtype=np.float64)
+    sigma = np.array(sigma, dtype=np.float64)
+    faces = np.array(faces, dtype=np.int64)
+    for _ in range(max_passes):
+        h1, h2, _ = _interior_edges(faces, len(points))
+        a, b = faces.ravel()[h1], faces.ravel()[h2]
+        length = np.linalg.norm(points[a] - points[b], axis=1)
+        excess = length / (0.5 * (sigma[a] + sigma[b])) - limit
+        cand = np.nonzero(excess > 0)[0]
+        if len(cand) == 0:
+            break
+        f1, f2 = h1[cand] // 3, h2[cand] // 3
+        priority = excess[cand] + 1e-12 * np.arange(len(cand)) / len(cand)
+        best = np.full(len(faces), -np.inf)
+        np.maximum.at(best, f1, priority)
+        np.maximum.at(best, f2, priority)
+        keep = (best[f1] == priority) & (best[f2] == priority)
+        sel, f1, f2 = cand[keep], f1[keep], f2[keep]
+        aa, bb = a[sel], b[sel]
+        c1 = faces[f1, (h1[sel] % 3 + 2) % 3]
+        c2 = faces[f2, (h2[sel] % 3 + 2) % 3]
+        x = len(points) + np.arange(len(sel))
+        points = np.vstack([points, 0.5 * (points[aa] + points[bb])])
+        sigma = np.concatenate([sigma, 0.5 * (sigma[aa] + sigma[bb])])
+        faces[f1] = np.stack([aa, x, c1], 1)
+        faces[f2] = np.stack([bb, x, c2], 1)
+        faces = np.vstack([faces, np.stack([x, bb, c1], 1), np.stack([x, aa, c2], 1)])
+    return points, sigma, faces
+
+
 def refine_patches(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray,
                    locked_keys: np.ndarray | None = None, density: float = DENSITY,
-                   max_rounds: int = 40, max_vertices: int = 2_000_000):
+                   max_rounds: int = 40, max_vertices: int = 2_000_000, long_edge_limit: float | None = 1.5):
     """Liepa refinement of patch triangles.
 
     points : (n, 3) patch vertices (boundary vertices first); sigma : (n,) target edge length at
     each vertex (mean length of the mesh edges at a boundary vertex); faces : (m, 3) patch faces.
     A triangle is split at its centroid c when density * |c - v| exceeds both sigma(c) and
     sigma(v) for each of its corners v; sigma(c) is the mean of the corners'.
+    Edges still longer than ``long_edge_limit`` times their ends' sigma (chords the triangulation
+    drew between boundary vertices) are then split at their midpoints.
     Returns (points, sigma, faces) with new vertices appended.
     """
     points = np.array(points, dtype=np.float64)
@@ -111,6 +160,9 @@ def refine_patches(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray,
                            np.stack([c, a, x], 1)])
         # locked keys were computed for the original vertex count; keep them comparable
         faces, _ = delaunay_flips(points, faces, _rekey(locked_keys, n0, len(points)))
+    if long_edge_limit:
+        points, sigma, faces = split_long_edges(points, sigma, faces, long_edge_limit)
+        faces, _ = delaunay_flips(points, faces, _rekey(locked_keys, n0, len(points)))
     return points, sigma, faces
 
 
@@ -119,3 +171,118 @@ def _rekey(keys: np.ndarray | None, n_old: int, n_new: int) -> np.ndarray | None
         return keys
     lo, hi = np.divmod(np.asarray(keys, np.int64), n_old)
     return lo * n_new + hi
+
+
+def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray, n_fixed: int,
+                         limit: float = 0.55, locked_keys: np.ndarray | None = None, max_passes: int = 10):
+    """Collapse interior edges shorter than ``limit`` times their ends' mean sigma.
+
+    Only vertices with index >= n_fixed move: an edge between two such vertices collapses to its
+    midpoint, an edge from one to a fixed vertex collapses onto the fixed one. An edge collapses
+    only when its ends share exactly its two opposite vertices (the link condition, so the patch
+    stays a manifold disc) and when no locked edge would be created. Each pass collapses edges
+    far enough apart that no face is touched twice. Returns (points, sigma, faces); vertices that
+    disappear are dropped and the rest renumbered (fixed vertices keep their indices).
+    """
+    points = np.array(points, dtype=np.float64)
+    sigma = np.array(sigma, dtype=np.float64)
+    faces = np.array(faces, dtype=np.int64)
+    locked = np.zeros(0, np.int64) if locked_keys is None else np.asarray(locked_keys, np.int64)
+    n = len(points)
+    for _ in range(max_passes):
+        h1, h2, keys = _interior_edges(faces, n)
+        a, b = faces.ravel()[h1], faces.ravel()[h2]
+        length = np.linalg.norm(points[a] - points[b], axis=1)
+        movable = (a >= n_fixed) | (b >= n_fixed)
+        cand = np.nonzero(movable & (length < limit * 0.5 * (sigma[a] + sigma[b])))[0]
+        if len(cand) == 0:
+            break
+        # the vertex that goes away (src) and the one that stays (dst)
+        ca, cb = a[cand], b[cand]
+        src = np.where(ca >= n_fixed, ca, cb)
+        dst = np.where(ca >= n_fixed, cb, ca)
+        both_free = (ca >= n_fixed) & (cb >= n_fixed)
+        # link condition: exactly two common neighbours
+        all_edges = topology.unique_edges(faces)
+        nbr_i = np.concatenate([all_edges[:, 0], all_edges[:, 1]])
+        nbr_j = np.concatenate([all_edges[:, 1], all_edges[:, 0]])
+        order = np.argsort(nbr_i, kind="stable")
+        nbr_i, nbr_j = nbr_i[order], nbr_j[order]
+        start = np.searchsorted(nbr_i, np.arange(n))
+        count = np.bincount(nbr_i, minlength=n)
+        adjacency = np.sort(topology.directed_keys(nbr_i, nbr_j, n))
+        owner = np.repeat(np.arange(len(cand)), count[src])
+        offs = np.arange(count[src].sum()) - np.repeat(np.cumsum(count[src]) - count[src], count[src])
+        neighbour = nbr_j[start[src][owner] + offs]
+        probe = topology.directed_keys(dst[owner], neighbour, n)
+        pos = np.minimum(np.searchsorted(adjacency, probe), len(adjacency) - 1)
+        common = np.bincount(owner, weights=(adjacency[pos] == probe), minlength=len(cand))
+        # edges the survivor gains must not be locked mesh edges
+        gained = topology.edge_keys(dst[owner], neighbour, n)
+        bad_gain = np.bincount(owner, weights=np.isin(gained, locked) & (neighbour != dst[owner]),
+                               minlength=len(cand))
+        ok = (common == 2) & (bad_gain == 0)
+        cand, src, dst, both_free = cand[ok], src[ok], dst[ok], both_free[ok]
+        if len(cand) == 0:
+            break
+        # independence: the edge must be the top candidate over every face around both ends
+        priority = 1.0 + 1e-9 * np.arange(len(cand)) / len(cand) - length[cand] / length[cand].max()
+        vp = np.full(n, -np.inf)
+        np.maximum.at(vp, src, priority)
+        np.maximum.at(vp, dst, priority)
+        fp = vp[faces].max(axis=1)
+        region = np.full(n, -np.inf)
+        np.maximum.at(region, faces.ravel(), np.repeat(fp, 3))
+        sel = (region[src] == priority) & (region[dst] == priority)
+        src, dst, both_free = src[sel], dst[sel], both_free[sel]
+        points[dst[both_free]] = 0.5 * (points[dst[both_free]] + points[src[both_free]])
+        target = np.arange(n)
+        target[src] = dst
+        faces = target[faces]
+        alive = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
+        faces = faces[alive]
+    # drop vanished free vertices, keep fixed ones in place
+    used = np.zeros(n, bool)
+    used[faces.ravel()] = True
+    used[:n_fixed] = True
+    remap = np.cumsum(used) - 1
+    return points[used], sigma[used], remap[faces]
+
+
+def improve_patches(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray, n_fixed: int,
+                    locked_keys: np.ndarray | None = None):
+    """Even out edge lengths after the patch took its faired shape: collapse too-short edges,
+    split too-long ones, then swap to Delaunay. locked_keys are keyed with n = n_fixed.
+    """
+    points, sigma, faces = collapse_short_edges(points, sigma, faces, n_fixed,
+                                                locked_keys=_rekey(locked_keys, n_fixed, len(points)))
+    points, sigma, faces = split_long_edges(points, sigma, faces)
+    faces, _ = delaunay_flips(points, faces, _rekey(locked_keys, n_fixed, len(points)))
+    return points, sigma, faces
+
+
+def tangential_relaxation(points: np.ndarray, faces: np.ndarray, n_fixed: int, iterations: int = 5,
+                          step: float = 0.5) -> np.ndarray:
+    """Move free vertices (index >= n_fixed) towards the area-weighted centre of their faces,
+    within their tangent planes, which evens out triangle sizes without changing the shape
+    beyond second order in the edge length."""
+    points = np.array(points, dtype=np.float64)
+    n = len(points)
+    corner_vertex = faces.ravel()
+    free = np.arange(n) >= n_fixed
+    for _ in range(iterations):
+        tri = points[faces]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        area = 0.5 * np.linalg.norm(cross, axis=1)
+        centre = tri.mean(axis=1)
+        weight = np.bincount(corner_vertex, weights=np.repeat(area, 3), minlength=n)
+        target = np.stack([np.bincount(corner_vertex, weights=np.repeat(area * centre[:, c], 3), minlength=n)
+                           for c in range(3)], axis=1) / np.maximum(weight, 1e-300)[:, None]
+        normal = np.stack([np.bincount(corner_vertex, weights=np.repeat(cross[:, c], 3), minlength=n)
+                           for c in range(3)], axis=1)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+        move = target - points
+        move -= np.einsum("ij,ij->i", move, normal)[:, None] * normal
+        ok = free & (weight > 0)
+        points[ok] += step * move[ok]
+    return points
