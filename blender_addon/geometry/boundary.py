@@ -123,11 +123,14 @@ def find_boundary_loops(faces, n_vertices: int | None = None) -> list[np.ndarray
     if len(h) == 0:
         return []
     a, b = topology.half_edges(faces)
-    fans = topology.corner_fans(faces, n_vertices)
     # mesh half-edge a->b in face f becomes hole edge b->a; its start corner is the b corner of f
     end_corner = 3 * (h // 3) + (h % 3 + 1) % 3
     start_v, end_v = b[h], a[h]
-    start_fan, end_fan = fans[end_corner], fans[h]
+    if len(np.unique(start_v)) == len(start_v):
+        start_fan = end_fan = np.zeros(len(h), np.int64)  # no vertex where loops meet: pairing is unique
+    else:
+        fans = topology.corner_fans(faces, n_vertices)
+        start_fan, end_fan = fans[end_corner], fans[h]
     succ = _pair_at_vertices(end_v, end_fan, start_v, start_fan)
     label, dist = _cycles(succ)
     keep = label >= 0
@@ -145,8 +148,9 @@ def find_boundary_loops(faces, n_vertices: int | None = None) -> list[np.ndarray
     return loops
 
 
-def loop_stats(vertices: np.ndarray, loop: np.ndarray, max_points_for_diameter: int = 1500) -> LoopStats:
-    """Perimeter, area, edge count, diameter and edge lengths of one loop."""
+def loop_stats(vertices: np.ndarray, loop: np.ndarray, max_points_for_diameter: int = 400) -> LoopStats:
+    """Perimeter, area, edge count, diameter and edge lengths of one loop (the diameter of a
+    loop with more than max_points_for_diameter vertices is taken over an even subsample)."""
     p = np.asarray(vertices, dtype=np.float64)[loop]
     edges = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
     centred = p - p.mean(axis=0)

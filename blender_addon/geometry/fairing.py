@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import topology
-from .sparse import GraphLaplacian, conjugate_gradient
+from .sparse import CooMatrix, GraphLaplacian, conjugate_gradient
 
 
 def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int = 2,
@@ -34,29 +34,16 @@ def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int =
     if np.any(free_local >= n) or np.any(used[np.minimum(free_local, n - 1)] != free):
         raise ValueError("every free vertex must belong to one of the given faces")
     lap = GraphLaplacian.from_edges(n, topology.unique_edges(local_faces))
-    deg = np.maximum(lap.degree, 1)
+    K = CooMatrix.laplacian(lap)
+    # order 1: -K (positive definite on the free block); order 2: K D^-1 K, symmetric because the
+    # umbrella operator D^-1 K is multiplied by D
+    M = K.scale_rows(-np.ones(n)) if order == 1 else K @ K.scale_rows(1.0 / np.maximum(lap.degree, 1))
     x = vertices[used]
     is_free = np.zeros(n, bool)
     is_free[free_local] = True
-
-    def operator(z: np.ndarray) -> np.ndarray:
-        if order == 1:
-            return -lap.apply(z)
-        return lap.apply(lap.apply(z) / deg[:, None])
-
-    def matvec(u: np.ndarray) -> np.ndarray:
-        z = np.zeros((n, 3))
-        z[free_local] = u
-        return operator(z)[free_local]
-
-    fixed = np.where(is_free[:, None], 0.0, x)
-    b = -operator(fixed)[free_local]
-    if order == 1:
-        diagonal = deg[free_local]
-    else:
-        # diag(K D^-1 K)_i = deg_i + sum over neighbours j of 1 / deg_j
-        inv_nb = np.bincount(lap.rows, weights=1.0 / deg[lap.cols], minlength=n)
-        diagonal = (deg + inv_nb)[free_local]
-    u, iterations = conjugate_gradient(matvec, b, x[free_local], 1.0 / diagonal, tol, max_iterations)
+    fixed_local = np.nonzero(~is_free)[0]
+    A = M.select(free_local, free_local)
+    b = -M.select(free_local, fixed_local)(x[fixed_local])
+    u, iterations = conjugate_gradient(A, b, x[free_local], 1.0 / A.diagonal(), tol, max_iterations)
     vertices[free] = u
     return vertices, iterations

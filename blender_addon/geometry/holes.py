@@ -17,7 +17,7 @@ from . import topology
 from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .fairing import fair
 from .refine import DENSITY, improve_patches, refine_patches, tangential_relaxation
-from .triangulate import triangulate_hole
+from .triangulate import triangulate_holes
 
 
 class OuterBorder(str, Enum):
@@ -215,17 +215,17 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None):
     # one batch of patches: each hole gets its own copy of its loop vertices
     points, sigma, patch_faces, locked, global_of_loop, hole_of_vertex = [], [], [], [], [], []
     offset = 0
-    for h, (record, loop) in enumerate(todo):
-        chords = index.existing_chords(loop)
-        tris = triangulate_hole(vertices[loop], index.outside_normals(loop), chords,
-                                options.max_triangulation_loop)
+    chords = [index.existing_chords(loop) for _, loop in todo]
+    triangulations = triangulate_holes([(vertices[loop], index.outside_normals(loop), c)
+                                        for (_, loop), c in zip(todo, chords)], options.max_triangulation_loop)
+    for h, ((record, loop), tris) in enumerate(zip(todo, triangulations)):
         points.append(vertices[loop])
         target = index.mean_edge[loop]
         if options.maxedgelen is not None:
             target = np.minimum(target, options.maxedgelen)
         sigma.append(target)
         patch_faces.append(tris + offset)
-        i, k = np.nonzero(np.triu(chords))
+        i, k = np.nonzero(np.triu(chords[h]))
         locked.append(np.stack([i, k], 1) + offset)
         global_of_loop.append(loop)
         hole_of_vertex.append(np.full(len(loop), h))

@@ -52,9 +52,13 @@ def edge_face_counts(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np
 
 
 def unique_edges(faces: np.ndarray) -> np.ndarray:
-    """(e, 2) undirected edges of the faces, each once, lower index first."""
+    """(e, 2) undirected edges of the faces, each once, lower index first, sorted."""
+    if len(faces) == 0:
+        return np.zeros((0, 2), np.int64)
     a, b = half_edges(faces)
-    return np.unique(np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1), axis=0)
+    n = int(faces.max()) + 1
+    keys = np.unique(edge_keys(a, b, n))
+    return np.stack([keys // n, keys % n], axis=1)
 
 
 def connected_components(n: int, pairs: np.ndarray) -> np.ndarray:
@@ -135,13 +139,15 @@ def remove_unused_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.
     return vertices[used], remap[faces], remap
 
 
-def corner_fans(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+def corner_fans(faces: np.ndarray, n_vertices: int, extra_joins: np.ndarray | None = None) -> np.ndarray:
     """(3m,) fan label per face corner: corners of one vertex joined across manifold edges.
 
     Two corners of vertex v (in faces f and g) share a fan when f and g meet along an edge
     {v, w} used by exactly those two faces. A vertex whose corners fall into several fans is a
     non-manifold (bow-tie) vertex, and an edge used by three or more faces never joins fans.
-    Labels are corner indices (face * 3 + corner) of the fan's first corner.
+    extra_joins : (k, 2) half-edge pairs joined as well (e.g. the chosen pair of faces at an
+    edge with more than two). Labels are corner indices (face * 3 + corner) of the fan's first
+    corner.
     """
     m = len(faces)
     a, b = half_edges(faces)
@@ -154,6 +160,9 @@ def corner_fans(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     # manifold edges: exactly two half-edges; h1 and h2 are their positions in the corner array
     first = np.nonzero(start & (counts[group] == 2))[0]
     h1, h2 = order[first], order[first + 1]
+    if extra_joins is not None and len(extra_joins):
+        h1 = np.concatenate([h1, extra_joins[:, 0]])
+        h2 = np.concatenate([h2, extra_joins[:, 1]])
     # half-edge h = corner h (start vertex a[h]); its end vertex is corner 3*(h//3) + (h%3+1)%3
     nxt = lambda h: 3 * (h // 3) + (h % 3 + 1) % 3  # noqa: E731
     # for each vertex of the shared edge, the corner of that vertex in each face
