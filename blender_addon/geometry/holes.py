@@ -42,7 +42,7 @@ class HoleOptions:
     refine: bool = True
     density: float = DENSITY
     fairing_order: int = 2  # 0 none, 1 Laplacian (C0), 2 bi-Laplacian (C1)
-    quality_rounds: int = 1  # remesh-and-fair rounds after the first fairing
+    quality_rounds: int = 2  # remesh-and-fair rounds after the first fairing
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
     def __post_init__(self):
@@ -250,7 +250,6 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None):
             points, sigma, patch_faces = improve_patches(points, sigma, patch_faces, n_loop, locked_keys)
             points, its = fairing(points, patch_faces)
             report.fairing_iterations += its
-        if options.refine:
             points = tangential_relaxation(points, patch_faces, n_loop)
     n_new = len(points) - n_loop
     to_global = np.concatenate([global_of_loop, n + np.arange(n_new)])

@@ -174,8 +174,10 @@ def _rekey(keys: np.ndarray | None, n_old: int, n_new: int) -> np.ndarray | None
 
 
 def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray, n_fixed: int,
-                         limit: float = 0.55, locked_keys: np.ndarray | None = None, max_passes: int = 10):
-    """Collapse interior edges shorter than ``limit`` times their ends' mean sigma.
+                         limit: float = 0.55, locked_keys: np.ndarray | None = None, max_passes: int = 10,
+                         low_valence_limit: float = 0.9):
+    """Collapse interior edges shorter than ``limit`` times their ends' mean sigma (or than
+    ``low_valence_limit`` times it when a free end has valence 3 or 4).
 
     Only vertices with index >= n_fixed move: an edge between two such vertices collapses to its
     midpoint, an edge from one to a fixed vertex collapses onto the fixed one. An edge collapses
@@ -194,14 +196,20 @@ def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarra
         a, b = faces.ravel()[h1], faces.ravel()[h2]
         length = np.linalg.norm(points[a] - points[b], axis=1)
         movable = (a >= n_fixed) | (b >= n_fixed)
-        cand = np.nonzero(movable & (length < limit * 0.5 * (sigma[a] + sigma[b])))[0]
+        mean_sigma = 0.5 * (sigma[a] + sigma[b])
+        # free vertices of valence 3 or 4 squeeze their neighbours; they go at a looser limit
+        valence = np.bincount(topology.unique_edges(faces).ravel(), minlength=n)
+        crowded = ((a >= n_fixed) & (valence[a] <= 4)) | ((b >= n_fixed) & (valence[b] <= 4))
+        cand = np.nonzero(movable & ((length < limit * mean_sigma) | (crowded & (length < low_valence_limit * mean_sigma))))[0]
         if len(cand) == 0:
             break
         # the vertex that goes away (src) and the one that stays (dst)
         ca, cb = a[cand], b[cand]
-        src = np.where(ca >= n_fixed, ca, cb)
-        dst = np.where(ca >= n_fixed, cb, ca)
-        both_free = (ca >= n_fixed) & (cb >= n_fixed)
+        # the free end goes; between two free ends, the crowded (lower valence) one goes
+        a_goes = (ca >= n_fixed) & ((cb < n_fixed) | (valence[ca] <= valence[cb]))
+        src = np.where(a_goes, ca, cb)
+        dst = np.where(a_goes, cb, ca)
+        both_free = (ca >= n_fixed) & (cb >= n_fixed) & (valence[ca] > 4) & (valence[cb] > 4)
         # link condition: exactly two common neighbours
         all_edges = topology.unique_edges(faces)
         nbr_i = np.concatenate([all_edges[:, 0], all_edges[:, 1]])
@@ -251,13 +259,14 @@ def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarra
 
 def improve_patches(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray, n_fixed: int,
                     locked_keys: np.ndarray | None = None):
-    """Even out edge lengths after the patch took its faired shape: collapse too-short edges,
-    split too-long ones, then swap to Delaunay. locked_keys are keyed with n = n_fixed.
+    """Even out edge lengths after the patch took its faired shape: split too-long edges, swap to
+    Delaunay, then collapse too-short edges and crowded low-valence vertices.
+    locked_keys are keyed with n = n_fixed.
     """
-    points, sigma, faces = collapse_short_edges(points, sigma, faces, n_fixed,
-                                                locked_keys=_rekey(locked_keys, n_fixed, len(points)))
     points, sigma, faces = split_long_edges(points, sigma, faces)
     faces, _ = delaunay_flips(points, faces, _rekey(locked_keys, n_fixed, len(points)))
+    points, sigma, faces = collapse_short_edges(points, sigma, faces, n_fixed,
+                                                locked_keys=_rekey(locked_keys, n_fixed, len(points)))
     return points, sigma, faces
 
 
