@@ -114,19 +114,25 @@ def sphere_rms(vertices: np.ndarray, radius: float) -> float:
 
 
 def large_scan_with_holes(target_faces: int = 200_000, holes: int = 50, seed: int = 3):
-    """A face scan of about target_faces triangles (after punching) with `holes` holes 3-15 mm."""
-    vertices, faces = face_scan(resolution=2, front_z=-100.0)
-    z = vertices[faces].mean(axis=1)[:, 2]
-    vertices, faces, _ = topology.remove_unused_vertices(vertices, faces[np.argsort(-z)[:target_faces + 3000]])
+    """A face scan of at least target_faces triangles (after punching) with `holes` holes 3-15 mm:
+    the frontmost faces of the ground-truth head generator at twice the sample's resolution."""
+    full_vertices, full_faces = face_scan(resolution=2, front_z=-1e9)
+    order = np.argsort(-full_vertices[full_faces].mean(axis=1)[:, 2])
     rng = np.random.default_rng(seed)
-    inner = np.nonzero(vertices[:, 2] > np.sort(vertices[:, 2])[len(vertices) // 3])[0]
+    front = full_vertices[np.unique(full_faces[order[:target_faces // 2]])]  # centres well inside the border
     centres, diameters = [], []
     while len(centres) < holes:
-        p, d = vertices[rng.choice(inner)], rng.uniform(3.0, 15.0)
+        p, d = front[rng.integers(len(front))], rng.uniform(3.0, 15.0)
         if all(np.linalg.norm(p - q) > (d + e) / 2 + 3 for q, e in zip(centres, diameters)):
             centres.append(p)
             diameters.append(d)
-    return vertices, punch_holes(vertices, faces, np.array(centres), np.array(diameters))
+    keep = target_faces
+    while True:  # grow the crop until the punched scan still has target_faces triangles
+        vertices, faces, _ = topology.remove_unused_vertices(full_vertices, full_faces[order[:keep]])
+        punched = punch_holes(vertices, faces, np.array(centres), np.array(diameters))
+        if len(punched) >= target_faces:
+            return vertices, punched
+        keep += target_faces - len(punched)
 
 
 def main() -> None:

@@ -46,6 +46,9 @@ class HoleOptions:
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
     def __post_init__(self):
+        choices = [b.value for b in OuterBorder]
+        if self.outer_border not in choices:
+            raise ValueError(f"outer_border={self.outer_border!r} but expected one of {choices}")
         self.outer_border = OuterBorder(self.outer_border)
         if self.border_measure not in ("perimeter", "diameter"):
             raise ValueError(f"border_measure={self.border_measure!r} but expected 'perimeter' or 'diameter'")

@@ -1,0 +1,78 @@
+"""Hole filling on the sample's ground-truth face scan with punched holes (issue 8)."""
+import numpy as np
+import pytest
+
+from benchmarks.bench_holes import hole_metrics, punched_face_scan
+from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, loop_stats
+
+
+@pytest.fixture(scope="session")
+def filled_scan():
+    v0, f0, punched, centres, diameters = punched_face_scan()
+    v, f, report = fill_holes(v0, punched)
+    rows = hole_metrics(v0, f0, punched, v, f, report, centres, diameters)
+    return v0, f0, punched, v, f, report, rows
+
+
+def test_the_fixture_is_an_open_scan_with_one_border_and_the_punched_holes(filled_scan):
+    v0, f0, punched, *_ = filled_scan
+    assert len(find_boundary_loops(f0, len(v0))) == 1
+    assert len(find_boundary_loops(punched, len(v0))) >= 13  # 12 sites, the 2 mm one may split in two
+
+
+def test_after_filling_only_the_outer_border_remains(filled_scan):
+    v0, f0, punched, v, f, report, rows = filled_scan
+    loops = find_boundary_loops(f, len(v))
+    assert len(loops) == 1
+    border = loop_stats(v, loops[0])
+    original = loop_stats(v0, find_boundary_loops(f0, len(v0))[0])
+    assert border.edge_count == original.edge_count
+    assert border.perimeter == pytest.approx(original.perimeter)
+    assert len(report.skipped) == 0 and all(r["filled"] for r in rows)
+
+
+def test_filled_surface_lies_on_the_ground_truth(filled_scan):
+    rows = filled_scan[-1]
+    for r in rows:
+        if r["diameter"] <= 10:
+            assert r["mean_distance"] <= 0.2, r
+        else:  # not promised by the issue, but a regression guard for the 12 and 15 mm holes
+            assert r["mean_distance"] <= 0.3, r
+
+
+def test_new_triangles_are_well_shaped(filled_scan):
+    rows = filled_scan[-1]
+    angles = np.concatenate([r["angles"] for r in rows])
+    assert (angles >= 20).mean() >= 0.95
+    assert angles.min() > 5
+
+
+def test_new_edges_match_the_boundary_density(filled_scan):
+    rows = filled_scan[-1]
+    ratios = np.concatenate([r["ratios"] for r in rows])
+    assert len(ratios) > 300
+    assert ratios.min() >= 0.5 and ratios.max() <= 2.0
+
+
+def test_new_geometry_is_appended_per_hole_and_consistently_oriented(filled_scan):
+    v0, f0, punched, v, f, report, _ = filled_scan
+    assert np.array_equal(v[:len(v0)], v0) and np.array_equal(f[:len(punched)], punched)
+    assert sum(h.new_faces for h in report.holes) == len(f) - len(punched)
+    assert sum(h.new_vertices for h in report.holes) == len(v) - len(v0)
+    # every directed edge at most once: the patches are oriented like the scan
+    directed = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    assert len(np.unique(directed, axis=0)) == len(directed)
+
+
+def test_size_limits_skip_holes_with_a_reason(filled_scan):
+    v0, _, punched, *_ = filled_scan
+    v, f, report = fill_holes(v0, punched, HoleOptions(max_diameter_mm=9.0))
+    skipped = report.skipped
+    assert skipped and all(h.stats.diameter > 9.0 and "wider than 9 mm" in h.reason for h in skipped)
+    assert all(h.stats.diameter <= 9.0 for h in report.filled)
+    assert len(find_boundary_loops(f, len(v))) == 1 + len(skipped)
+    d = report.to_dict()
+    assert d["skipped"] == len(skipped) and d["filled"] == len(report.filled)
+    assert f"{len(skipped)} skipped" in report.summary() and "wider than 9 mm" in report.summary()
+    _, _, by_edges = fill_holes(v0, punched, HoleOptions(max_edges=20))
+    assert all(h.stats.edge_count > 20 for h in by_edges.skipped) and by_edges.skipped

@@ -1,0 +1,149 @@
+"""Boundary loops, triangulation, fairing and the sparse solver on shapes with known answers."""
+import numpy as np
+import pytest
+
+from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, loop_stats, punch_holes, shapes, topology
+from blender_addon.geometry.fairing import fair
+from blender_addon.geometry.sparse import CooMatrix, conjugate_gradient
+from blender_addon.geometry.triangulate import triangulate_holes, triangulate_loop
+
+
+def grid_with_square_hole(n=12, hole=(4, 6)):
+    """A flat grid with the cells [hole[0], hole[1]) x [hole[0], hole[1]) removed."""
+    v, f = shapes.grid(n, n)
+    cx, cy = v[f].mean(axis=1)[:, 0], v[f].mean(axis=1)[:, 1]
+    inside = (cx > hole[0]) & (cx < hole[1]) & (cy > hole[0]) & (cy < hole[1])
+    return v, f[~inside]
+
+
+def test_loops_are_ordered_and_measured():
+    v, f = grid_with_square_hole()
+    loops = find_boundary_loops(f, len(v))
+    assert len(loops) == 2
+    stats = sorted((loop_stats(v, l) for l in loops), key=lambda s: s.perimeter)
+    hole, border = stats
+    assert hole.edge_count == 8 and hole.perimeter == pytest.approx(8.0) and hole.area == pytest.approx(4.0)
+    assert hole.diameter == pytest.approx(np.sqrt(8.0)) and hole.mean_edge_length == pytest.approx(1.0)
+    assert border.edge_count == 44 and border.perimeter == pytest.approx(44.0)
+    for loop in loops:  # consecutive loop vertices are mesh neighbours
+        step = np.linalg.norm(v[np.roll(loop, -1)] - v[loop], axis=1)
+        assert np.allclose(step, 1.0)
+
+
+def test_hole_order_makes_patch_triangles_face_like_the_mesh():
+    v, f = grid_with_square_hole()
+    loop = min(find_boundary_loops(f, len(v)), key=len)
+    tris = loop[triangulate_loop(v[loop])]
+    normals = topology.face_normals(v, tris, unit=False)
+    assert np.all(normals[:, 2] >= -1e-12) and normals[:, 2].sum() == pytest.approx(2 * 4.0)
+
+
+def test_loops_touching_at_a_bow_tie_vertex_stay_apart():
+    v, f = shapes.grid(8, 8)
+    centroid = v[f].mean(axis=1)
+    # remove two cells meeting only at the corner vertex (4, 4)
+    gone = ((np.abs(centroid[:, 0] - 3.5) < 0.5) & (np.abs(centroid[:, 1] - 3.5) < 0.5)) | \
+           ((np.abs(centroid[:, 0] - 4.5) < 0.5) & (np.abs(centroid[:, 1] - 4.5) < 0.5))
+    loops = find_boundary_loops(f[~gone], len(v))
+    holes = [l for l in loops if len(l) == 4]
+    assert len(holes) == 2 and all(36 in l for l in holes)
+    out_v, out_f, report = fill_holes(v, f[~gone])
+    assert len(report.filled) == 2 and len(find_boundary_loops(out_f, len(out_v))) == 1
+
+
+def test_triangulation_of_a_convex_polygon_covers_it_once():
+    t = np.linspace(0, 2 * np.pi, 17)[:-1]
+    p = np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=1)
+    tris = triangulate_loop(p)
+    assert len(tris) == 14 and len(np.unique(np.sort(tris, axis=1), axis=0)) == 14
+    area = topology.face_areas(p, tris).sum()
+    assert area == pytest.approx(0.5 * 16 * np.sin(2 * np.pi / 16))
+    # chords forbidden (existing mesh edges) are not used when avoidable
+    forbidden = np.zeros((16, 16), bool)
+    forbidden[0, 8] = forbidden[8, 0] = True
+    tris = triangulate_loop(p, forbidden=forbidden)
+    edges = {tuple(e) for e in topology.unique_edges(tris)}
+    assert (0, 8) not in edges
+
+
+def test_long_loops_are_cut_into_pieces_that_still_tile_the_hole():
+    t = np.linspace(0, 2 * np.pi, 201)[:-1]
+    p = np.stack([np.cos(t), 0.5 * np.sin(t), np.zeros_like(t)], axis=1)
+    (tris,) = triangulate_holes([(p, None, None)], max_dp=60)
+    assert len(tris) == 198
+    assert topology.face_areas(p, tris).sum() == pytest.approx(np.pi * 0.5 * np.cos(np.pi / 200) ** 2, rel=1e-3)
+    assert np.all(topology.face_normals(p, tris)[:, 2] > 0)
+
+
+def test_a_hole_in_a_plane_is_filled_flat_with_fresh_vertices():
+    v, f = shapes.grid(30, 30, spacing=1.0)
+    punched = punch_holes(v, f, [[15.0, 15.0, 0.0]], [9.0])
+    out_v, out_f, report = fill_holes(v, punched)
+    (hole,) = report.holes
+    assert hole.filled and hole.new_vertices > 10
+    new_v = out_v[hole.first_vertex:hole.first_vertex + hole.new_vertices]
+    assert np.allclose(new_v[:, 2], 0.0, atol=1e-9)
+    new_f = out_f[hole.first_face:]
+    assert np.all(topology.face_normals(out_v, new_f)[:, 2] > 0.99)
+    assert topology.face_areas(out_v, new_f).sum() == pytest.approx(
+        topology.face_areas(v, f).sum() - topology.face_areas(v, punched).sum())
+
+
+def test_bi_laplacian_fairing_follows_curvature_better_than_laplacian():
+    """A closed sphere with a cap removed: with no border kept, the hole closes, and the C1 patch
+    stays closer to the sphere than the membrane (C0) one."""
+    v, f = shapes.icosphere(4, 50.0)
+    punched = punch_holes(v, f, [[0, 0, 50.0]], [40.0])
+    errors = {}
+    for order in (1, 2):
+        out_v, out_f, report = fill_holes(v, punched, HoleOptions(outer_border="none", fairing_order=order, max_diameter_mm=100))
+        assert len(report.filled) == 1 and find_boundary_loops(out_f, len(out_v)) == []
+        errors[order] = np.abs(np.linalg.norm(out_v[len(v):], axis=1) - 50.0).mean()
+    assert errors[2] < 0.3 and errors[2] < 0.25 * errors[1]
+
+
+def test_each_island_keeps_its_own_border():
+    a_v, a_f = grid_with_square_hole()
+    b_v, b_f = grid_with_square_hole()
+    v = np.vstack([a_v, b_v + [0, 0, 50.0]])
+    f = np.vstack([a_f, b_f + len(a_v)])
+    _, out_f, report = fill_holes(v, f, HoleOptions(outer_border="per_island"))
+    assert len(report.borders) == 2 and len(report.filled) == 2
+    _, _, largest_only = fill_holes(v, f)
+    assert len(largest_only.borders) == 1 and len(largest_only.filled) == 3
+
+
+def test_inputs_are_not_modified_and_trivial_meshes_pass_through():
+    v, f = grid_with_square_hole()
+    v_copy, f_copy = v.copy(), f.copy()
+    fill_holes(v, f)
+    assert np.array_equal(v, v_copy) and np.array_equal(f, f_copy)
+    out_v, out_f, report = fill_holes(np.zeros((0, 3)), np.zeros((0, 3), int))
+    assert len(out_v) == 0 and report.holes_found == 0
+    closed_v, closed_f = shapes.icosphere(1)
+    out_v, out_f, report = fill_holes(closed_v, closed_f)
+    assert report.loops_found == 0 and np.array_equal(out_f, closed_f)
+    with pytest.raises(ValueError, match="expected"):
+        HoleOptions(outer_border="all")
+
+
+def test_conjugate_gradient_matches_a_dense_solve():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(40, 40))
+    spd = a @ a.T + 40 * np.eye(40)
+    rows, cols = np.nonzero(spd)
+    m = CooMatrix.build(rows, cols, spd[rows, cols], spd.shape)
+    b = rng.normal(size=(40, 3))
+    x, its = conjugate_gradient(m, b, inverse_diagonal=1 / m.diagonal(), tol=1e-12)
+    assert np.allclose(x, np.linalg.solve(spd, b), atol=1e-9) and its < 40 * 3
+    assert np.allclose((m @ m)(b), spd @ spd @ b)
+
+
+def test_fairing_reproduces_a_plane_exactly():
+    v, f = shapes.grid(10, 10)
+    v[:, 2] = 0.3 * v[:, 0] - 0.2 * v[:, 1]
+    moved = v.copy()
+    inner = np.nonzero((v[:, 0] > 2) & (v[:, 0] < 7) & (v[:, 1] > 2) & (v[:, 1] < 7))[0]
+    moved[inner, 2] += 5.0
+    out, _ = fair(moved, f, inner, order=2)
+    assert np.allclose(out, v, atol=1e-6)
