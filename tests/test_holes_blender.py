@@ -1,0 +1,63 @@
+"""The Blender wrappers (bpy module) give the same results as the numpy functions."""
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from blender_addon.blender.mesh_arrays import arrays_from_mesh, mesh_from_arrays  # noqa: E402
+from blender_addon.blender.mesh_ops import clean_object, fill_holes_object, smooth_object  # noqa: E402
+from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, punch_holes, shapes, smooth  # noqa: E402
+
+
+@pytest.fixture()
+def scene():
+    bpy.ops.wm.read_homefile(use_empty=True)
+    yield bpy.context.scene
+    bpy.ops.wm.read_homefile(use_empty=True)
+
+
+def add_object(scene, name, vertices_m, faces):
+    obj = bpy.data.objects.new(name, mesh_from_arrays(name, vertices_m, faces))
+    scene.collection.objects.link(obj)
+    return obj
+
+
+def punched_grid():
+    v, f = shapes.grid(25, 25, spacing=1.0)  # mm
+    v[:, 2] = 0.02 * (v[:, 0] - 12) ** 2
+    return v, punch_holes(v, f, [[8.0, 8.0, 1.28], [16.0, 15.0, 0.32]], [5.0, 6.0])
+
+
+def test_fill_holes_object_appends_the_same_patches_as_the_numpy_call(scene):
+    v, f = punched_grid()
+    obj = add_object(scene, "scan", v * 0.001, f)  # stored in metres, as the importer does
+    polygons_before = len(obj.data.polygons)
+    given_v, given_f = arrays_from_mesh(obj.data)
+    report = fill_holes_object(obj, HoleOptions(max_diameter_mm=10.0))
+    assert len(report.filled) == 2
+    bv, bf = arrays_from_mesh(obj.data)
+    assert len(find_boundary_loops(bf, len(bv))) == 1
+    expected_v, expected_f, _ = fill_holes(given_v * 1000.0, given_f, HoleOptions(max_diameter_mm=10.0))
+    assert len(obj.data.polygons) == polygons_before + len(expected_f) - len(f)
+    assert np.allclose(bv * 1000.0, expected_v, atol=1e-3)
+    assert np.array_equal(bf[len(given_f):], expected_f[len(given_f):])
+    # thresholds are in mm although the mesh is in metres: a limit between the two holes' sizes
+    # skips exactly one
+    sizes = sorted(h.stats.diameter for h in report.holes)
+    obj2 = add_object(scene, "scan2", v * 0.001, f)
+    partial = fill_holes_object(obj2, HoleOptions(max_diameter_mm=0.5 * (sizes[0] + sizes[1])))
+    assert len(partial.skipped) == 1 and len(partial.filled) == 1
+
+
+def test_smooth_and_clean_objects(scene):
+    clean, f = shapes.icosphere(3, 30.0)
+    rng = np.random.default_rng(0)
+    noisy = clean * (1 + rng.normal(0, 0.01, len(clean)))[:, None]
+    obj = add_object(scene, "ball", noisy * 0.001, f)
+    report = smooth_object(obj, preset=0)
+    bv, _ = arrays_from_mesh(obj.data)
+    expected, _ = smooth(noisy.astype(np.float32).astype(np.float64), f, preset=0)
+    assert np.allclose(bv * 1000.0, expected, atol=1e-3) and report.vertices_moved == len(clean)
+    soup = add_object(scene, "soup", (clean[f].reshape(-1, 3)) * 0.001, np.arange(3 * len(f)).reshape(-1, 3))
+    cleanup = clean_object(soup)
+    assert cleanup.merged_vertices == 3 * len(f) - len(clean) and len(soup.data.vertices) == len(clean)
