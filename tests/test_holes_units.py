@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, loop_stats, punch_holes, shapes, topology
+from blender_addon.geometry import (Cancelled, HoleOptions, fill_holes, find_boundary_loops, loop_stats, punch_holes,
+                                    shapes, topology)
 from blender_addon.geometry.fairing import fair
 from blender_addon.geometry.sparse import CooMatrix, conjugate_gradient
 from blender_addon.geometry.triangulate import triangulate_holes, triangulate_loop
@@ -147,3 +148,13 @@ def test_fairing_reproduces_a_plane_exactly():
     moved[inner, 2] += 5.0
     out, _ = fair(moved, f, inner, order=2)
     assert np.allclose(out, v, atol=1e-6)
+
+
+def test_progress_is_reported_and_a_false_answer_cancels():
+    v, f = grid_with_square_hole()
+    seen = []
+    fill_holes(v, f, progress=lambda fraction, message: seen.append((fraction, message)))
+    fractions = [s[0] for s in seen]
+    assert fractions == sorted(fractions) and len(seen) >= 4 and seen[0][0] == 0.0
+    with pytest.raises(Cancelled, match="cancelled at: refining"):
+        fill_holes(v, f, progress=lambda fraction, message: not message.startswith("refining"))

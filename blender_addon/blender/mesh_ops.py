@@ -44,12 +44,18 @@ def _append_geometry(mesh: bpy.types.Mesh, vertices: np.ndarray, new_faces: np.n
     mesh.validate(clean_customdata=False)
 
 
-def fill_holes_object(obj: bpy.types.Object, options: HoleOptions | None = None,
-                      mm_per_unit: float = MM_PER_METRE) -> HoleReport:
-    """Fill the holes of a mesh object (its outer border stays open); new triangles are appended."""
+def _mm_arrays(obj: bpy.types.Object, mm_per_unit: float):
+    """(mesh, vertices in mm, triangles) of a mesh object."""
     mesh = _mesh_of(obj)
     vertices, faces = arrays_from_mesh(mesh)
-    out_v, out_f, report = fill_holes(vertices * mm_per_unit, faces, options)
+    return mesh, vertices * mm_per_unit, faces
+
+
+def fill_holes_object(obj: bpy.types.Object, options: HoleOptions | None = None,
+                      mm_per_unit: float = MM_PER_METRE, progress=None) -> HoleReport:
+    """Fill the holes of a mesh object (its outer border stays open); new triangles are appended."""
+    mesh, vertices, faces = _mm_arrays(obj, mm_per_unit)
+    out_v, out_f, report = fill_holes(vertices, faces, options, progress=progress)
     if len(out_f) > len(faces):
         _append_geometry(mesh, out_v / mm_per_unit, out_f[len(faces):])
     return report
@@ -58,9 +64,8 @@ def fill_holes_object(obj: bpy.types.Object, options: HoleOptions | None = None,
 def clean_object(obj: bpy.types.Object, options: CleanupOptions | None = None,
                  mm_per_unit: float = MM_PER_METRE) -> CleanupReport:
     """Repair a mesh object's topology; its geometry is replaced by triangles."""
-    mesh = _mesh_of(obj)
-    vertices, faces = arrays_from_mesh(mesh)
-    out_v, out_f, report = clean_mesh(vertices * mm_per_unit, faces, options)
+    mesh, vertices, faces = _mm_arrays(obj, mm_per_unit)
+    out_v, out_f, report = clean_mesh(vertices, faces, options)
     replace_geometry(mesh, out_v / mm_per_unit, out_f)
     return report
 
@@ -68,10 +73,8 @@ def clean_object(obj: bpy.types.Object, options: CleanupOptions | None = None,
 def smooth_object(obj: bpy.types.Object, preset: int | None = None, method: str | None = None,
                   iterations: int | None = None, mm_per_unit: float = MM_PER_METRE, **options) -> SmoothReport:
     """Smooth a mesh object in place (only vertex positions change)."""
-    mesh = _mesh_of(obj)
-    vertices, faces = arrays_from_mesh(mesh)
-    out_v, report = smooth(vertices * mm_per_unit, faces, preset=preset, method=method, iterations=iterations,
-                           **options)
+    mesh, vertices, faces = _mm_arrays(obj, mm_per_unit)
+    out_v, report = smooth(vertices, faces, preset=preset, method=method, iterations=iterations, **options)
     mesh.vertices.foreach_set("co", np.ascontiguousarray(out_v / mm_per_unit, np.float32).ravel())
     mesh.update()
     return report

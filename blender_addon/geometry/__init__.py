@@ -8,9 +8,10 @@ modified, results are new arrays):
     i < m < k, is oriented like the surrounding faces).
 ``loop_stats(vertices, loop) -> LoopStats``
     edge_count, perimeter, area, diameter, mean_edge_length, max_edge_length.
-``fill_holes(vertices, faces, options=HoleOptions()) -> (vertices, faces, HoleReport)``
+``fill_holes(vertices, faces, options=HoleOptions(), progress=None) -> (vertices, faces, HoleReport)``
     Liepa hole filling; the largest loop (outer border) stays open. New vertices and faces are
-    appended, grouped per hole (HoleRecord.first_vertex / first_face ranges).
+    appended, grouped per hole (HoleRecord.first_vertex / first_face ranges). ``progress(fraction,
+    message)`` is called between stages; returning False raises ``Cancelled``.
 ``clean_mesh(vertices, faces, options=CleanupOptions()) -> (vertices, faces, CleanupReport)``
     Merge duplicated vertices, drop degenerate, zero-area and duplicate faces, split
     non-manifold edges and bow-tie vertices, remove small islands. Vertices are renumbered.
@@ -22,11 +23,11 @@ modified, results are new arrays):
 """
 from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .cleanup import CleanupOptions, CleanupReport, clean_mesh
-from .holes import HoleOptions, HoleRecord, HoleReport, OuterBorder, fill_holes
+from .holes import Cancelled, HoleOptions, HoleRecord, HoleReport, OuterBorder, fill_holes
 from .punch import punch_holes
 from .smoothing import PRESETS, SmoothOptions, SmoothReport, smooth
 from . import shapes, topology
 
 __all__ = ["LoopStats", "find_boundary_loops", "loop_stats", "CleanupOptions", "CleanupReport", "clean_mesh",
-           "HoleOptions", "HoleRecord", "HoleReport", "OuterBorder", "fill_holes", "punch_holes", "PRESETS",
+           "Cancelled", "HoleOptions", "HoleRecord", "HoleReport", "OuterBorder", "fill_holes", "punch_holes", "PRESETS",
            "SmoothOptions", "SmoothReport", "smooth", "shapes", "topology"]

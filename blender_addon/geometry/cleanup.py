@@ -76,18 +76,11 @@ def _face_normals_dot(vertices, faces, f, g):
 def _non_manifold_joins(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, int]:
     """For each edge with more than two faces, the half-edge pair to keep joined: the pair of
     oppositely oriented faces whose normals agree best. Returns ((k, 2) half-edges, count)."""
-    n = len(vertices)
     a, b = topology.half_edges(faces)
-    keys = topology.edge_keys(a, b, n)
-    order = np.argsort(keys, kind="stable")
-    sk = keys[order]
-    start = np.r_[True, sk[1:] != sk[:-1]]
-    group = np.cumsum(start) - 1
-    size = np.bincount(group)
-    big = size[group] > 2
-    if not big.any():
+    groups = topology.edge_groups(faces, len(vertices))
+    size, first, order = groups.size, groups.first, groups.order
+    if not (size > 2).any():
         return np.zeros((0, 2), np.int64), 0
-    first = np.nonzero(start)[0]
     pairs = []
     for s in np.unique(size[size > 2]):  # one vectorised pass per fan size
         starts = first[size == s]

@@ -184,18 +184,33 @@ class _MeshIndex:
         return exists
 
 
-def fill_holes(vertices, faces, options: HoleOptions | None = None):
+class Cancelled(Exception):
+    """Raised when a progress callback asks to stop."""
+
+
+def _reporter(progress):
+    def step(fraction: float, message: str) -> None:
+        if progress is not None and progress(fraction, message) is False:
+            raise Cancelled(f"hole filling cancelled at: {message}")
+    return step
+
+
+def fill_holes(vertices, faces, options: HoleOptions | None = None, progress=None):
     """Fill the holes of a triangle mesh, leaving its outer border open.
 
     vertices : (n, 3) float, mm. faces : (m, 3) int triangles.
+    progress : optional callable(fraction 0..1, message) called between stages; returning False
+        stops the work with :class:`Cancelled` (nothing is changed, inputs are never modified).
     Returns (vertices (n + k, 3) float64 with new vertices appended, faces (m + j, 3) int64 with
     new triangles appended, HoleReport). Inputs are not modified.
     """
     options = options or HoleOptions()
+    step = _reporter(progress)
     vertices = topology.as_vertices(vertices)
     faces = topology.as_faces(faces)
     n = len(vertices)
     report = HoleReport()
+    step(0.0, "finding boundary loops")
     loops = find_boundary_loops(faces, n)
     report.loops_found = len(loops)
     if not loops:
@@ -214,6 +229,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None):
     if not todo:
         return vertices, faces, report
 
+    step(0.1, f"triangulating {len(todo)} holes")
     index = _MeshIndex(vertices, faces)
     # one batch of patches: each hole gets its own copy of its loop vertices
     points, sigma, patch_faces, locked, global_of_loop, hole_of_vertex = [], [], [], [], [], []
@@ -240,6 +256,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None):
     global_of_loop = np.concatenate(global_of_loop)
     hole_of_vertex = np.concatenate(hole_of_vertex)
     locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], n_loop)
+    step(0.3, "refining patches")
     if options.refine:
         points, sigma, patch_faces = refine_patches(points, sigma, patch_faces, locked_keys, options.density)
     if options.fairing_order and len(points) > n_loop:
@@ -247,6 +264,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None):
         in_loop[global_of_loop] = True
         ring_faces = faces[in_loop[faces].any(axis=1)]
         fairing = _PatchFairing(vertices, ring_faces, global_of_loop, options.fairing_order)
+        step(0.5, "fairing patches")
         points, report.fairing_iterations = fairing(points, patch_faces)
         for _ in range(options.quality_rounds if options.refine else 0):
             # remesh on the faired shape, whose edges decide the final triangle quality, and fair again
@@ -254,6 +272,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None):
             points, its = fairing(points, patch_faces)
             report.fairing_iterations += its
             points = tangential_relaxation(points, patch_faces, n_loop)
+    step(0.95, "writing patches")
     n_new = len(points) - n_loop
     to_global = np.concatenate([global_of_loop, n + np.arange(n_new)])
     new_vertices = np.vstack([vertices, points[n_loop:]])

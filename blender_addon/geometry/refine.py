@@ -16,17 +16,10 @@ DENSITY = np.sqrt(2.0)  # Liepa's density factor alpha
 def _interior_edges(faces: np.ndarray, n: int):
     """Edges shared by exactly two consistently oriented faces: (h1, h2) half-edge pairs, keys of all edges."""
     a, b = topology.half_edges(faces)
-    keys = topology.edge_keys(a, b, n)
-    order = np.argsort(keys, kind="stable")
-    sk = keys[order]
-    same_next = np.r_[sk[1:] == sk[:-1], False]
-    same_prev = np.r_[False, sk[1:] == sk[:-1]]
-    # a pair starts at j when j and j+1 match and neither j-1 nor j+2 does
-    after_pair = np.r_[same_next[1:], False]
-    j = np.nonzero(same_next & ~same_prev & ~after_pair)[0]
-    h1, h2 = order[j], order[j + 1]
+    groups = topology.edge_groups(faces, n)
+    h1, h2 = groups.pairs()
     consistent = a[h1] == b[h2]
-    return h1[consistent], h2[consistent], keys
+    return h1[consistent], h2[consistent], groups.keys
 
 
 def _corner_angle(p: np.ndarray, q: np.ndarray, apex: np.ndarray) -> np.ndarray:

@@ -102,11 +102,8 @@ def bilateral_normal_filter(vertices: np.ndarray, faces: np.ndarray, movable: np
     the filtered normals (Zheng et al. 2011)."""
     n = len(vertices)
     x = vertices.copy()
-    a, b = topology.half_edges(faces)
-    keys = topology.edge_keys(a, b, n)
-    order = np.argsort(keys, kind="stable")
-    same = np.nonzero(keys[order][1:] == keys[order][:-1])[0]
-    f1, f2 = order[same] // 3, order[same + 1] // 3
+    h1, h2 = topology.edge_groups(faces, n).pairs()
+    f1, f2 = h1 // 3, h2 // 3
     i = np.concatenate([f1, f2, np.arange(len(faces))])
     j = np.concatenate([f2, f1, np.arange(len(faces))])
     tri = x[faces]

@@ -5,6 +5,8 @@ Python, so it scales to scan-sized meshes inside Blender (numpy only).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -139,6 +141,35 @@ def remove_unused_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.
     return vertices[used], remap[faces], remap
 
 
+@dataclass(frozen=True)
+class EdgeGroups:
+    """Half-edges grouped by undirected edge.
+
+    keys : (3m,) edge key per half-edge; order : half-edges sorted by key; first : (e,) position
+    in ``order`` where each edge's run starts; size : (e,) faces per edge.
+    """
+
+    keys: np.ndarray
+    order: np.ndarray
+    first: np.ndarray
+    size: np.ndarray
+
+    def pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(h1, h2) half-edges of the edges used by exactly two faces."""
+        j = self.first[self.size == 2]
+        return self.order[j], self.order[j + 1]
+
+
+def edge_groups(faces: np.ndarray, n_vertices: int) -> EdgeGroups:
+    a, b = half_edges(faces)
+    keys = edge_keys(a, b, n_vertices)
+    order = np.argsort(keys, kind="stable")
+    sk = keys[order]
+    first = np.nonzero(np.r_[True, sk[1:] != sk[:-1]])[0] if len(sk) else np.zeros(0, np.int64)
+    size = np.diff(np.r_[first, len(sk)])
+    return EdgeGroups(keys=keys, order=order, first=first, size=size)
+
+
 def corner_fans(faces: np.ndarray, n_vertices: int, extra_joins: np.ndarray | None = None) -> np.ndarray:
     """(3m,) fan label per face corner: corners of one vertex joined across manifold edges.
 
@@ -150,16 +181,9 @@ def corner_fans(faces: np.ndarray, n_vertices: int, extra_joins: np.ndarray | No
     corner.
     """
     m = len(faces)
-    a, b = half_edges(faces)
-    keys = edge_keys(a, b, n_vertices)
-    order = np.argsort(keys, kind="stable")
-    sk = keys[order]
-    start = np.r_[True, sk[1:] != sk[:-1]]
-    group = np.cumsum(start) - 1
-    counts = np.bincount(group)
+    a, _ = half_edges(faces)
     # manifold edges: exactly two half-edges; h1 and h2 are their positions in the corner array
-    first = np.nonzero(start & (counts[group] == 2))[0]
-    h1, h2 = order[first], order[first + 1]
+    h1, h2 = edge_groups(faces, n_vertices).pairs()
     if extra_joins is not None and len(extra_joins):
         h1 = np.concatenate([h1, extra_joins[:, 0]])
         h2 = np.concatenate([h2, extra_joins[:, 1]])
