@@ -3,7 +3,8 @@ edges and vertices, tiny islands; and hole filling that copes with what is left.
 import numpy as np
 import pytest
 
-from blender_addon.geometry import CleanupOptions, clean_mesh, fill_holes, find_boundary_loops, punch_holes, shapes, topology
+from blender_addon.geometry import (CleanupOptions, clean_mesh, fill_holes, find_boundary_loops, punch_holes, shapes, smooth,
+                                    topology)
 
 
 def edge_face_counts(faces, n):
@@ -118,3 +119,12 @@ def test_hole_filling_does_not_crash_on_bad_topology_left_as_is():
     out_v, out_f, report = fill_holes(v, f)
     assert report.loops_found >= 3 and len(report.filled) >= 2
     assert np.isfinite(out_v).all() and out_f.max() < len(out_v)
+
+
+@pytest.mark.parametrize("call", [clean_mesh, fill_holes, smooth])
+def test_faces_naming_missing_vertices_are_refused_with_a_clear_error(call):
+    v, f = shapes.grid(4, 4)
+    with pytest.raises(ValueError, match=r"indices 0\.\.16 but expected 0\.\.15"):
+        call(v, np.vstack([f, [[0, 1, 16]]]))
+    with pytest.raises(ValueError, match=r"expected \(m, 3\)"):
+        call(v, np.zeros((2, 4), int))

@@ -158,3 +158,14 @@ def test_progress_is_reported_and_a_false_answer_cancels():
     assert fractions == sorted(fractions) and len(seen) >= 4 and seen[0][0] == 0.0
     with pytest.raises(Cancelled, match="cancelled at: refining"):
         fill_holes(v, f, progress=lambda fraction, message: not message.startswith("refining"))
+
+
+def test_legacy_maxedgelen_skips_holes_bordered_by_longer_edges():
+    v, f = shapes.grid(30, 30, spacing=1.0)
+    punched = punch_holes(v, f, [[15.0, 15.0, 0.0]], [11.0])  # its border has 1 mm and 1.41 mm edges
+    _, _, skipped = fill_holes(v, punched, HoleOptions(maxedgelen=1.2))
+    assert len(skipped.skipped) == 1 and "maxedgelen 1.2 mm" in skipped.skipped[0].reason
+    out_v, out_f, filled = fill_holes(v, punched, HoleOptions(maxedgelen=1.5))
+    assert len(filled.filled) == 1
+    e = topology.unique_edges(out_f[filled.holes[0].first_face:])
+    assert np.linalg.norm(out_v[e[:, 0]] - out_v[e[:, 1]], axis=1).max() <= 1.5 * 1.5

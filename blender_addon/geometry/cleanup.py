@@ -144,8 +144,7 @@ def clean_mesh(vertices, faces, options: CleanupOptions | None = None):
     vertices = topology.as_vertices(vertices)
     faces = topology.as_faces(faces)
     report = CleanupReport()
-    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
-        raise ValueError(f"faces index vertices 0..{len(vertices) - 1} but hold {faces.min()}..{faces.max()}")
+    topology.check_indices(faces, len(vertices))
     vertices, faces, report.merged_vertices = merge_close_vertices(vertices, faces, options.merge_distance_mm)
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
     report.repeated_vertex_faces = int(repeated.sum())

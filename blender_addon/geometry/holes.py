@@ -161,7 +161,6 @@ class _MeshIndex:
         count = np.bincount(edges.ravel(), minlength=n)
         total = np.bincount(edges.ravel(), weights=np.repeat(length, 2), minlength=n)
         self.mean_edge = total / np.maximum(count, 1)
-        self.valence = count
 
     def outside_normals(self, loop: np.ndarray) -> np.ndarray:
         """Normal of the mesh face owning each loop edge (l[j], l[j+1]) (which it runs as l[j+1] -> l[j])."""
@@ -209,6 +208,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress=Non
     vertices = topology.as_vertices(vertices)
     faces = topology.as_faces(faces)
     n = len(vertices)
+    topology.check_indices(faces, n)
     report = HoleReport()
     step(0.0, "finding boundary loops")
     loops = find_boundary_loops(faces, n)

@@ -150,6 +150,7 @@ def smooth(vertices, faces, preset: int | None = None, method: str | None = None
     x0 = topology.as_vertices(vertices)
     faces = topology.as_faces(faces)
     n = len(x0)
+    topology.check_indices(faces, n)
     movable = _movable(faces, n, options.fix_boundary)
     lap = GraphLaplacian.from_edges(n, topology.unique_edges(faces))
     x = x0

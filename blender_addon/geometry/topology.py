@@ -17,7 +17,13 @@ def as_faces(faces) -> np.ndarray:
         return np.zeros((0, 3), np.int64)
     if faces.ndim != 2 or faces.shape[1] != 3:
         raise ValueError(f"faces.shape={faces.shape} but expected (m, 3) triangles")
-    return np.ascontiguousarray(faces, dtype=np.int64)
+    return np.array(faces, dtype=np.int64, order="C")
+
+
+def check_indices(faces: np.ndarray, n_vertices: int) -> None:
+    """ValueError unless every face index names one of the n_vertices vertices."""
+    if len(faces) and (faces.min() < 0 or faces.max() >= n_vertices):
+        raise ValueError(f"faces hold vertex indices {faces.min()}..{faces.max()} but expected 0..{n_vertices - 1}")
 
 
 def as_vertices(vertices) -> np.ndarray:
