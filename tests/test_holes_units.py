@@ -97,10 +97,13 @@ def test_bi_laplacian_fairing_follows_curvature_better_than_laplacian():
     punched = punch_holes(v, f, [[0, 0, 50.0]], [40.0])
     errors = {}
     for order in (1, 2):
-        out_v, out_f, report = fill_holes(v, punched, HoleOptions(outer_border="none", fairing_order=order, max_diameter_mm=100))
-        assert len(report.filled) == 1 and find_boundary_loops(out_f, len(out_v)) == []
-        errors[order] = np.abs(np.linalg.norm(out_v[len(v):], axis=1) - 50.0).mean()
-    assert errors[2] < 0.3 and errors[2] < 0.25 * errors[1]
+        for weights in ("uniform", "cotangent"):
+            options = HoleOptions(outer_border="none", fairing_order=order, fairing_weights=weights, max_diameter_mm=100)
+            out_v, out_f, report = fill_holes(v, punched, options)
+            assert len(report.filled) == 1 and find_boundary_loops(out_f, len(out_v)) == []
+            errors[order, weights] = np.abs(np.linalg.norm(out_v[len(v):], axis=1) - 50.0).mean()
+    for weights in ("uniform", "cotangent"):
+        assert errors[2, weights] < 0.3 and errors[2, weights] < 0.25 * errors[1, weights], errors
 
 
 def test_each_island_keeps_its_own_border():
@@ -143,11 +146,18 @@ def test_conjugate_gradient_matches_a_dense_solve():
 def test_fairing_reproduces_a_plane_exactly():
     v, f = shapes.grid(10, 10)
     v[:, 2] = 0.3 * v[:, 0] - 0.2 * v[:, 1]
-    moved = v.copy()
     inner = np.nonzero((v[:, 0] > 2) & (v[:, 0] < 7) & (v[:, 1] > 2) & (v[:, 1] < 7))[0]
-    moved[inner, 2] += 5.0
-    out, _ = fair(moved, f, inner, order=2)
+    lifted = v.copy()
+    lifted[inner, 2] += 5.0
+    out, _ = fair(lifted, f, inner, order=2, weights="uniform")
     assert np.allclose(out, v, atol=1e-6)
+    # cotangent weights come from the current shape: start in the plane, moved within it
+    rng = np.random.default_rng(0)
+    slid = v.copy()
+    slid[inner, :2] += rng.uniform(-0.2, 0.2, (len(inner), 2))
+    slid[inner, 2] = 0.3 * slid[inner, 0] - 0.2 * slid[inner, 1]
+    out, _ = fair(slid, f, inner, order=2, weights="cotangent")
+    assert np.allclose(out[:, 2], 0.3 * out[:, 0] - 0.2 * out[:, 1], atol=1e-6)
 
 
 def test_progress_is_reported_and_a_false_answer_cancels():

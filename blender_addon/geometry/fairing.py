@@ -2,8 +2,10 @@
 
 order 1 solves the Laplace equation (membrane, meets the surroundings with C0 continuity);
 order 2 solves the bi-Laplace equation (thin plate, C1: the tangent planes of the fixed ring
-carry into the patch). Both use uniform weights, which suit patches refined to the density of
-their boundary; the fixed ring must include the one-ring of the boundary for order 2.
+carry into the patch). Weights are uniform (graph umbrella) or cotangent (the discrete
+Laplace-Beltrami operator, which follows the shape of uneven surrounding triangles better; its
+weights come from the current positions and are kept positive). The fixed ring must include
+the one-ring of the boundary for order 2.
 """
 from __future__ import annotations
 
@@ -13,8 +15,29 @@ from . import topology
 from .sparse import CooMatrix, GraphLaplacian, conjugate_gradient
 
 
+WEIGHTS = ("uniform", "cotangent")
+
+
+def cotangent_weights(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(e, 2) edges and their cotangent weights (cot a + cot b) / 2, clamped to stay positive."""
+    edges = topology.unique_edges(faces)
+    n = len(vertices)
+    keys = topology.edge_keys(edges[:, 0], edges[:, 1], n)
+    w = np.zeros(len(edges))
+    v = vertices[faces]
+    for k in range(3):  # the corner k is opposite the edge (k+1, k+2)
+        u1 = v[:, (k + 1) % 3] - v[:, k]
+        u2 = v[:, (k + 2) % 3] - v[:, k]
+        # slivers would give unbounded weights; 1e3 is an angle of about 0.06 degrees
+        cot = np.clip(np.einsum("ij,ij->i", u1, u2) / np.maximum(np.linalg.norm(np.cross(u1, u2), axis=1), 1e-300),
+                      -1e3, 1e3)
+        idx = np.searchsorted(keys, topology.edge_keys(faces[:, (k + 1) % 3], faces[:, (k + 2) % 3], n))
+        np.add.at(w, idx, 0.5 * cot)
+    return edges, np.maximum(w, 1e-2 * max(float(np.median(w)), 1e-12))
+
+
 def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int = 2,
-         tol: float = 1e-9, max_iterations: int = 5000) -> tuple[np.ndarray, int]:
+         tol: float = 1e-9, max_iterations: int = 5000, weights: str = "uniform") -> tuple[np.ndarray, int]:
     """New (n, 3) vertices where the ``free`` vertex indices solve Delta^order x = 0.
 
     faces : (m, 3) every face touching a free vertex or a vertex adjacent to one (the rest of the
@@ -23,6 +46,8 @@ def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int =
     """
     if order not in (1, 2):
         raise ValueError(f"order={order} but expected 1 (Laplacian) or 2 (bi-Laplacian)")
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights={weights!r} but expected one of {WEIGHTS}")
     vertices = np.array(vertices, dtype=np.float64)
     free = np.unique(np.asarray(free, dtype=np.int64))
     if len(free) == 0 or len(faces) == 0:
@@ -33,11 +58,21 @@ def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int =
     free_local = np.searchsorted(used, free)
     if np.any(free_local >= n) or np.any(used[np.minimum(free_local, n - 1)] != free):
         raise ValueError("every free vertex must belong to one of the given faces")
-    lap = GraphLaplacian.from_edges(n, topology.unique_edges(local_faces))
-    K = CooMatrix.laplacian(lap)
+    if weights == "cotangent":
+        edges, w = cotangent_weights(vertices[used], local_faces)
+        rows = np.concatenate([edges[:, 0], edges[:, 1]])
+        cols = np.concatenate([edges[:, 1], edges[:, 0]])
+        ww = np.concatenate([w, w])
+        deg = np.bincount(rows, weights=ww, minlength=n)
+        K = CooMatrix.build(np.concatenate([rows, np.arange(n)]), np.concatenate([cols, np.arange(n)]),
+                            np.concatenate([ww, -deg]), (n, n))
+    else:
+        lap = GraphLaplacian.from_edges(n, topology.unique_edges(local_faces))
+        K = CooMatrix.laplacian(lap)
+        deg = lap.degree
     # order 1: -K (positive definite on the free block); order 2: K D^-1 K, symmetric because the
     # umbrella operator D^-1 K is multiplied by D
-    M = K.scale_rows(-np.ones(n)) if order == 1 else K @ K.scale_rows(1.0 / np.maximum(lap.degree, 1))
+    M = K.scale_rows(-np.ones(n)) if order == 1 else K @ K.scale_rows(1.0 / np.maximum(deg, 1e-300))
     x = vertices[used]
     is_free = np.zeros(n, bool)
     is_free[free_local] = True

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import topology
 from .boundary import LoopStats, find_boundary_loops, loop_stats
-from .fairing import fair
+from .fairing import WEIGHTS, fair
 from .refine import DENSITY, improve_patches, refine_patches, tangential_relaxation
 from .triangulate import triangulate_holes
 
@@ -42,6 +42,7 @@ class HoleOptions:
     refine: bool = True
     density: float = DENSITY
     fairing_order: int = 2  # 0 none, 1 Laplacian (C0), 2 bi-Laplacian (C1)
+    fairing_weights: str = "cotangent"  # or "uniform"
     quality_rounds: int = 2  # remesh-and-fair rounds after the first fairing
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
@@ -54,6 +55,8 @@ class HoleOptions:
             raise ValueError(f"border_measure={self.border_measure!r} but expected 'perimeter' or 'diameter'")
         if self.fairing_order not in (0, 1, 2):
             raise ValueError(f"fairing_order={self.fairing_order} but expected 0, 1 or 2")
+        if self.fairing_weights not in WEIGHTS:
+            raise ValueError(f"fairing_weights={self.fairing_weights!r} but expected one of {WEIGHTS}")
         if self.max_edges < 3:
             raise ValueError(f"max_edges={self.max_edges} but expected at least 3")
 
@@ -263,7 +266,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress=Non
         in_loop = np.zeros(n, bool)
         in_loop[global_of_loop] = True
         ring_faces = faces[in_loop[faces].any(axis=1)]
-        fairing = _PatchFairing(vertices, ring_faces, global_of_loop, options.fairing_order)
+        fairing = _PatchFairing(vertices, ring_faces, global_of_loop, options.fairing_order, options.fairing_weights)
         step(0.5, "fairing patches")
         points, report.fairing_iterations = fairing(points, patch_faces)
         for _ in range(options.quality_rounds if options.refine else 0):
@@ -298,8 +301,8 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress=Non
 class _PatchFairing:
     """Fairs the new vertices of all patches, with the loops and their one-ring held fixed."""
 
-    def __init__(self, vertices, ring_faces, global_of_loop, order):
-        self.vertices, self.ring_faces, self.order = vertices, ring_faces, order
+    def __init__(self, vertices, ring_faces, global_of_loop, order, weights):
+        self.vertices, self.ring_faces, self.order, self.weights = vertices, ring_faces, order, weights
         self.global_of_loop = global_of_loop
 
     def __call__(self, points, patch_faces):
@@ -307,7 +310,7 @@ class _PatchFairing:
         to_global = np.concatenate([self.global_of_loop, n + np.arange(len(points) - n_loop)])
         merged = np.vstack([self.vertices, points[n_loop:]])
         faired, its = fair(merged, np.vstack([self.ring_faces, to_global[patch_faces]]),
-                           n + np.arange(len(points) - n_loop), self.order)
+                           n + np.arange(len(points) - n_loop), self.order, weights=self.weights)
         points = points.copy()
         points[n_loop:] = faired[n:]
         return points, its
