@@ -76,3 +76,10 @@ def test_options_are_checked():
         smooth(v, f, method="taubin", lam=0.5, mu=-0.4)
     with pytest.raises(ValueError):
         smooth(v, f, method="gaussian")
+
+
+def test_meshes_without_faces_pass_through():
+    v = np.random.default_rng(0).random((5, 3))
+    for preset in (0, 2):
+        out, report = smooth(v, np.zeros((0, 3), int), preset=preset)
+        assert np.array_equal(out, v) and report.vertices_moved == 0

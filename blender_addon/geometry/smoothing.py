@@ -151,6 +151,9 @@ def smooth(vertices, faces, preset: int | None = None, method: str | None = None
     faces = topology.as_faces(faces)
     n = len(x0)
     topology.check_indices(faces, n)
+    if len(faces) == 0:  # nothing connects the vertices: nothing to smooth
+        return x0, SmoothReport(method=options.method.value, iterations=options.iterations, vertices_moved=0,
+                                mean_displacement=0.0, max_displacement=0.0)
     movable = _movable(faces, n, options.fix_boundary)
     lap = GraphLaplacian.from_edges(n, topology.unique_edges(faces))
     x = x0
