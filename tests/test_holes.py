@@ -38,6 +38,8 @@ def test_filled_surface_lies_on_the_ground_truth(filled_scan):
             assert r["mean_distance"] <= 0.2, r
         else:  # not promised by the issue, but a regression guard for the 12 and 15 mm holes
             assert r["mean_distance"] <= 0.3, r
+    # most holes are on smooth skin and come out far closer than the promise (0.005 mm measured)
+    assert np.median([r["mean_distance"] for r in rows]) <= 0.02
 
 
 def test_new_triangles_are_well_shaped(filled_scan):

@@ -141,10 +141,8 @@ def clean_mesh(vertices, faces, options: CleanupOptions | None = None):
     Returns (vertices (k, 3) float64, faces (j, 3) int64, CleanupReport). Inputs are not modified.
     """
     options = options or CleanupOptions()
-    vertices = topology.as_vertices(vertices)
-    faces = topology.as_faces(faces)
+    vertices, faces = topology.as_mesh(vertices, faces)
     report = CleanupReport()
-    topology.check_indices(faces, len(vertices))
     vertices, faces, report.merged_vertices = merge_close_vertices(vertices, faces, options.merge_distance_mm)
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
     report.repeated_vertex_faces = int(repeated.sum())

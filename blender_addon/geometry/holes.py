@@ -208,10 +208,8 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress=Non
     """
     options = options or HoleOptions()
     step = _reporter(progress)
-    vertices = topology.as_vertices(vertices)
-    faces = topology.as_faces(faces)
+    vertices, faces = topology.as_mesh(vertices, faces)
     n = len(vertices)
-    topology.check_indices(faces, n)
     report = HoleReport()
     step(0.0, "finding boundary loops")
     loops = find_boundary_loops(faces, n)

@@ -12,8 +12,7 @@ def punch_holes(vertices, faces, centres, diameters) -> np.ndarray:
     vertices : (n, 3) mm; faces : (m, 3); centres : (h, 3) mm; diameters : (h,) mm.
     Returns (k, 3) faces (vertices are left as they are; unused ones stay unreferenced).
     """
-    vertices = topology.as_vertices(vertices)
-    faces = topology.as_faces(faces)
+    vertices, faces = topology.as_mesh(vertices, faces)
     centres = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
     radius = 0.5 * np.broadcast_to(np.asarray(diameters, dtype=np.float64), (len(centres),))
     centroid = vertices[faces].mean(axis=1)

@@ -147,10 +147,8 @@ def smooth(vertices, faces, preset: int | None = None, method: str | None = None
         if iterations is not None:
             overrides["iterations"] = iterations
         options = options_for(preset, **overrides)
-    x0 = topology.as_vertices(vertices)
-    faces = topology.as_faces(faces)
+    x0, faces = topology.as_mesh(vertices, faces)
     n = len(x0)
-    topology.check_indices(faces, n)
     if len(faces) == 0:  # nothing connects the vertices: nothing to smooth
         return x0, SmoothReport(method=options.method.value, iterations=options.iterations, vertices_moved=0,
                                 mean_displacement=0.0, max_displacement=0.0)

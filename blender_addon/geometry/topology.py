@@ -36,6 +36,13 @@ def as_vertices(vertices) -> np.ndarray:
     return vertices
 
 
+def as_mesh(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """Checked float64 (n, 3) vertices and int64 (m, 3) faces, both fresh copies."""
+    vertices, faces = as_vertices(vertices), as_faces(faces)
+    check_indices(faces, len(vertices))
+    return vertices, faces
+
+
 def half_edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Directed edges of every face corner: (3m,) start and end vertex; half-edge h lies in face h // 3."""
     return faces.ravel(), faces[:, [1, 2, 0]].ravel()
