@@ -128,3 +128,17 @@ def test_faces_naming_missing_vertices_are_refused_with_a_clear_error(call):
         call(v, np.vstack([f, [[0, 1, 16]]]))
     with pytest.raises(ValueError, match=r"expected \(m, 3\)"):
         call(v, np.zeros((2, 4), int))
+
+
+def test_a_crack_left_by_a_removed_sliver_is_reported_not_filled_with_another_sliver():
+    v, f = shapes.grid(6, 6)  # vertex 14 = (2, 2), 15 = (3, 2), face (8, 15, 14) below their edge
+    v = np.vstack([v, [[2.5, 2.0, 0.0]]])  # 36 lies on the edge (14, 15)
+    below = np.nonzero((np.sort(f, axis=1) == [8, 14, 15]).all(axis=1))[0]
+    f = np.vstack([np.delete(f, below, axis=0), [[8, 15, 36], [8, 36, 14]],
+                   [[14, 36, 15]]])  # the zero-area sliver closing the T-junction
+    assert find_boundary_loops(f, len(v)) and len(find_boundary_loops(f, len(v))) == 1
+    out_v, out_f, cleanup = clean_mesh(v, f)
+    assert cleanup.zero_area_faces == 1
+    _, _, holes = fill_holes(out_v, out_f)
+    cracks = [h for h in holes.skipped if "no area" in h.reason]
+    assert len(cracks) == 1 and cracks[0].stats.edge_count == 3 and not holes.filled

@@ -138,6 +138,8 @@ def _borders(loops, stats, faces, n_vertices, options: HoleOptions) -> set[int]:
 
 
 def _skip_reason(s: LoopStats, options: HoleOptions) -> str:
+    if s.area <= 1e-9 * s.perimeter ** 2:
+        return "no area (a crack along collinear or coincident edges; merge its vertices instead)"
     if s.edge_count > options.max_edges:
         return f"more than {options.max_edges} boundary edges"
     if s.diameter > options.max_diameter_mm:
