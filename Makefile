@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 DEMO := build/demo
 
-.PHONY: demo test env clean
+.PHONY: demo test env clean addon
 
 env: $(STAMP)
 
@@ -22,3 +22,8 @@ demo: $(STAMP)
 
 clean:
 	rm -rf build .pytest_cache
+
+# The Blender extension zip with pycolmap, xatlas and OpenEXR wheels for Linux, macOS and Windows
+# (Python 3.11 and 3.13), in build/addon/; wheels are cached in build/addon/wheels.
+addon: $(STAMP)
+	$(PY) blender_addon/build.py --wheels all --out build/addon

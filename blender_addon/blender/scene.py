@@ -42,7 +42,11 @@ def import_reconstruction(context: bpy.types.Context, source: str | Path,
                           options: ImportOptions | None = None) -> ImportResult:
     """Check `source` completely (raises ReconstructionError, scene untouched), then build it."""
     options = options or ImportOptions()
-    plan = plan_import(source, options)
+    return import_plan(context, plan_import(source, options), options)
+
+
+def import_plan(context: bpy.types.Context, plan: ImportPlan, options: ImportOptions) -> ImportResult:
+    """Build a checked plan; anything created is removed again if building fails midway."""
     before = {name: set(getattr(bpy.data, name)) for name in _TRACKED}
     try:
         return _build(context, plan, options)

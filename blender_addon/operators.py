@@ -1,0 +1,193 @@
+"""Operators: each copies its properties into one options object and makes one call."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import bpy
+
+from .io.bridge_process import BridgeProcess, bridge_command
+from .io.errors import ReconstructionError
+from .io.plan import ImportOptions
+from .preferences import bridge_settings
+
+
+def _options(op) -> ImportOptions:
+    return ImportOptions(scale=op.scale, z_up=op.z_up, background_images=op.background_images,
+                         image_planes=op.image_planes, points=op.points, mesh=op.mesh,
+                         point_radius=op.point_radius)
+
+
+def run_import(op, context, source: str) -> set[str]:
+    """Import `source` for an operator: warnings and errors go to the operator's report."""
+    from .blender.scene import import_reconstruction
+
+    try:
+        result = import_reconstruction(context, source, _options(op))
+    except ReconstructionError as error:
+        op.report({'ERROR'}, str(error))
+        return {'CANCELLED'}
+    for warning in result.warnings:
+        op.report({'WARNING'}, warning)
+    op.report({'INFO'}, f"Imported {len(result.cameras)} cameras, {len(result.points)} point clouds, "
+                        f"{len(result.meshes)} meshes from {result.plan.source}")
+    return {'FINISHED'}
+
+
+class ImportSettings:
+    """Import options shared by the import operator and the reconstruct operator's import."""
+
+    scale: bpy.props.FloatProperty(
+        name="Scale", default=0.001, min=1e-9, soft_max=1.0, precision=4,
+        description="Scene units per model unit: 0.001 turns the bridge's millimetres into metres")
+    z_up: bpy.props.BoolProperty(
+        name="Z up", default=True,
+        description="Turn the rig's up (manifest 'up', else the cameras' mean image up) to +Z")
+    background_images: bpy.props.BoolProperty(name="Camera backgrounds", default=True,
+                                               description="Show each undistorted photo behind its camera view")
+    image_planes: bpy.props.BoolProperty(name="Image planes", default=False,
+                                         description="Add a textured plane filling each camera's view")
+    points: bpy.props.BoolProperty(name="Point cloud", default=True, description="Import fused.ply as points")
+    mesh: bpy.props.BoolProperty(name="Mesh", default=True, description="Import mesh.ply")
+    point_radius: bpy.props.FloatProperty(name="Point radius (mm)", default=0.5, min=0.0,
+                                          description="Radius of the rendered points, in model units")
+
+
+class COLMAP_BRIDGE_OT_import(ImportSettings, bpy.types.Operator):
+    """Import a colmap-bridge output folder, a COLMAP dense workspace or a sparse model"""
+
+    bl_idname = "colmap_bridge.import_reconstruction"
+    bl_label = "Import COLMAP Reconstruction"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    directory: bpy.props.StringProperty(subtype='DIR_PATH', options={'HIDDEN', 'SKIP_SAVE'})
+    filepath: bpy.props.StringProperty(subtype='FILE_PATH', options={'HIDDEN', 'SKIP_SAVE'})
+    filter_folder: bpy.props.BoolProperty(default=True, options={'HIDDEN'})
+    filter_glob: bpy.props.StringProperty(default="manifest.json;*.bin;*.txt", options={'HIDDEN'})
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        chosen = self.filepath if self.filepath and Path(self.filepath).is_file() else self.directory
+        if not chosen:
+            self.report({'ERROR'}, "No folder chosen: pick an output folder, a dense workspace or a sparse model")
+            return {'CANCELLED'}
+        return run_import(self, context, chosen)
+
+
+class COLMAP_BRIDGE_OT_use_camera(bpy.types.Operator):
+    """Make the active camera the scene camera with its own render size and pixel aspect"""
+
+    bl_idname = "colmap_bridge.use_camera"
+    bl_label = "Look Through Camera"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None and context.active_object.type == 'CAMERA'
+
+    def execute(self, context):
+        from .blender.cameras import apply_render_settings
+
+        context.scene.camera = context.active_object
+        apply_render_settings(context.scene, context.active_object)
+        return {'FINISHED'}
+
+
+class COLMAP_BRIDGE_OT_reconstruct(ImportSettings, bpy.types.Operator):
+    """Run `colmap-bridge reconstruct` on the capture folder (Esc cancels), then import the result"""
+
+    bl_idname = "colmap_bridge.reconstruct"
+    bl_label = "Reconstruct"
+
+    capture: bpy.props.StringProperty(name="Capture", subtype='DIR_PATH')
+    output: bpy.props.StringProperty(name="Output", subtype='DIR_PATH')
+    import_result: bpy.props.BoolProperty(name="Import when done", default=True)
+
+    _process: BridgeProcess | None = None
+    _timer = None
+
+    def _start(self, context) -> bool:
+        settings = context.scene.colmap_bridge
+        self.capture = self.capture or bpy.path.abspath(settings.capture_dir)
+        self.output = self.output or bpy.path.abspath(settings.output_dir)
+        if not self.capture or not Path(self.capture).is_dir():
+            self.report({'ERROR'}, f"Capture folder {self.capture!r} does not exist: choose the capture to reconstruct")
+            return False
+        if not self.output:
+            self.report({'ERROR'}, "No output folder: choose where the reconstruction is written")
+            return False
+        command = bridge_command(*bridge_settings(context), self.capture, self.output)
+        if command is None:
+            self.report({'ERROR'}, "colmap-bridge not found: install it or set its command in the add-on preferences")
+            return False
+        self._process = BridgeProcess(command).start()
+        context.window_manager.progress_begin(0, 1000)
+        settings.running = True
+        return True
+
+    def invoke(self, context, event):
+        if context.window is None:
+            return self.execute(context)
+        if not self._start(context):
+            return {'CANCELLED'}
+        self._timer = context.window_manager.event_timer_add(0.25, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        """Blocking run (background mode, scripts): same process handling without a timer."""
+        if not self._start(context):
+            return {'CANCELLED'}
+        while self._update(context).running:
+            time.sleep(0.1)
+        return self._finish(context)
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._process.cancel()
+            self.report({'WARNING'}, "Reconstruction cancelled")
+            return self._finish(context)
+        if event.type == 'TIMER' and not self._update(context).running:
+            return self._finish(context)
+        return {'PASS_THROUGH'}
+
+    def _update(self, context):
+        state = self._process.poll()
+        settings = context.scene.colmap_bridge
+        if state.fraction is not None:
+            context.window_manager.progress_update(int(state.fraction * 1000))
+            settings.progress = state.fraction
+        settings.status = state.last_line[:200]
+        if context.workspace is not None:
+            context.workspace.status_text_set(f"colmap-bridge: {state.last_line[:120]}  (Esc to cancel)")
+        return state
+
+    def _finish(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+        settings = context.scene.colmap_bridge
+        settings.running = False
+        state = self._process.poll()
+        if state.cancelled:
+            return {'CANCELLED'}
+        if state.returncode != 0:
+            self.report({'ERROR'}, f"colmap-bridge exited with {state.returncode}: " + " | ".join(self._process.tail(3)))
+            return {'CANCELLED'}
+        settings.output_dir = self.output
+        if self.import_result:
+            return run_import(self, context, self.output)
+        return {'FINISHED'}
+
+
+def menu_import(self, context):
+    self.layout.operator(COLMAP_BRIDGE_OT_import.bl_idname, text="COLMAP Reconstruction (colmap-bridge)")
+
+
+CLASSES = (COLMAP_BRIDGE_OT_import, COLMAP_BRIDGE_OT_use_camera, COLMAP_BRIDGE_OT_reconstruct)

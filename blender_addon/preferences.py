@@ -1,0 +1,51 @@
+"""Add-on preferences: how to run the bridge."""
+from __future__ import annotations
+
+import bpy
+
+from .io.bridge_process import DEFAULT_ARGUMENTS, DEFAULT_EXECUTABLE
+
+# The package is `blender_addon` from a checkout and `bl_ext.<repo>.colmap_bridge` when installed.
+ADDON_ID = __package__
+
+
+class COLMAPBridgePreferences(bpy.types.AddonPreferences):
+    bl_idname = ADDON_ID
+
+    bridge_executable: bpy.props.StringProperty(
+        name="Bridge command",
+        description=f"Program (with leading arguments) that runs the bridge; empty: '{DEFAULT_EXECUTABLE}' on PATH",
+        default="")
+    bridge_arguments: bpy.props.StringProperty(
+        name="Reconstruct arguments",
+        description="Arguments after the command; {capture} and {output} are replaced by the panel's folders",
+        default=DEFAULT_ARGUMENTS)
+
+    def draw(self, context):
+        layout = self.layout
+        layout.prop(self, "bridge_executable")
+        layout.prop(self, "bridge_arguments")
+
+
+def bridge_settings(context: bpy.types.Context) -> tuple[str, str]:
+    """(executable, arguments) from the preferences, or the defaults when the add-on is not enabled as such."""
+    addon = context.preferences.addons.get(ADDON_ID)
+    if addon is None or addon.preferences is None:
+        return "", DEFAULT_ARGUMENTS
+    return addon.preferences.bridge_executable, addon.preferences.bridge_arguments
+
+
+class COLMAPBridgeSceneSettings(bpy.types.PropertyGroup):
+    """The panel's state, saved with the .blend (folders) or transient (progress of a running job)."""
+
+    capture_dir: bpy.props.StringProperty(name="Capture", subtype='DIR_PATH',
+                                          description="Capture folder (calibration files and frame folders)")
+    output_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH',
+                                         description="Bridge output folder (manifest.json), or any COLMAP workspace "
+                                                     "or sparse model to import")
+    running: bpy.props.BoolProperty(options={'SKIP_SAVE'})
+    progress: bpy.props.FloatProperty(min=0.0, max=1.0, subtype='FACTOR', options={'SKIP_SAVE'})
+    status: bpy.props.StringProperty(options={'SKIP_SAVE'})
+
+
+CLASSES = (COLMAPBridgePreferences, COLMAPBridgeSceneSettings)
