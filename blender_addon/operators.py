@@ -105,6 +105,9 @@ class COLMAP_BRIDGE_OT_reconstruct(ImportSettings, bpy.types.Operator):
     capture: bpy.props.StringProperty(name="Capture", subtype='DIR_PATH')
     output: bpy.props.StringProperty(name="Output", subtype='DIR_PATH')
     import_result: bpy.props.BoolProperty(name="Import when done", default=True)
+    # Empty: from the add-on preferences (scripts and tests may set them per call).
+    bridge_executable: bpy.props.StringProperty(options={'HIDDEN', 'SKIP_SAVE'})
+    bridge_arguments: bpy.props.StringProperty(options={'HIDDEN', 'SKIP_SAVE'})
 
     _process: BridgeProcess | None = None
     _timer = None
@@ -119,7 +122,9 @@ class COLMAP_BRIDGE_OT_reconstruct(ImportSettings, bpy.types.Operator):
         if not self.output:
             self.report({'ERROR'}, "No output folder: choose where the reconstruction is written")
             return False
-        command = bridge_command(*bridge_settings(context), self.capture, self.output)
+        executable, arguments = bridge_settings(context)
+        command = bridge_command(self.bridge_executable or executable, self.bridge_arguments or arguments,
+                                 self.capture, self.output)
         if command is None:
             self.report({'ERROR'}, "colmap-bridge not found: install it or set its command in the add-on preferences")
             return False

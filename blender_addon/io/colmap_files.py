@@ -64,13 +64,13 @@ def check_model(folder: str | Path) -> ModelSummary:
                                           "or cameras.txt/images.txt/points3D.txt")
     for name in MODEL_FILES:
         if not (folder / f"{name}.{kind}").is_file():
-            raise ReconstructionError(folder / f"{name}.{kind}", f"missing: a COLMAP {kind} model needs "
-                                      + ", ".join(f"{n}.{kind}" for n in MODEL_FILES))
+            raise ReconstructionError(folder / f"{name}.{kind}", "missing: expected "
+                                      + ", ".join(f"{n}.{kind}" for n in MODEL_FILES) + " (a COLMAP model)")
     rigs, frames = (folder / f"rigs.{kind}").is_file(), (folder / f"frames.{kind}").is_file()
     if rigs != frames:
         have, lack = ("rigs", "frames") if rigs else ("frames", "rigs")
-        raise ReconstructionError(folder / f"{lack}.{kind}", f"missing: {have}.{kind} is present, and COLMAP "
-                                  "reads rigs and frames only as a pair")
+        raise ReconstructionError(folder / f"{lack}.{kind}", f"missing: expected it beside {have}.{kind} "
+                                  "(COLMAP reads rigs and frames only as a pair)")
     summary = ModelSummary(folder=folder, kind=kind, has_rigs=rigs)
     if kind == "bin":
         _check_binary(summary)
@@ -119,14 +119,15 @@ class _Reader:
     def count(self, what: str, min_entry_bytes: int) -> int:
         (n,) = self.take("Q", f"the number of {what}")
         if n * min_entry_bytes > len(self.data) - self.pos:
-            raise ReconstructionError(self.path, f"truncated or corrupt: header says {n} {what}, the file has room "
-                                      f"for at most {(len(self.data) - self.pos) // min_entry_bytes}")
+            raise ReconstructionError(self.path, f"truncated or corrupt: the header says {n} {what}, expected at "
+                                      f"least {n * min_entry_bytes} more bytes, the file has "
+                                      f"{len(self.data) - self.pos}")
         return n
 
     def finish(self) -> None:
         if self.pos != len(self.data):
-            raise ReconstructionError(self.path, f"corrupt: {len(self.data) - self.pos} unexpected bytes after the "
-                                      f"last entry (at byte {self.pos})")
+            raise ReconstructionError(self.path, f"corrupt: expected the file to end after the last entry (byte "
+                                      f"{self.pos}), found {len(self.data) - self.pos} more bytes")
 
 
 def _finite(values, path: Path, what: str) -> None:

@@ -137,8 +137,8 @@ def _check_size(header: PlyHeader, need_faces: bool) -> None:
             need += element.count * per
     have = header.path.stat().st_size - header.data_offset
     if have < need:
-        raise ReconstructionError(header.path, f"truncated: the header promises at least {need} bytes of data "
-                                  f"({', '.join(f'{e.count} {e.name}' for e in header.elements)}), the file has {have}")
+        raise ReconstructionError(header.path, f"truncated: expected at least {need} bytes after the header for "
+                                  f"{', '.join(f'{e.count} {e.name}' for e in header.elements)}, the file has {have}")
 
 
 def read_points(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
