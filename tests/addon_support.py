@@ -160,6 +160,33 @@ def synthetic_model(root: Path) -> dict[str, Path]:
     return out
 
 
+def projection_errors(result, model_dir: Path, points: np.ndarray) -> dict[str, float]:
+    """Max |Blender pixel - pycolmap pixel| per imported camera for world points (model units)."""
+    import pycolmap
+    from bpy_extras.object_utils import world_to_camera_view
+    from mathutils import Vector
+
+    import bpy
+
+    from blender_addon.blender import cameras as bl_cameras
+
+    rec = pycolmap.Reconstruction(str(model_dir))
+    scene = bpy.context.scene
+    scene.render.resolution_percentage = 100
+    to_blender = np.array(result.root.matrix_world)[:3, :3] * result.plan.scale
+    errors = {}
+    for camera in result.cameras:
+        image = next(i for i in rec.images.values() if i.name == camera["colmap_image"])
+        reference = rec.cameras[image.camera_id].img_from_cam(np.asarray(image.cam_from_world() * points))
+        scene.camera = camera
+        bl_cameras.apply_render_settings(scene, camera)
+        w, h = scene.render.resolution_x, scene.render.resolution_y
+        ndc = np.array([world_to_camera_view(scene, camera, Vector(p)) for p in (points @ to_blender.T).tolist()])
+        blender = np.stack([ndc[:, 0] * w, (1.0 - ndc[:, 1]) * h], axis=1)
+        errors[camera.name] = float(np.abs(blender - reference).max())
+    return errors
+
+
 def run_script(script: str, *args: str, env: dict | None = None, timeout: float = 300) -> dict:
     """Run tests/addon_scripts/<script> in a fresh Python (bpy is once per process); the last stdout
     line is JSON."""

@@ -53,36 +53,13 @@ def models(tmp_path_factory):
     return addon_support.synthetic_model(tmp_path_factory.mktemp("models"))
 
 
-def projection_errors(result, model_dir: Path, points: np.ndarray) -> dict[str, float]:
-    """Max |Blender pixel - pycolmap pixel| per imported camera for world points (model units)."""
-    import pycolmap
-    from bpy_extras.object_utils import world_to_camera_view
-    from mathutils import Vector
-
-    rec = pycolmap.Reconstruction(str(model_dir))
-    scene = bpy.context.scene
-    scene.render.resolution_percentage = 100
-    to_blender = np.array(result.root.matrix_world)[:3, :3] * result.plan.scale
-    errors = {}
-    for camera in result.cameras:
-        image = next(i for i in rec.images.values() if i.name == camera["colmap_image"])
-        reference = rec.cameras[image.camera_id].img_from_cam(np.asarray(image.cam_from_world() * points))
-        scene.camera = camera
-        bl_cameras.apply_render_settings(scene, camera)
-        w, h = scene.render.resolution_x, scene.render.resolution_y
-        ndc = np.array([world_to_camera_view(scene, camera, Vector(p)) for p in (points @ to_blender.T).tolist()])
-        blender = np.stack([ndc[:, 0] * w, (1.0 - ndc[:, 1]) * h], axis=1)
-        errors[camera.name] = float(np.abs(blender - reference).max())
-    return errors
-
-
 def test_sample_cameras_project_like_pycolmap(workspace):
     import pycolmap
 
     result = import_reconstruction(bpy.context, workspace)
     assert sorted(c.name for c in result.cameras) == ["1A", "1B", "1C", "2A", "2B", "2C"]
     points = np.array([p.xyz for p in pycolmap.Reconstruction(str(workspace / "sparse")).points3D.values()])[::40]
-    errors = projection_errors(result, workspace / "sparse", points)
+    errors = addon_support.projection_errors(result, workspace / "sparse", points)
     assert max(errors.values()) <= TOLERANCE_PX, errors
 
 
@@ -92,7 +69,7 @@ def test_awkward_cameras_project_like_pycolmap(models, kind):
     result = import_reconstruction(bpy.context, models[kind])
     assert sorted(c.name for c in result.cameras) == ["cam_a", "cam_b", "cam_c"]
     points = np.random.default_rng(1).uniform(-200, 200, (200, 3))
-    errors = projection_errors(result, models[kind], points)
+    errors = addon_support.projection_errors(result, models[kind], points)
     assert max(errors.values()) <= TOLERANCE_PX, errors
     aspects = {c.name: tuple(c.data[bl_cameras.PIXEL_ASPECT_KEY]) for c in result.cameras}
     assert aspects["cam_a"][1] == 1.0 and aspects["cam_a"][0] == pytest.approx(1800 / 1500)

@@ -70,4 +70,5 @@ def test_installed_extension_imports_reconstructs_and_runs_the_cli(extension, tm
     assert out["reconstruct"] == ["FINISHED"] and out["status"] == "2/2 done"
     assert out["cameras_after_reconstruct"] == out["cameras"]
     assert out["cli"] == 0 and blend.is_file()
+    assert out["unregistered"]  # disabling removes the panel and the scene settings again
     assert sys.executable  # the same interpreter (and bpy) as the tests

@@ -1,0 +1,43 @@
+"""Blender add-on accuracy and cost: camera projection error against pycolmap, silhouette IoU of a
+Cycles render of the true mesh against the undistorted photos, import and render times.
+
+    .venv/bin/python benchmarks/bench_addon.py
+
+Each measurement runs in its own Python process with the bpy module (Blender is once per process).
+"""
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tests import addon_support  # noqa: E402
+
+
+def main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        projection = addon_support.run_script("projection.py", Path(tmp) / "models")
+        projection_wall = time.perf_counter() - start
+        start = time.perf_counter()
+        render = addon_support.run_script("silhouette.py", addon_support.sample_output(), Path(tmp) / "renders")
+        render_wall = time.perf_counter() - start
+    print("Camera projection, max |Blender - pycolmap| (px):")
+    for label, errors in projection["max_error_px"].items():
+        print(f"  {label:12s} " + "  ".join(f"{name} {error:.2e}" for name, error in errors.items()))
+    print(f"  points projected: {projection['points']}")
+    print("Import time (s): " + "  ".join(f"{k} {v:.2f}" for k, v in projection["import_seconds"].items()))
+    print("Silhouette IoU, Cycles render of the true mesh vs the undistorted photo:")
+    print("  " + "  ".join(f"{name} {iou:.4f}" for name, iou in render["iou"].items()))
+    print("  best whole-pixel shift of the render: " + json.dumps(render["best_shift_px"]))
+    print(f"Fused points from 1C: {render['points_pixels']} pixels, {render['points_inside_photo_silhouette']:.4f} "
+          f"inside the photo silhouette, median colour error {render['points_median_colour_error']:.1f} levels, "
+          f"coverage {render['points_coverage_of_silhouette']:.3f}")
+    print(f"Cycles render per camera, max (s): {render['render_seconds_max']:.2f}  "
+          f"(processes: projection {projection_wall:.1f} s, render {render_wall:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
