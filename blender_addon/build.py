@@ -132,11 +132,17 @@ def _cached(cache: Path, name: str, version: str, tag: str, blender_platform: st
         if len(parts) < 5 or parts[0].lower() != stem or parts[1] != version:
             continue
         python_tags, abi_tags, platform_tags = parts[-3].split("."), parts[-2], parts[-1].split(".")
-        if tag not in python_tags and not (abi_tags == "abi3" and any(p <= tag for p in python_tags)):
+        if tag not in python_tags and not (abi_tags == "abi3" and any(_cp(p) <= _cp(tag) for p in python_tags)):
             continue
         if any(p in PLATFORMS[blender_platform] or _same_family(p, blender_platform) for p in platform_tags):
             return wheel
     return None
+
+
+def _cp(tag: str) -> tuple[int, int]:
+    """'cp311' -> (3, 11), for comparing abi3 wheels' minimum Python."""
+    digits = tag[2:] if tag.startswith("cp") and tag[2:].isdigit() else "0"
+    return int(digits[:1]), int(digits[1:] or 0)
 
 
 def _same_family(wheel_platform: str, blender_platform: str) -> bool:

@@ -95,6 +95,8 @@ def _build(context: bpy.types.Context, plan: ImportPlan, options: ImportOptions)
             frame_empty = _empty(f"{plan.name} frame {frame.name}" if frame.name else f"{plan.name} frame",
                                  root, collection, size)
             frame_empty["colmap_frame"] = frame.name
+            if frame.report:
+                frame_empty["colmap_report"] = str(frame.report)
             rig_empties = {}
             for view in frame.views:
                 if view.rig not in rig_empties:
