@@ -9,6 +9,7 @@ camera whose surface point is visible to the second), in the first camera's dept
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -92,15 +93,18 @@ def main() -> None:
             import_rig(SAMPLE, ws)
         views = WorkspaceViews(ws)
         match_frame(views, "000")  # compile the kernels outside the timings
-        times = []
+        times, cpu = [], []
         for _ in range(args.runs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = seed_grow(ws, force=True, progress=False)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         pairs = len(result.pairs)
         print(f"\n== seed-and-grow, {pairs} pairs of 1280x1024, defaults")
         print(f"  wall per frame {min(times):.2f} s (runs: {', '.join(f'{t:.2f}' for t in times)}) "
-              f"= {min(times) / pairs:.2f} s per pair (pairs grow in parallel, one thread each)")
+              f"= {min(times) / pairs:.2f} s per pair (pairs grow in parallel, one thread each); "
+              f"CPU time {min(cpu):.2f} s (both cores; load-independent, wall = CPU / 2 on an idle machine)")
+        print(f"  load average while measuring: {os.getloadavg()[0]:.1f} (other processes share the 2 cores)")
         for label, st in result.pairs.items():
             print(f"  {label}: seeds {st['seeds']} of {st['seed_candidates']}, grown {st['grown']}, kept {st['points']}; "
                   f"seeds {st['seed_s']:.2f} s, grow {st['grow_s']:.2f} s, checks {st['check_s']:.2f} s")

@@ -56,6 +56,7 @@ class SeedGrowOptions:
     # the last fit of every point uses a small dense patch (px; 0 = off): measured on the sample,
     # 11 px gives a third less disparity error than the 16 px matching patch
     polish_diameter: int = 11
+    polish_iterations: int = 2  # it starts from the growth fit, so fewer than lsm_iterations do
     median_max_diff: float = 2.0  # mm from the 5x5 median depth (0 = off), as PatchMatch's filter
     min_ncc_confirm: float = 0.8  # a fit in the other pair below this neither confirms nor refutes a point
     cross_check: bool = True
