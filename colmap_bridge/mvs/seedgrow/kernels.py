@@ -627,3 +627,54 @@ def invert_columns(disparity, out):
             for r in range(max(lo, 0), min(hi, h - 1) + 1):
                 a = (r - t0) / (t1 - t0)
                 out[r, x] = s0 + a * (s1 - s0)
+
+
+@njit(cache=True, inline="always")
+def _point(K, z, x, y):
+    d = z[y, x]
+    return (x - K[0, 2]) / K[0, 0] * d, (y - K[1, 2]) / K[1, 1] * d, d
+
+
+@njit(cache=True, inline="always")
+def _derivative(K, z, x, y, ax, ay):
+    """Change of the rectified point per pixel along (ax, ay): central, else one-sided."""
+    h, w = z.shape
+    xp, yp, xm, ym = x + ax, y + ay, x - ax, y - ay
+    plus = xp < w and yp < h and np.isfinite(z[yp, xp])
+    minus = xm >= 0 and ym >= 0 and np.isfinite(z[ym, xm])
+    if not (plus or minus):
+        return False, 0.0, 0.0, 0.0
+    a0, a1, a2 = _point(K, z, xp, yp) if plus else _point(K, z, x, y)
+    b0, b1, b2 = _point(K, z, xm, ym) if minus else _point(K, z, x, y)
+    k = 0.5 if plus and minus else 1.0
+    return True, (a0 - b0) * k, (a1 - b1) * k, (a2 - b2) * k
+
+
+@njit(cache=True, parallel=True)
+def rect_normals(K, z, out):
+    """Unit normals (rectified frame, facing the camera) of a rectified depth map; nan where no
+    neighbour gives a derivative along one of the axes."""
+    h, w = z.shape
+    for y in prange(h):
+        for x in range(w):
+            out[y, x, 0] = np.nan
+            out[y, x, 1] = np.nan
+            out[y, x, 2] = np.nan
+            if not np.isfinite(z[y, x]):
+                continue
+            okx, ux, uy, uz = _derivative(K, z, x, y, 1, 0)
+            oky, vx, vy, vz = _derivative(K, z, x, y, 0, 1)
+            if not (okx and oky):
+                continue
+            nx = uy * vz - uz * vy
+            ny = uz * vx - ux * vz
+            nz = ux * vy - uy * vx
+            length = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if length == 0.0:
+                continue
+            px, py, pz = _point(K, z, x, y)
+            if nx * px + ny * py + nz * pz > 0:
+                length = -length
+            out[y, x, 0] = nx / length
+            out[y, x, 1] = ny / length
+            out[y, x, 2] = nz / length

@@ -261,16 +261,23 @@ def _record_path(workspace: Path, frame: str) -> Path:
     return workspace / "stereo" / KIND / f"frame_{frame}.json"
 
 
+STAGES = ("rectify", "seeds", "grow", "checks", "write")
+
+
 def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = SeedGrowOptions(), *,
-                cancel: CancelToken | None = None) -> list[PairState]:
-    """Seed-and-grow for one frame's pairs, in memory (no files written)."""
+                cancel: CancelToken | None = None, on_stage=None) -> list[PairState]:
+    """Seed-and-grow for one frame's pairs, in memory (no files written). ``on_stage(name)`` is
+    called as each of the first four STAGES begins."""
     cancel = cancel or CancelToken()
+    on_stage = on_stage or (lambda name: None)
+    on_stage("rectify")
     levels = patch_levels(options)
     reach = int(levels[-1, 0] * levels[-1, 1]) + 1
     jobs = [j for j in views.jobs() if j.frame == frame]
     states = [_prepare(views, job, reach) for job in jobs]
     flag = np.zeros(1, np.bool_)
     seeds = []
+    on_stage("seeds")
     for state in states:
         t = time.perf_counter()
         cancel.check()
@@ -283,6 +290,7 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
         state.stats["grow_s"] = time.perf_counter() - t
 
     # growth is sequential per pair (best-first) and releases the GIL: one thread per pair
+    on_stage("grow")
     with ThreadPoolExecutor(max_workers=max(1, min(len(states), os.cpu_count() or 1))) as pool:
         futures = [pool.submit(grow, state, seed) for state, seed in zip(states, seeds)]
         try:
@@ -297,7 +305,7 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
         finally:
             flag[0] = flag[0] or cancel.cancelled
     cancel.check()
-    cancel.check()
+    on_stage("checks")
     t = time.perf_counter()
     _final_checks(states, options, levels)
     for state in states:
@@ -338,18 +346,27 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
     todo = frames or all_frames
     done, skipped, stats = [], [], {}
     record = options.to_dict()
-    for frame in tqdm(todo, desc="seed-and-grow", unit="frame", disable=not progress):
+    bar = tqdm(total=len(todo) * len(STAGES), desc="seed-and-grow", unit="stage", disable=not progress)
+
+    def on_stage(name: str) -> None:
+        bar.set_postfix_str(f"frame {frame}: {name}")
+        bar.update(1)
+
+    for frame in todo:
         rec_path = _record_path(workspace, frame)
         names = [views.image_name(frame, c) for j in views.jobs() if j.frame == frame for c in (j.ref, j.tgt)]
         if not force and rec_path.is_file() and json.loads(rec_path.read_text()).get("options") == record \
                 and all(map_path(workspace, n, KIND).is_file() for n in names):
             skipped.append(frame)
+            bar.update(len(STAGES))
             continue
-        states = match_frame(views, frame, options, cancel=cancel)
+        states = match_frame(views, frame, options, cancel=cancel, on_stage=on_stage)
+        on_stage("write")
         write_frame(workspace, states)
         frame_stats = {s.job.label: s.stats for s in states}
         stats.update(frame_stats)
         # the record goes last: a frame without it is redone
         atomic.write_text(rec_path, json.dumps({"options": record, "pairs": frame_stats}, indent=2))
         done.append(frame)
+    bar.close()
     return SeedGrowResult(done, skipped, stats, time.perf_counter() - t0)

@@ -8,6 +8,7 @@ import numpy as np
 
 from ...colmap_model.maps import map_path, write_map
 from ...meshio import write_ply
+from . import kernels
 from .rectify import RectifiedPair, View
 
 KIND = "seedgrow"
@@ -56,25 +57,9 @@ def _sample(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
 def rect_normals(K: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Unit normals (rectified frame, facing the camera) of a rectified depth map from central
     differences of its points, one-sided at the edge of the surface; nan where neither exists."""
-    h, w = z.shape
-    ys, xs = np.mgrid[0:h, 0:w]
-    P = np.stack([(xs - K[0, 2]) / K[0, 0] * z, (ys - K[1, 2]) / K[1, 1] * z, z], -1)
-    derivs = []
-    for axis in (1, 0):
-        fwd = np.full_like(P, np.nan)
-        bwd = np.full_like(P, np.nan)
-        if axis == 1:
-            fwd[:, :-1] = P[:, 1:] - P[:, :-1]
-            bwd[:, 1:] = P[:, 1:] - P[:, :-1]
-        else:
-            fwd[:-1] = P[1:] - P[:-1]
-            bwd[1:] = P[1:] - P[:-1]
-        central = 0.5 * (fwd + bwd)
-        derivs.append(np.where(np.isfinite(central), central, np.where(np.isfinite(fwd), fwd, bwd)))
-    n = np.cross(derivs[0], derivs[1])
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    n[np.sum(n * P, axis=-1) > 0] *= -1
-    return n
+    out = np.empty(z.shape + (3,))
+    kernels.rect_normals(K, np.ascontiguousarray(z, dtype=np.float64), out)
+    return out
 
 
 def write_camera_maps(workspace: Path, view: View, depth: np.ndarray, normal: np.ndarray, confidence: np.ndarray) -> None:
