@@ -5,7 +5,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from blender_addon.blender.mesh_arrays import arrays_from_mesh, mesh_from_arrays  # noqa: E402
-from blender_addon.blender.mesh_ops import clean_object, fill_holes_object, smooth_object  # noqa: E402
+from blender_addon.blender.mesh_ops import clean_object, fill_holes_object, mm_per_unit_of, smooth_object  # noqa: E402
 from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, punch_holes, shapes, smooth  # noqa: E402
 
 
@@ -30,7 +30,7 @@ def punched_grid():
 
 def test_fill_holes_object_appends_the_same_patches_as_the_numpy_call(scene):
     v, f = punched_grid()
-    obj = add_object(scene, "scan", v * 0.001, f)  # stored in metres, as the importer does
+    obj = add_object(scene, "scan", v * 0.001, f)  # modelled in metres at scale 1
     polygons_before = len(obj.data.polygons)
     given_v, given_f = arrays_from_mesh(obj.data)
     report = fill_holes_object(obj, HoleOptions(max_diameter_mm=10.0))
@@ -61,3 +61,47 @@ def test_smooth_and_clean_objects(scene):
     soup = add_object(scene, "soup", (clean[f].reshape(-1, 3)) * 0.001, np.arange(3 * len(f)).reshape(-1, 3))
     cleanup = clean_object(soup)
     assert cleanup.merged_vertices == 3 * len(f) - len(clean) and len(soup.data.vertices) == len(clean)
+
+
+def test_units_follow_the_object_scale_like_the_importer(scene):
+    """The importer keeps the file's mm in the mesh with object scale 0.001: 1 mm per local unit.
+    The same thresholds in mm must then skip the same hole as on the metre-scale copy."""
+    v, f = punched_grid()
+    sizes = sorted(h.stats.diameter for h in fill_holes(v, f)[2].holes)
+    limit = HoleOptions(max_diameter_mm=0.5 * (sizes[0] + sizes[1]))
+    imported = add_object(scene, "imported", v, f)
+    imported.scale = (0.001,) * 3
+    parent = bpy.data.objects.new("frame", None)
+    scene.collection.objects.link(parent)
+    parent.rotation_euler = (1.2, 0.3, 0.0)  # the import's Z-up root turns, it does not scale
+    imported.parent = parent
+    bpy.context.view_layer.update()
+    assert mm_per_unit_of(imported) == pytest.approx(1.0)
+    report = fill_holes_object(imported, limit)
+    assert len(report.filled) == 1 and len(report.skipped) == 1
+    assert report.skipped[0].stats.diameter == pytest.approx(sizes[1])  # diameters in mm, not 1000x
+    metres = add_object(scene, "metres", v * 0.001, f)
+    assert mm_per_unit_of(metres) == pytest.approx(1000.0)
+    scene.unit_settings.scale_length = 0.01  # a Blender unit is a centimetre
+    assert mm_per_unit_of(metres) == pytest.approx(10.0)
+    scene.unit_settings.scale_length = 1.0
+    metres.scale = (1.0, 2.0, 1.0)
+    bpy.context.view_layer.update()
+    with pytest.raises(ValueError, match="non-uniform scale"):
+        fill_holes_object(metres, limit)
+
+
+def test_new_vertices_take_their_colour_from_the_hole_rim(scene):
+    v, f = punched_grid()
+    obj = add_object(scene, "scan", v, f)
+    obj.scale = (0.001,) * 3
+    colour = obj.data.color_attributes.new("Col", "BYTE_COLOR", "POINT")
+    rgba = np.tile(np.array([0.8, 0.4, 0.2, 1.0], np.float32), (len(v), 1))
+    colour.data.foreach_set("color", rgba.ravel())
+    n = len(obj.data.vertices)
+    report = fill_holes_object(obj, HoleOptions(max_diameter_mm=10.0))
+    assert len(report.filled) == 2
+    out = np.empty(len(obj.data.vertices) * 4, np.float32)
+    obj.data.color_attributes["Col"].data.foreach_get("color", out)
+    out = out.reshape(-1, 4)
+    assert len(out) > n and np.allclose(out[n:], out[0], atol=0.01)  # not the black default

@@ -179,3 +179,20 @@ def test_legacy_maxedgelen_skips_holes_bordered_by_longer_edges():
     assert len(filled.filled) == 1
     e = topology.unique_edges(out_f[filled.holes[0].first_face:])
     assert np.linalg.norm(out_v[e[:, 0]] - out_v[e[:, 1]], axis=1).max() <= 1.5 * 1.5
+
+
+def test_harmonic_fill_blends_rim_values_into_a_patch():
+    from blender_addon.geometry.fairing import harmonic_fill
+
+    v, f = shapes.grid(12, 12, spacing=1.0)
+    punched = punch_holes(v, f, [[6.0, 6.0, 0.0]], [5.0])
+    out_v, out_f, report = fill_holes(v, punched)
+    (hole,) = report.filled
+    colours = np.zeros((len(out_v), 4))
+    colours[:len(v)] = np.c_[out_v[:len(v), 0] / 11.0, np.full(len(v), 0.5), np.zeros(len(v)), np.ones(len(v))]
+    new = np.arange(hole.first_vertex, hole.first_vertex + hole.new_vertices)
+    filled = harmonic_fill(colours, out_f[hole.first_face:], new)
+    assert np.array_equal(filled[:len(v)], colours[:len(v)])
+    # a linear ramp on the rim stays (close to) linear inside: red follows x, the rest is constant
+    assert np.allclose(filled[new, 1:], [0.5, 0.0, 1.0])
+    assert np.abs(filled[new, 0] - out_v[new, 0] / 11.0).max() < 0.05

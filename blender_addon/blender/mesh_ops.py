@@ -1,9 +1,12 @@
 """Blender mesh objects through the numpy geometry functions: arrays out, one call, write back.
 
-The geometry works in millimetres; mesh coordinates are in the object's local units, so each
-wrapper takes ``mm_per_unit`` (1000 for meshes imported with the add-on's default scale of
-0.001, i.e. stored in metres; 1 for meshes kept in millimetres). The object must be in Object
-Mode, where its mesh data is current.
+The geometry works in millimetres. A mesh's coordinates are in the object's local units, and
+what a local unit measures follows from the object's world scale and the scene's unit scale
+(one Blender unit = ``scale_length`` metres): :func:`mm_per_unit_of`. The importer keeps the
+bridge's millimetres in the mesh with object scale 0.001, so its meshes have 1 mm per local
+unit; a mesh modelled in metres at scale 1 has 1000. Each wrapper takes ``mm_per_unit``
+explicitly or derives it from the object. The object must be in Object Mode, where its mesh
+data is current.
 """
 from __future__ import annotations
 
@@ -12,9 +15,25 @@ import numpy as np
 
 from ..geometry import (CleanupOptions, CleanupReport, HoleOptions, HoleReport, SmoothReport, clean_mesh,
                         fill_holes, smooth)
+from ..geometry.fairing import harmonic_fill
 from .mesh_arrays import arrays_from_mesh, replace_geometry
 
 MM_PER_METRE = 1000.0
+_UNIFORM = 1e-5  # relative spread of the three axis scales still treated as one scale
+
+
+def mm_per_unit_of(obj: bpy.types.Object, scene: bpy.types.Scene | None = None) -> float:
+    """Millimetres per local coordinate unit of `obj`: world scale x scene unit scale x 1000.
+
+    Raises ValueError for a non-uniform scale (mm thresholds then mean different things along
+    different axes; apply the scale first)."""
+    scene = scene or bpy.context.scene
+    bpy.context.view_layer.update()  # matrix_world is stale right after a script sets a scale
+    scale = np.abs(np.array(obj.matrix_world.to_scale()))
+    if scale.min() <= 0 or scale.max() - scale.min() > _UNIFORM * scale.max():
+        raise ValueError(f"object {obj.name!r} has a non-uniform scale {tuple(np.round(scale, 6))}; apply its "
+                         "scale (Object > Apply > Scale) so lengths in mm mean the same along every axis")
+    return float(scale.mean() * scene.unit_settings.scale_length * MM_PER_METRE)
 
 
 def _mesh_of(obj: bpy.types.Object) -> bpy.types.Mesh:
@@ -25,10 +44,29 @@ def _mesh_of(obj: bpy.types.Object) -> bpy.types.Mesh:
     return obj.data
 
 
+def mm_arrays(obj: bpy.types.Object, mm_per_unit: float | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """(vertices in mm, triangles, mm per unit) of a mesh object; n-gons are fanned."""
+    mesh = _mesh_of(obj)
+    scale = mm_per_unit_of(obj) if mm_per_unit is None else float(mm_per_unit)
+    vertices, faces = arrays_from_mesh(mesh)
+    return vertices * scale, faces, scale
+
+
+def _point_colour_layers(mesh: bpy.types.Mesh):
+    return [a for a in mesh.color_attributes if a.domain == 'POINT']
+
+
 def _append_geometry(mesh: bpy.types.Mesh, vertices: np.ndarray, new_faces: np.ndarray) -> None:
     """Add vertices beyond the mesh's own and triangles after its polygons, leaving existing
-    polygons (and their UVs and attributes) untouched."""
+    polygons (and their UVs and attributes) untouched. Per-vertex colours of the new vertices are
+    interpolated from the hole's rim (harmonic over the new triangles) instead of the attribute
+    default, black."""
     n_old, p_old, l_old = len(mesh.vertices), len(mesh.polygons), len(mesh.loops)
+    colours = []
+    for layer in _point_colour_layers(mesh):
+        values = np.empty(n_old * 4, np.float32)
+        layer.data.foreach_get("color", values)
+        colours.append((layer.name, values.reshape(-1, 4)))
     corners = np.empty(l_old, np.int32)
     mesh.loops.foreach_get("vertex_index", corners)
     starts = np.empty(p_old, np.int32)
@@ -42,39 +80,43 @@ def _append_geometry(mesh: bpy.types.Mesh, vertices: np.ndarray, new_faces: np.n
     mesh.polygons.foreach_set("loop_start", np.concatenate([starts, new_starts]))
     mesh.update(calc_edges=True)
     mesh.validate(clean_customdata=False)
+    new_vertices = np.arange(n_old, len(vertices))
+    for name, values in colours:
+        grown = np.vstack([values, np.zeros((len(vertices) - n_old, 4), np.float32)])
+        filled = harmonic_fill(grown, new_faces, new_vertices)
+        mesh.color_attributes[name].data.foreach_set("color", np.ascontiguousarray(filled, np.float32).ravel())
 
 
-def _mm_arrays(obj: bpy.types.Object, mm_per_unit: float):
-    """(mesh, vertices in mm, triangles) of a mesh object."""
-    mesh = _mesh_of(obj)
-    vertices, faces = arrays_from_mesh(mesh)
-    return mesh, vertices * mm_per_unit, faces
+def apply_filled(obj: bpy.types.Object, n_faces: int, out_vertices_mm: np.ndarray, out_faces: np.ndarray,
+                 scale: float) -> None:
+    """Write fill_holes' result back: the triangles after the first ``n_faces`` are appended."""
+    if len(out_faces) > n_faces:
+        _append_geometry(_mesh_of(obj), out_vertices_mm / scale, out_faces[n_faces:])
 
 
 def fill_holes_object(obj: bpy.types.Object, options: HoleOptions | None = None,
-                      mm_per_unit: float = MM_PER_METRE, progress=None) -> HoleReport:
+                      mm_per_unit: float | None = None, progress=None) -> HoleReport:
     """Fill the holes of a mesh object (its outer border stays open); new triangles are appended."""
-    mesh, vertices, faces = _mm_arrays(obj, mm_per_unit)
+    vertices, faces, scale = mm_arrays(obj, mm_per_unit)
     out_v, out_f, report = fill_holes(vertices, faces, options, progress=progress)
-    if len(out_f) > len(faces):
-        _append_geometry(mesh, out_v / mm_per_unit, out_f[len(faces):])
+    apply_filled(obj, len(faces), out_v, out_f, scale)
     return report
 
 
 def clean_object(obj: bpy.types.Object, options: CleanupOptions | None = None,
-                 mm_per_unit: float = MM_PER_METRE) -> CleanupReport:
+                 mm_per_unit: float | None = None) -> CleanupReport:
     """Repair a mesh object's topology; its geometry is replaced by triangles."""
-    mesh, vertices, faces = _mm_arrays(obj, mm_per_unit)
+    vertices, faces, scale = mm_arrays(obj, mm_per_unit)
     out_v, out_f, report = clean_mesh(vertices, faces, options)
-    replace_geometry(mesh, out_v / mm_per_unit, out_f)
+    replace_geometry(obj.data, out_v / scale, out_f)
     return report
 
 
 def smooth_object(obj: bpy.types.Object, preset: int | None = None, method: str | None = None,
-                  iterations: int | None = None, mm_per_unit: float = MM_PER_METRE, **options) -> SmoothReport:
+                  iterations: int | None = None, mm_per_unit: float | None = None, **options) -> SmoothReport:
     """Smooth a mesh object in place (only vertex positions change)."""
-    mesh, vertices, faces = _mm_arrays(obj, mm_per_unit)
+    vertices, faces, scale = mm_arrays(obj, mm_per_unit)
     out_v, report = smooth(vertices, faces, preset=preset, method=method, iterations=iterations, **options)
-    mesh.vertices.foreach_set("co", np.ascontiguousarray(out_v / mm_per_unit, np.float32).ravel())
-    mesh.update()
+    obj.data.vertices.foreach_set("co", np.ascontiguousarray(out_v / scale, np.float32).ravel())
+    obj.data.update()
     return report

@@ -82,3 +82,17 @@ def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int =
     u, iterations = conjugate_gradient(A, b, x[free_local], 1.0 / A.diagonal(), tol, max_iterations)
     vertices[free] = u
     return vertices, iterations
+
+
+def harmonic_fill(values: np.ndarray, faces: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Per-vertex values (n, c) (colours, weights) for the ``free`` vertices, interpolated from
+    the fixed vertices of ``faces`` by the graph Laplace equation: each free value is the mean of
+    its neighbours', so a patch takes the colours of its rim and blends them inwards.
+    Returns a new (n, c) float64 array; free vertices no face reaches keep their values."""
+    values = np.asarray(values, dtype=np.float64)
+    free = np.intersect1d(np.asarray(free, dtype=np.int64), np.asarray(faces).ravel())
+    if len(free) == 0:
+        return values.copy()
+    # uniform weights make the operator depend on connectivity only, so positions are not needed
+    out, _ = fair(values, faces, free, order=1, weights="uniform")
+    return out
