@@ -11,12 +11,12 @@ Blender requires the command id to be a Python identifier, hence `colmap_bridge`
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from .io.atomic import write_atomically, write_json
 from .io.errors import ReconstructionError
 from .io.plan import ImportOptions
 
@@ -45,9 +45,15 @@ def subcommand(name: str, help: str, configure: Callable[[argparse.ArgumentParse
     return add
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        """One line (the standard usage block would make two or more), exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see --help for usage)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=COMMAND_ID, description="colmap-bridge inside Blender, without a window.")
-    commands = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
+    parser = _Parser(prog=COMMAND_ID, description="colmap-bridge inside Blender, without a window.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND", parser_class=_Parser)
     for entry in SUBCOMMANDS.values():
         sub = commands.add_parser(entry.name, help=entry.help, description=entry.help)
         entry.configure(sub)
@@ -88,12 +94,16 @@ def clear_scene() -> None:
             bpy.data.collections.remove(child)
 
 
-def open_blend(path: Path) -> None:
+def open_blend(path: Path, field: str = "--into") -> None:
     import bpy
 
     if not path.is_file():
-        raise UsageError(f"{path}: --into: expected an existing .blend file")
-    bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+        raise UsageError(f"{path}: {field}: expected an existing .blend file")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
+    except RuntimeError as error:
+        reason = str(error).strip().splitlines()[-1] if str(error).strip() else "unreadable"
+        raise UsageError(f"{path}: {field}: not a readable .blend file ({reason})") from None
 
 
 def save_blend(path: Path) -> Path:
@@ -105,14 +115,8 @@ def save_blend(path: Path) -> Path:
         raise UsageError(f"{path}: -o: expected a .blend file name")
     if not path.parent.is_dir():
         raise UsageError(f"{path}: -o: the folder {path.parent} does not exist")
-    temporary = path.with_name(f".{path.stem}.{os.getpid()}.partial.blend")
-    try:
-        bpy.ops.wm.save_as_mainfile(filepath=str(temporary), copy=True, check_existing=False, compress=False)
-        os.replace(temporary, path)
-    finally:
-        if temporary.exists():
-            temporary.unlink()
-    return path
+    return write_atomically(path, lambda temporary: bpy.ops.wm.save_as_mainfile(
+        filepath=str(temporary), copy=True, check_existing=False, compress=False))
 
 
 # --- import -----------------------------------------------------------------------------------
@@ -157,6 +161,187 @@ def run_import(args: argparse.Namespace) -> int:
     saved = save_blend(args.output)
     print(f"{len(result.cameras)} cameras, {len(result.points)} point clouds, {len(result.meshes)} meshes -> {saved}")
     return 0
+
+
+# --- mesh steps: clean, fill-holes, smooth -----------------------------------------------------
+
+MESH_SUFFIXES = (".blend", ".ply")
+
+
+def _number(kind, check, expected: str):
+    """An argparse type: the value converted by `kind` and passing `check`, else a one-line error."""
+    def convert(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        if value is None or not check(value):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {expected}")
+        return value
+    convert.__name__ = expected  # argparse names the type in its message
+    return convert
+
+
+_non_negative = _number(float, lambda v: v >= 0, "a number >= 0")
+_positive = _number(float, lambda v: v > 0, "a number > 0")
+
+
+def _configure_mesh_step(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", type=Path, help=".blend file, or mesh .ply in millimetres (bridge units)")
+    parser.add_argument("-o", "--output", type=Path, required=True,
+                        help=".blend, or .ply (one object, written in mm in the mesh's own axes)")
+    parser.add_argument("--object", action="append", metavar="NAME",
+                        help="mesh object to work on (repeat for several; default: every mesh object with faces)")
+    parser.add_argument("--report", type=Path, metavar="REPORT.json", help="write the report here as JSON")
+
+
+def _check_paths(args: argparse.Namespace) -> None:
+    source, output = args.input.resolve(), args.output.resolve()
+    if source.suffix.lower() not in MESH_SUFFIXES:
+        raise UsageError(f"{args.input}: input: expected a .blend or .ply file")
+    if not source.is_file():
+        raise UsageError(f"{args.input}: input: missing, expected an existing {source.suffix} file")
+    if output.suffix.lower() not in MESH_SUFFIXES:
+        raise UsageError(f"{args.output}: -o: expected a .blend or .ply file name")
+    for field, path in (("-o", output), ("--report", args.report and args.report.resolve())):
+        if path is not None and not path.parent.is_dir():
+            raise UsageError(f"{path}: {field}: the folder {path.parent} does not exist")
+    if output == source or (args.report and args.report.resolve() == source):
+        raise UsageError(f"{args.output}: -o: is the input file; inputs are never overwritten, choose another name")
+    if source.suffix.lower() == ".ply":
+        from .io import ply
+
+        ply.check_mesh(source)  # ReconstructionError names the file and what is wrong
+
+
+def _load_targets(args: argparse.Namespace) -> list:
+    """Open the input and pick the objects: --object names, else every mesh object with faces."""
+    import bpy
+
+    from .blender.mesh_files import load_ply_scene
+    from .blender.mesh_steps import has_faces
+
+    source = args.input
+    if source.suffix.lower() == ".blend":
+        open_blend(source, "input")
+    else:
+        clear_scene()
+        load_ply_scene(bpy.context, source)
+    meshes = sorted(o.name for o in bpy.data.objects if has_faces(o))
+    if args.object:
+        missing = [name for name in args.object if name not in meshes]
+        if missing:
+            raise UsageError(f"{source}: --object {missing[0]!r}: no mesh object with faces of that name; "
+                             f"expected one of {meshes}")
+        names = list(dict.fromkeys(args.object))
+    else:
+        names = meshes
+    if not names:
+        raise UsageError(f"{source}: input: no mesh object with faces in it")
+    if args.output.suffix.lower() == ".ply" and len(names) != 1:
+        raise UsageError(f"{args.output}: -o: a .ply holds one mesh, but {len(names)} were chosen ({names}); "
+                         "pick one with --object or write a .blend")
+    return [bpy.data.objects[name] for name in names]
+
+
+def _run_mesh_step(args: argparse.Namespace, work) -> int:
+    """Check everything, load, ``work(objects) -> StepRun``, then write the output and the report."""
+    import bpy
+
+    from .blender.mesh_files import export_ply
+    from .blender.mesh_steps import store_reports
+
+    _check_paths(args)
+    objects = _load_targets(args)
+    try:
+        run = work(objects)
+    except ValueError as error:  # e.g. a non-uniform object scale
+        raise UsageError(f"{args.input}: {error}") from None
+    store_reports(run)
+    if args.output.suffix.lower() == ".ply":
+        (name, entry), = run.objects.items()
+        saved = export_ply(bpy.context, bpy.data.objects[name], args.output, entry["mm_per_unit"])
+    else:
+        saved = save_blend(args.output)
+    if args.report:
+        write_json(args.report, run.document(input=str(args.input.resolve()), output=str(saved)))
+    for line in run.lines():
+        print(line)
+    print(f"{args.command}: {len(run.objects)} object(s) -> {saved}")
+    return 0
+
+
+def _console_progress(fraction: float, message: str) -> bool:
+    print(f"  {100 * fraction:5.1f} %  {message}", file=sys.stderr, flush=True)
+    return True
+
+
+def _configure_clean(parser: argparse.ArgumentParser) -> None:
+    from .geometry import CleanupOptions
+
+    defaults = CleanupOptions()
+    _configure_mesh_step(parser)
+    parser.add_argument("--merge-distance", type=_non_negative, default=defaults.merge_distance_mm, metavar="MM",
+                        help="merge vertices closer than this (default %(default)s mm; 0: exact duplicates)")
+    parser.add_argument("--min-island-faces", type=int, default=defaults.min_island_faces, metavar="N",
+                        help="remove pieces with fewer faces (default %(default)s)")
+
+
+@subcommand("clean", "repair a mesh's topology (duplicates, degenerate faces, non-manifold, islands)",
+            _configure_clean)
+def run_clean(args: argparse.Namespace) -> int:
+    from .blender.mesh_steps import clean_objects
+    from .geometry import CleanupOptions
+
+    options = CleanupOptions(merge_distance_mm=args.merge_distance, min_island_faces=args.min_island_faces)
+    return _run_mesh_step(args, lambda objects: clean_objects(objects, options, _console_progress))
+
+
+def _configure_fill_holes(parser: argparse.ArgumentParser) -> None:
+    from .geometry import HoleOptions, OuterBorder
+
+    defaults = HoleOptions()
+    _configure_mesh_step(parser)
+    parser.add_argument("--max-diameter", type=_positive, default=defaults.max_diameter_mm, metavar="MM",
+                        help="leave wider holes open (default %(default)s mm)")
+    parser.add_argument("--max-edges", type=_number(int, lambda v: v >= 3, "a whole number >= 3"),
+                        default=defaults.max_edges, metavar="N",
+                        help="leave holes with more boundary edges open (default %(default)s)")
+    parser.add_argument("--maxedgelen", type=_positive, default=None, metavar="MM",
+                        help="legacy maxedgelen: skip holes with a longer boundary edge (default: off)")
+    parser.add_argument("--outer-border", choices=[b.value for b in OuterBorder], default=defaults.outer_border.value,
+                        help="which loops stay open (default %(default)s)")
+    parser.add_argument("--fairing-order", type=int, choices=(0, 1, 2), default=defaults.fairing_order,
+                        help="0 none, 1 membrane (C0), 2 curvature (C1, default)")
+
+
+@subcommand("fill-holes", "fill a scan's holes (Liepa); the outer border stays open", _configure_fill_holes)
+def run_fill_holes(args: argparse.Namespace) -> int:
+    from .blender.mesh_steps import FillHolesJob
+    from .geometry import HoleOptions
+
+    options = HoleOptions(max_diameter_mm=args.max_diameter, max_edges=args.max_edges, maxedgelen=args.maxedgelen,
+                          outer_border=args.outer_border, fairing_order=args.fairing_order)
+    return _run_mesh_step(args, lambda objects: FillHolesJob(objects, options).run(_console_progress).apply())
+
+
+def _configure_smooth(parser: argparse.ArgumentParser) -> None:
+    from .geometry.smoothing import Method
+
+    _configure_mesh_step(parser)
+    parser.add_argument("--preset", type=int, choices=(0, 2), default=0,
+                        help="legacy ftype: 0 light (Taubin), 2 aggressive (bilateral + Taubin); default 0")
+    parser.add_argument("--method", choices=[m.value for m in Method], help="override the preset's method")
+    parser.add_argument("--iterations", type=_number(int, lambda v: v >= 1, "a whole number >= 1"), metavar="N",
+                        help="override the preset's iteration count")
+
+
+@subcommand("smooth", "smooth a mesh (legacy ftype presets 0 light, 2 aggressive)", _configure_smooth)
+def run_smooth(args: argparse.Namespace) -> int:
+    from .blender.mesh_steps import smooth_objects
+
+    return _run_mesh_step(args, lambda objects: smooth_objects(objects, args.preset, args.method, args.iterations,
+                                                               _console_progress))
 
 
 def register() -> object:

@@ -191,8 +191,198 @@ class COLMAP_BRIDGE_OT_reconstruct(ImportSettings, bpy.types.Operator):
         return {'FINISHED'}
 
 
+# --- mesh steps: clean, fill holes, smooth ----------------------------------------------------
+
+def _finish_step(op, run) -> set[str]:
+    """Reports on the objects and in a text block; one INFO line per object."""
+    from .blender.mesh_steps import store_reports
+
+    text = store_reports(run)
+    for line in run.lines():
+        op.report({'INFO'}, line)
+    op.report({'INFO'}, f"Report: Text Editor > {text.name}")
+    return {'FINISHED'}
+
+
+class MeshStep:
+    """Works on the active mesh object and the other selected ones (meshes with faces), in Object Mode."""
+
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        from .blender.mesh_steps import mesh_targets
+
+        if context.mode != 'OBJECT':
+            cls.poll_message_set("Switch to Object Mode")
+            return False
+        if not mesh_targets(context):
+            cls.poll_message_set("Select a mesh object with faces")
+            return False
+        return True
+
+
+class COLMAP_BRIDGE_OT_clean_mesh(MeshStep, bpy.types.Operator):
+    """Merge duplicated vertices, drop degenerate and repeated faces, split non-manifold edges and
+    vertices, remove small islands"""
+
+    bl_idname = "colmap_bridge.clean_mesh"
+    bl_label = "Clean Mesh"
+
+    merge_distance: bpy.props.FloatProperty(
+        name="Merge distance (mm)", default=1e-4, min=0.0, precision=5,
+        description="Vertices closer than this (same grid cell) are merged; 0 merges exact duplicates only")
+    min_island_faces: bpy.props.IntProperty(
+        name="Min island faces", default=20, min=0, description="Pieces with fewer faces are removed")
+
+    def execute(self, context):
+        from .blender.mesh_steps import clean_objects, mesh_targets
+        from .blender.progress import Progress
+        from .geometry import CleanupOptions
+
+        targets = mesh_targets(context)
+        options = CleanupOptions(merge_distance_mm=self.merge_distance, min_island_faces=self.min_island_faces)
+        try:
+            with Progress(context, 1000, "Cleaning mesh") as progress:
+                run = clean_objects(targets, options, progress=progress.update)
+        except ValueError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        return _finish_step(self, run)
+
+
+class COLMAP_BRIDGE_OT_fill_holes(MeshStep, bpy.types.Operator):
+    """Fill the holes of the scan smoothly (Liepa); the outer border stays open. Esc cancels"""
+
+    bl_idname = "colmap_bridge.fill_holes"
+    bl_label = "Fill Holes"
+
+    max_diameter: bpy.props.FloatProperty(
+        name="Max hole diameter (mm)", default=40.0, min=0.0, soft_max=200.0,
+        description="Holes wider than this are left open (and listed as skipped in the report)")
+    max_edges: bpy.props.IntProperty(name="Max edges", default=600, min=3,
+                                     description="Holes with more boundary edges are left open")
+    outer_border: bpy.props.EnumProperty(
+        name="Outer border", default='largest',
+        items=(('largest', "Largest loop", "The longest boundary loop of the mesh is the scan's border: kept open"),
+               ('per_island', "Largest per piece", "Each connected piece keeps its longest loop open"),
+               ('none', "None", "Every loop is a hole (closed objects)")))
+    fairing_order: bpy.props.EnumProperty(
+        name="Fairing", default='2',
+        items=(('2', "Curvature (C1)", "Bi-Laplacian: the patch continues the surrounding tangent planes"),
+               ('1', "Membrane (C0)", "Laplacian: the patch meets the surroundings, tangents may kink"),
+               ('0', "None", "Refined triangulation only")))
+
+    _job = None
+    _timer = None
+    _progress = None
+
+    def _make_job(self, context):
+        from .blender.mesh_steps import FillHolesJob, mesh_targets
+        from .geometry import HoleOptions
+
+        options = HoleOptions(max_diameter_mm=self.max_diameter, max_edges=self.max_edges,
+                              outer_border=self.outer_border, fairing_order=int(self.fairing_order))
+        try:
+            return FillHolesJob(mesh_targets(context), options)
+        except ValueError as error:
+            self.report({'ERROR'}, str(error))
+            return None
+
+    def execute(self, context):
+        """Blocking run (scripts, background mode, Redo panel)."""
+        from .blender.progress import Progress
+        from .geometry import Cancelled
+
+        job = self._make_job(context)
+        if job is None:
+            return {'CANCELLED'}
+        try:
+            with Progress(context, 1000, "Filling holes") as progress:
+                job.run(progress.update)
+        except Cancelled:
+            return {'CANCELLED'}
+        return _finish_step(self, job.apply())
+
+    def invoke(self, context, event):
+        """With a window: the geometry runs in a thread; the modal handler shows progress and
+        takes Esc. Other events are swallowed so the mesh cannot change under the job."""
+        from .blender.progress import Progress
+
+        if bpy.app.background or context.window is None:  # no event loop to drive a modal operator
+            return self.execute(context)
+        self._job = self._make_job(context)
+        if self._job is None:
+            return {'CANCELLED'}
+        self._progress = Progress(context, 1000, "Filling holes (Esc cancels)").__enter__()
+        self._job.start()
+        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._job.cancel()
+        if event.type != 'TIMER':
+            return {'RUNNING_MODAL'}
+        try:
+            done = self._job.finished()
+        except Exception as error:  # the worker's error, raised here in the main thread
+            self._stop(context)
+            self.report({'ERROR'}, f"Hole filling failed: {error}")
+            return {'CANCELLED'}
+        self._progress.update(self._job.fraction, self._job.message)
+        if not done:
+            return {'RUNNING_MODAL'}
+        self._stop(context)
+        if self._job.cancelled:
+            self.report({'WARNING'}, "Hole filling cancelled: nothing changed")
+            return {'CANCELLED'}
+        return _finish_step(self, self._job.apply())
+
+    def _stop(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        self._progress.__exit__(None, None, None)
+
+
+class COLMAP_BRIDGE_OT_smooth(MeshStep, bpy.types.Operator):
+    """Smooth the surface: light (Taubin, keeps volume) or aggressive (bilateral normal filtering,
+    keeps creases), as the legacy ftype 0 and 2"""
+
+    bl_idname = "colmap_bridge.smooth"
+    bl_label = "Smooth"
+
+    preset: bpy.props.EnumProperty(
+        name="Preset", default='0',
+        items=(('0', "Light", "Legacy ftype 0: 5 Taubin iterations"),
+               ('2', "Aggressive", "Legacy ftype 2: bilateral normal filtering, then 10 Taubin iterations")))
+    method: bpy.props.EnumProperty(
+        name="Method", default='PRESET',
+        items=(('PRESET', "From preset", "The preset's method"),
+               ('taubin', "Taubin", "Shrink and inflate steps: removes noise, keeps volume"),
+               ('laplacian', "Laplacian", "Plain umbrella steps (shrinks)"),
+               ('bilateral', "Bilateral", "Normal filtering that keeps creases")))
+    iterations: bpy.props.IntProperty(name="Iterations", default=0, min=0, soft_max=100,
+                                      description="0: the preset's")
+
+    def execute(self, context):
+        from .blender.mesh_steps import mesh_targets, smooth_objects
+        from .blender.progress import Progress
+
+        method = None if self.method == 'PRESET' else self.method
+        try:
+            with Progress(context, 1000, "Smoothing") as progress:
+                run = smooth_objects(mesh_targets(context), int(self.preset), method, self.iterations or None,
+                                     progress=progress.update)
+        except ValueError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        return _finish_step(self, run)
+
+
 def menu_import(self, context):
     self.layout.operator(COLMAP_BRIDGE_OT_import.bl_idname, text="COLMAP Reconstruction (colmap-bridge)")
 
 
-CLASSES = (COLMAP_BRIDGE_OT_import, COLMAP_BRIDGE_OT_use_camera, COLMAP_BRIDGE_OT_reconstruct)
+CLASSES = (COLMAP_BRIDGE_OT_import, COLMAP_BRIDGE_OT_use_camera, COLMAP_BRIDGE_OT_reconstruct,
+           COLMAP_BRIDGE_OT_clean_mesh, COLMAP_BRIDGE_OT_fill_holes, COLMAP_BRIDGE_OT_smooth)

@@ -8,7 +8,9 @@ from .preferences import bridge_settings
 
 # Steps other parts of the add-on provide; a button appears when its operator is registered.
 LATER_STEPS = (
+    ("colmap_bridge.clean_mesh", "Clean Mesh"),
     ("colmap_bridge.fill_holes", "Fill Holes"),
+    ("colmap_bridge.smooth", "Smooth"),
     ("colmap_bridge.bake_texture", "Bake Texture"),
     ("colmap_bridge.export", "Export"),
 )

@@ -196,3 +196,39 @@ def run_script(script: str, *args: str, env: dict | None = None, timeout: float 
     if done.returncode != 0:
         raise AssertionError(f"{script} exited {done.returncode}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def punched_scan():
+    """The hole-filling benchmark's scenario (benchmarks/bench_holes.py): the ground-truth face
+    scan with 12 round holes 2-15 mm across. Returns (truth vertices, truth faces, punched
+    vertices, punched faces) in mm; the punched mesh has no unreferenced vertices."""
+    from benchmarks.bench_holes import punched_face_scan
+    from blender_addon.geometry import topology
+
+    v0, f0, punched, _, _ = punched_face_scan()
+    v, f, _ = topology.remove_unused_vertices(v0, punched)
+    return v0, f0, v, f
+
+
+def add_scan_scene(vertices_mm: np.ndarray, faces: np.ndarray):
+    """Build in the current (bpy) scene what an import leaves: a rotated root empty, under it the scan
+    as mm data with object scale 0.001 and a face-less point cloud mesh, and a camera.
+    Returns {"scan", "points", "camera"} objects."""
+    import bpy
+
+    from blender_addon.blender.mesh_arrays import mesh_from_arrays
+
+    scene = bpy.context.scene
+    root = bpy.data.objects.new("root", None)
+    root.rotation_euler = (1.5707963, 0.0, 0.0)  # the importer's Z-up turn
+    scan = bpy.data.objects.new("scan", mesh_from_arrays("scan", vertices_mm, faces))
+    points = bpy.data.objects.new("points", mesh_from_arrays("points", vertices_mm[::7]))
+    camera = bpy.data.objects.new("1A", bpy.data.cameras.new("1A"))
+    camera.location = (0.1, -0.8, 0.05)
+    for obj in (root, scan, points, camera):
+        scene.collection.objects.link(obj)
+    for obj in (scan, points):
+        obj.parent = root
+        obj.scale = (0.001, 0.001, 0.001)
+    bpy.context.view_layer.update()
+    return {"scan": scan, "points": points, "camera": camera}

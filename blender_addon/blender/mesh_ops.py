@@ -33,7 +33,8 @@ def mm_per_unit_of(obj: bpy.types.Object, scene: bpy.types.Scene | None = None) 
     if scale.min() <= 0 or scale.max() - scale.min() > _UNIFORM * scale.max():
         raise ValueError(f"object {obj.name!r} has a non-uniform scale {tuple(np.round(scale, 6))}; apply its "
                          "scale (Object > Apply > Scale) so lengths in mm mean the same along every axis")
-    return float(scale.mean() * scene.unit_settings.scale_length * MM_PER_METRE)
+    # object scales are float32: 0.001 is 0.0010000000475; keep the digits that carry meaning
+    return float(f"{scale.mean() * scene.unit_settings.scale_length * MM_PER_METRE:.7g}")
 
 
 def _mesh_of(obj: bpy.types.Object) -> bpy.types.Mesh:

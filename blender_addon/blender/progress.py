@@ -22,6 +22,15 @@ class Progress:
         if self.workspace is not None:
             self.workspace.status_text_set(f"{self.label}: {text} ({self.done}/{self.total})")
 
+    def update(self, fraction: float, text: str) -> bool:
+        """Set the done share (0..1) directly: a ``progress(fraction, message)`` callback for the
+        geometry functions (True: carry on)."""
+        self.done = min(max(int(round(fraction * self.total)), 0), self.total)
+        self.wm.progress_update(self.done)
+        if self.workspace is not None:
+            self.workspace.status_text_set(f"{self.label}: {text} ({100 * fraction:.0f} %)")
+        return True
+
     def __exit__(self, *exc) -> None:
         self.wm.progress_end()
         if self.workspace is not None:
