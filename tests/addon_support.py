@@ -50,6 +50,18 @@ def _cached(name: str, make, *sources: Path) -> Path:
     return target
 
 
+def registered_addon():
+    """A module fixture body: factory settings, the add-on registered for the module's tests."""
+    import bpy
+
+    import blender_addon
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    blender_addon.register()
+    yield
+    blender_addon.unregister()
+
+
 def sample_workspace() -> Path:
     """The sample's COLMAP dense workspace (import_rig), undistorted images and pycolmap 4 binary model."""
     from colmap_bridge import import_rig

@@ -22,14 +22,7 @@ TOLERANCE_PX = 0.01
 DATA = ("objects", "cameras", "meshes", "materials", "images", "node_groups", "collections")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon():
-    import blender_addon
-
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    blender_addon.register()
-    yield
-    blender_addon.unregister()
+addon = pytest.fixture(scope="module", autouse=True, name="addon")(addon_support.registered_addon)
 
 
 @pytest.fixture(autouse=True)

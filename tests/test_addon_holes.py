@@ -19,14 +19,7 @@ from tests import addon_support  # noqa: E402
 STEPS = ("colmap_bridge.clean_mesh", "colmap_bridge.fill_holes", "colmap_bridge.smooth")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def addon():
-    import blender_addon
-
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    blender_addon.register()
-    yield
-    blender_addon.unregister()
+addon = pytest.fixture(scope="module", autouse=True, name="addon")(addon_support.registered_addon)
 
 
 @pytest.fixture(scope="module")

@@ -105,3 +105,19 @@ def test_new_vertices_take_their_colour_from_the_hole_rim(scene):
     obj.data.color_attributes["Col"].data.foreach_get("color", out)
     out = out.reshape(-1, 4)
     assert len(out) > n and np.allclose(out[n:], out[0], atol=0.01)  # not the black default
+
+
+def test_clean_keeps_vertex_colours(scene):
+    v, f = shapes.grid(6, 6, spacing=1.0)
+    soup_v = v[f].reshape(-1, 3)  # every triangle with its own corners
+    obj = add_object(scene, "soup", soup_v, np.arange(len(soup_v)).reshape(-1, 3))
+    obj.scale = (0.001,) * 3
+    layer = obj.data.color_attributes.new("Col", "FLOAT_COLOR", "POINT")
+    rgba = np.c_[soup_v[:, :2] / 5.0, np.zeros(len(soup_v)), np.ones(len(soup_v))].astype(np.float32)
+    layer.data.foreach_set("color", rgba.ravel())
+    report = clean_object(obj)
+    assert report.merged_vertices == len(soup_v) - len(v)
+    out = np.empty(len(obj.data.vertices) * 4, np.float32)
+    obj.data.color_attributes["Col"].data.foreach_get("color", out)
+    bv, _ = arrays_from_mesh(obj.data)
+    assert np.allclose(out.reshape(-1, 4)[:, :2], bv[:, :2] / 5.0, atol=1e-6)  # each vertex kept its colour

@@ -104,12 +104,35 @@ def fill_holes_object(obj: bpy.types.Object, options: HoleOptions | None = None,
     return report
 
 
+def _source_vertices(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """For each vertex of `after`, a vertex of `before` at exactly the same position (cleanup
+    merges onto a surviving vertex and splits by copying, so every position is an old one)."""
+    keys = np.vstack([before, after])
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    first = np.full(inverse.max() + 1 if len(inverse) else 0, -1, np.int64)
+    first[inverse[:len(before)][::-1]] = np.arange(len(before))[::-1]
+    return first[inverse[len(before):]]
+
+
 def clean_object(obj: bpy.types.Object, options: CleanupOptions | None = None,
                  mm_per_unit: float | None = None) -> CleanupReport:
-    """Repair a mesh object's topology; its geometry is replaced by triangles."""
+    """Repair a mesh object's topology; its geometry is replaced by triangles. Per-vertex colours
+    are carried over (per-corner data such as UVs is not: cleanup comes before unwrapping)."""
     vertices, faces, scale = mm_arrays(obj, mm_per_unit)
+    mesh = obj.data
+    colours = []
+    for layer in _point_colour_layers(mesh):
+        values = np.empty(len(mesh.vertices) * 4, np.float32)
+        layer.data.foreach_get("color", values)
+        colours.append((layer.name, layer.data_type, values.reshape(-1, 4)))
     out_v, out_f, report = clean_mesh(vertices, faces, options)
-    replace_geometry(obj.data, out_v / scale, out_f)
+    replace_geometry(mesh, out_v / scale, out_f)
+    if colours:
+        source = _source_vertices(vertices, out_v)
+        for name, data_type, values in colours:
+            layer = mesh.color_attributes.get(name) or mesh.color_attributes.new(name, data_type, 'POINT')
+            layer.data.foreach_set("color", np.ascontiguousarray(values[source]).ravel())
     return report
 
 
