@@ -1,0 +1,297 @@
+"""Bake the texture cameras' photos into the atlas: weights, levelling, blending, filling.
+
+For every atlas texel and camera that sees it: a weight from the viewing angle, the distance,
+the distance to the image border and to occlusion edges, and the photo's local sharpness; the
+photo is sampled bilinearly in linear light. Cameras are levelled against each other where
+they overlap (global gain/offset, then a smooth per-vertex correction), blended by weight,
+and texels no camera saw are filled by push-pull diffusion; the charts are then dilated into
+the gutter so bilinear and mip-mapped lookups at chart borders stay clean.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .atlas import TexelSurface
+from .cameras import PinholeCamera
+from .errors import TexturingError
+from .fill import dilate, push_pull, push_pull_points
+from .image import bilinear, erode_distance, laplacian_energy, photo_to_linear
+from .levelling import Gains, MeshLaplacian, fit_gains, scatter_to_vertices, smooth_field
+from .surface import interpolate
+from .visibility import DepthMap, VisibilityOptions, project_points, render_depth
+
+Progress = Callable[[float, str], object]
+
+
+class BakeCancelled(Exception):
+    """The progress callback returned False."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BakeOptions:
+    angle_power: float = 3.0  # weight ~ cos(viewing angle)^p
+    border_fraction: float = 0.04  # weight falls to zero over this fraction of min(w, h) at the image border
+    edge_px: int = 4  # ... and over this many pixels at silhouettes and occlusion edges
+    sharpness_radius_px: int = 6  # window of the local Laplacian energy
+    sharpness_power: float = 0.5  # weight ~ (energy / median energy)^p, clipped to [1/4, 4]^p
+    weight_floor: float = 1e-3  # soft terms never reach zero: a grazing or edge view still textures
+    level_global: bool = True
+    level_local: bool = True
+    local_smoothness: float = 20.0  # per-vertex correction: smoothing strength (edges^2)
+    local_decay_edges: float = 30.0  # ... fading to no correction over this many edges away from overlaps
+    padding: int = 4  # texels of dilation beyond chart borders
+    fill_cell_texels: float = 4.0  # voxel of the 3D push-pull that fills unseen texels, in texel sizes
+    visibility: VisibilityOptions = field(default_factory=VisibilityOptions)
+
+
+@dataclass
+class CameraSamples:
+    """One camera's view of the texels: texel (k,) index into the surface arrays, weight (k,),
+    colour (k,3) linear as sampled, levelled (k,3) after colour levelling."""
+
+    name: str
+    texel: np.ndarray
+    weight: np.ndarray
+    colour: np.ndarray
+    levelled: np.ndarray
+    sharpness: np.ndarray
+
+
+@dataclass
+class BakeResult:
+    """image (R,R,3) float32 linear light (row 0 = top); textured (R,R): texels some camera saw;
+    chart (R,R): texels inside charts; stats: JSON-ready numbers; samples: per camera, if kept."""
+
+    image: np.ndarray
+    textured: np.ndarray
+    chart: np.ndarray
+    stats: dict
+    samples: list[CameraSamples] | None = None
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def edge_distance(depth_map: DepthMap, options: BakeOptions) -> np.ndarray:
+    """(H,W) uint8 distance in pixels (capped at edge_px) to the background or a depth jump."""
+    d = depth_map.depth.astype(np.float64)
+    valid = np.isfinite(d)
+    cam = depth_map.camera
+    vis = options.visibility
+    limit = np.where(valid, d, 0) / cam.K[0, 0] * (vis.tolerance_px + vis.slope_px * vis.max_slope)
+    p = np.pad(np.where(valid, d, np.inf), 1, mode="edge")
+    centre = p[1:-1, 1:-1]
+    with np.errstate(invalid="ignore"):
+        jump = np.zeros(d.shape, dtype=bool)
+        for nb in (p[:-2, 1:-1], p[2:, 1:-1], p[1:-1, :-2], p[1:-1, 2:]):
+            jump |= ~(np.abs(nb - centre) <= limit)
+    return erode_distance(valid & ~jump, options.edge_px)
+
+
+def sample_camera(camera: PinholeCamera, photo: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+                  surface: TexelSurface, options: BakeOptions) -> CameraSamples:
+    """Visibility, colour, weight (without the sharpness term) and raw sharpness of one camera."""
+    if photo.shape[:2] != (camera.height, camera.width):
+        raise TexturingError(f"photo is {photo.shape[1]}x{photo.shape[0]}, camera {camera.name} is "
+                             f"{camera.width}x{camera.height}", field="photo")
+    depth_map = render_depth(camera, vertices, faces)
+    proj = project_points(depth_map, surface.position, surface.normal, options.visibility)
+    texel = np.flatnonzero(proj.visible)
+    uv, z, cos = proj.uv[texel], proj.z[texel], proj.cos[texel]
+    linear = photo_to_linear(photo[..., :3])
+    colour = bilinear(linear, uv)
+    floor = options.weight_floor
+    w = np.power(np.clip(cos, 0.0, 1.0), options.angle_power).astype(np.float32)
+    w *= np.float32(np.median(z)) ** 2 / (z * z)
+    margin = np.minimum(np.minimum(uv[:, 0], camera.width - uv[:, 0]), np.minimum(uv[:, 1], camera.height - uv[:, 1]))
+    w *= np.maximum(_smoothstep(margin / (options.border_fraction * min(camera.width, camera.height))), floor)
+    dist = edge_distance(depth_map, options)
+    col = np.clip(uv[:, 0].astype(np.int64), 0, camera.width - 1)
+    row = np.clip(uv[:, 1].astype(np.int64), 0, camera.height - 1)
+    w *= np.maximum(_smoothstep(dist[row, col] / max(options.edge_px, 1)), floor)
+    grey = photo[..., :3].astype(np.float32).mean(axis=2) / (255.0 if photo.dtype == np.uint8 else 1.0)
+    sharp = bilinear(laplacian_energy(grey, options.sharpness_radius_px).astype(np.float32), uv)
+    return CameraSamples(name=camera.name, texel=texel, weight=w.astype(np.float32), colour=colour,
+                         levelled=colour.copy(), sharpness=sharp)
+
+
+def _apply_sharpness(samples: list[CameraSamples], options: BakeOptions) -> None:
+    """Weight by sharpness relative to the median over all cameras (a blurred camera loses)."""
+    every = np.concatenate([s.sharpness for s in samples])
+    if not len(every) or options.sharpness_power == 0:
+        return
+    median = float(np.median(every)) + 1e-12
+    for s in samples:
+        s.weight *= np.power(np.clip(s.sharpness / median, 0.25, 4.0), options.sharpness_power).astype(np.float32)
+
+
+def _blend(samples: list[CameraSamples], n_texels: int) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean colour (K,3) of the levelled samples and the total weight (K,)."""
+    num = np.zeros((n_texels, 3), np.float32)
+    den = np.zeros(n_texels, np.float32)
+    for s in samples:
+        num[s.texel] += s.levelled * s.weight[:, None]
+        den[s.texel] += s.weight
+    colour = np.divide(num, den[:, None], out=np.zeros_like(num), where=den[:, None] > 0)
+    return colour, den
+
+
+def _overlaps(samples: list[CameraSamples], n_texels: int):
+    """For each camera pair: (a, b, slots in a, slots in b) of the texels both see."""
+    slots = []
+    for s in samples:
+        slot = np.full(n_texels, -1, np.int64)
+        slot[s.texel] = np.arange(len(s.texel))
+        slots.append(slot)
+    for a in range(len(samples)):
+        for b in range(a + 1, len(samples)):
+            both = np.flatnonzero((slots[a] >= 0) & (slots[b] >= 0))
+            yield a, b, slots[a][both], slots[b][both]
+
+
+def _disagreement(samples: list[CameraSamples], n_texels: int) -> float:
+    """Mean absolute linear colour difference between cameras on the texels they share,
+    weighted by the smaller of the two weights (what a blend would show)."""
+    total, count = 0.0, 0.0
+    for a, b, ia, ib in _overlaps(samples, n_texels):
+        w = np.minimum(samples[a].weight[ia], samples[b].weight[ib]).astype(np.float64)
+        total += float((np.abs(samples[a].levelled[ia] - samples[b].levelled[ib]).mean(axis=1) * w).sum())
+        count += float(w.sum())
+    return total / count if count else 0.0
+
+
+def level_global(samples: list[CameraSamples], n_texels: int) -> Gains:
+    pairs = []
+    for a, b, ia, ib in _overlaps(samples, n_texels):
+        w = np.minimum(samples[a].weight[ia], samples[b].weight[ib])
+        pairs.append((a, b, samples[a].levelled[ia], samples[b].levelled[ib], w))
+    gains = fit_gains(pairs, len(samples))
+    for k, s in enumerate(samples):
+        s.levelled = (s.levelled * gains.gain[k].astype(np.float32) + gains.offset[k].astype(np.float32))
+    return gains
+
+
+def level_local(samples: list[CameraSamples], surface: TexelSurface, faces: np.ndarray, n_vertices: int,
+                options: BakeOptions) -> list[float]:
+    """Per camera, a smooth per-vertex additive correction towards the blend where others also see
+    the surface (one solve for all cameras); returns each camera's mean absolute correction."""
+    consensus, total = _blend(samples, len(surface.pixel))
+    masses, targets = [], []
+    for s in samples:
+        overlap = np.minimum(s.weight, total[s.texel] - s.weight)
+        use = overlap > 0
+        t = s.texel[use]
+        mass, mean = scatter_to_vertices(consensus[t] - s.levelled[use], overlap[use], faces, surface.triangle[t],
+                                         surface.bary[t], n_vertices)
+        if (mass > 0).any():
+            mass = mass / mass[mass > 0].mean()
+        masses.append(np.repeat(mass[:, None], 3, axis=1))
+        targets.append(mean)
+    fields = smooth_field(MeshLaplacian.of(faces, n_vertices), np.hstack(masses), np.hstack(targets),
+                          smoothness=options.local_smoothness, decay_edges=options.local_decay_edges)
+    sizes = []
+    for k, s in enumerate(samples):
+        correction = interpolate(fields[:, 3 * k:3 * k + 3], faces, surface.triangle[s.texel], surface.bary[s.texel])
+        s.levelled = s.levelled + correction
+        sizes.append(float(np.abs(correction).mean()) if len(correction) else 0.0)
+    return sizes
+
+
+def texel_size(surface: TexelSurface, sample: int = 20000) -> float:
+    """Median distance in world units between a texel's point and its right-hand neighbour's."""
+    r = surface.resolution
+    slot = np.full(r * r, -1, np.int64)
+    slot[surface.pixel] = np.arange(len(surface.pixel))
+    right = slot[np.minimum(surface.pixel[::max(1, len(surface.pixel) // sample)] + 1, r * r - 1)]
+    left = np.arange(len(surface.pixel))[::max(1, len(surface.pixel) // sample)]
+    ok = right >= 0
+    if not ok.any():
+        return 1.0
+    return float(np.median(np.linalg.norm(surface.position[right[ok]] - surface.position[left[ok]], axis=1)))
+
+
+def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras: list[PinholeCamera],
+         photos: list[np.ndarray], options: BakeOptions = BakeOptions(), *, progress: Progress | None = None,
+         keep_samples: bool = False) -> BakeResult:
+    """Bake photos ((H,W,3) uint8 sRGB or float linear, one per camera) onto the atlas texels.
+
+    vertices (n,3) and faces (m,3) are the mesh the ``surface`` was rasterised from (world units
+    of the cameras). ``progress(fraction, stage)`` is called between stages; returning False
+    cancels (raises :class:`BakeCancelled`).
+    """
+    if len(cameras) != len(photos):
+        raise TexturingError(f"{len(cameras)} cameras but {len(photos)} photos", field="photos")
+    if not cameras:
+        raise TexturingError("no texture cameras to bake from", field="cameras")
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    timings: dict[str, float] = {}
+    clock = time.perf_counter()
+    n_stages = len(cameras) + 4
+
+    def stage(done: int, name: str) -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        timings[name] = round(now - clock, 3)
+        clock = now
+        if progress is not None and progress(done / n_stages, name) is False:
+            raise BakeCancelled(name)
+
+    n_texels = len(surface.pixel)
+    samples = []
+    for k, (cam, photo) in enumerate(zip(cameras, photos)):
+        samples.append(sample_camera(cam, np.asarray(photo), vertices, faces, surface, options))
+        stage(k + 1, f"sample {cam.name}")
+    _apply_sharpness(samples, options)
+    before = _disagreement(samples, n_texels)
+    gains = Gains(np.ones((len(samples), 3)), np.zeros((len(samples), 3)))
+    if options.level_global and len(samples) > 1:
+        gains = level_global(samples, n_texels)
+    after_global = _disagreement(samples, n_texels)
+    stage(len(cameras) + 1, "level global")
+    local = [0.0] * len(samples)
+    if options.level_local and len(samples) > 1:
+        local = level_local(samples, surface, faces, len(vertices), options)
+    after_local = _disagreement(samples, n_texels)
+    stage(len(cameras) + 2, "level local")
+    colour, total = _blend(samples, n_texels)
+    seen = total > 0
+    stage(len(cameras) + 3, "blend")
+    if seen.any() and not seen.all():
+        colour[~seen] = push_pull_points(surface.position[seen], colour[seen], surface.position[~seen],
+                                         options.fill_cell_texels * texel_size(surface))
+    r = surface.resolution
+    image = np.zeros((r * r, 3), np.float32)
+    image[surface.pixel] = colour
+    textured = np.zeros(r * r, bool)
+    textured[surface.pixel[seen]] = True
+    image, textured = image.reshape(r, r, 3), textured.reshape(r, r)
+    chart = surface.mask
+    if seen.any():
+        image, grown = dilate(image, chart, options.padding)
+        # Beyond the gutter: a smooth continuation, so mip-maps do not pull in black.
+        image = np.where(grown[..., None], image, push_pull(image, grown))
+    stage(len(cameras) + 4, "fill")
+    stats = {
+        "resolution": r,
+        "chart_texels": int(n_texels),
+        "textured_texels": int(seen.sum()),
+        "textured_fraction": float(seen.mean()) if n_texels else 0.0,
+        "atlas_utilisation": float(n_texels / (r * r)),
+        "cameras": {s.name: {"visible_texels": int(len(s.texel)),
+                             "visible_fraction": float(len(s.texel) / max(n_texels, 1)),
+                             "gain": gains.gain[k].round(5).tolist(), "offset": gains.offset[k].round(5).tolist(),
+                             "mean_local_correction": round(local[k], 6)}
+                    for k, s in enumerate(samples)},
+        "camera_disagreement": {"before": round(before, 6), "after_global": round(after_global, 6),
+                                "after_local": round(after_local, 6)},
+        "seconds": timings,
+    }
+    return BakeResult(image=image, textured=textured, chart=chart, stats=stats,
+                      samples=samples if keep_samples else None)

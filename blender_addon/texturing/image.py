@@ -1,0 +1,87 @@
+"""Image arithmetic for the bake: sRGB <-> linear, bilinear sampling, box filters (numpy only)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:
+    """sRGB-encoded values in [0,1] -> linear light (IEC 61966-2-1), float32."""
+    s = np.asarray(srgb, dtype=np.float32)
+    return np.where(s <= 0.04045, s / 12.92, ((s + 0.055) / 1.055) ** 2.4).astype(np.float32)
+
+
+def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
+    """Linear light -> sRGB-encoded values in [0,1] (clipped), float32."""
+    x = np.clip(np.asarray(linear, dtype=np.float32), 0.0, 1.0)
+    return np.where(x <= 0.0031308, x * 12.92, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
+
+
+_LUT8 = srgb_to_linear(np.arange(256, dtype=np.float32) / 255.0)
+
+
+def photo_to_linear(photo: np.ndarray) -> np.ndarray:
+    """(H,W,3) uint8 sRGB photo -> (H,W,3) float32 linear light (lookup table, no per-pixel power)."""
+    photo = np.asarray(photo)
+    if photo.dtype == np.uint8:
+        return _LUT8[photo]
+    return srgb_to_linear(photo)
+
+
+def srgb_to_uint8(linear: np.ndarray) -> np.ndarray:
+    """Linear light -> 8-bit sRGB, rounded."""
+    return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)
+
+
+def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample (H,W) or (H,W,C) ``image`` at image points uv (k,2) (pixel centres at +0.5).
+
+    Points outside the image take the nearest edge value; returns (k,) or (k,C) float32.
+    """
+    h, w = image.shape[:2]
+    x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
+    y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
+    x0 = np.minimum(x.astype(np.int64), w - 2) if w > 1 else np.zeros(len(x), np.int64)
+    y0 = np.minimum(y.astype(np.int64), h - 2) if h > 1 else np.zeros(len(y), np.int64)
+    fx = (x - x0).astype(np.float32)
+    fy = (y - y0).astype(np.float32)
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    if image.ndim == 3:
+        fx, fy = fx[:, None], fy[:, None]
+    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
+    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
+    return (top * (1 - fy) + bottom * fy).astype(np.float32)
+
+
+def box_mean(image: np.ndarray, radius: int) -> np.ndarray:
+    """Mean over a (2r+1)^2 window (edge-clamped), by a summed-area table; (H,W) float64."""
+    img = np.asarray(image, dtype=np.float64)
+    r = int(radius)
+    padded = np.pad(img, r + 1, mode="edge")
+    sat = padded.cumsum(axis=0).cumsum(axis=1)
+    k = 2 * r + 1
+    h, w = img.shape
+    total = sat[k:k + h, k:k + w] - sat[0:h, k:k + w] - sat[k:k + h, 0:w] + sat[0:h, 0:w]
+    return total / (k * k)
+
+
+def laplacian_energy(grey: np.ndarray, radius: int) -> np.ndarray:
+    """Local sharpness: mean squared 4-neighbour Laplacian over a (2r+1)^2 window, (H,W)."""
+    g = np.pad(np.asarray(grey, dtype=np.float64), 1, mode="edge")
+    lap = 4 * g[1:-1, 1:-1] - g[:-2, 1:-1] - g[2:, 1:-1] - g[1:-1, :-2] - g[1:-1, 2:]
+    return box_mean(lap * lap, radius)
+
+
+def erode_distance(mask: np.ndarray, steps: int) -> np.ndarray:
+    """(H,W) uint8: how many 3x3 erosions each True pixel survives, up to ``steps`` (a chamfer
+    distance to the nearest False pixel, counted in pixels)."""
+    dist = np.zeros(mask.shape, dtype=np.uint8)
+    current = np.asarray(mask, dtype=bool).copy()
+    for _ in range(steps):
+        dist += current
+        p = np.pad(current, 1, constant_values=False)
+        current = current & p[:-2, 1:-1] & p[2:, 1:-1] & p[1:-1, :-2] & p[1:-1, 2:] \
+            & p[:-2, :-2] & p[:-2, 2:] & p[2:, :-2] & p[2:, 2:]
+        if not current.any():
+            break
+    return dist

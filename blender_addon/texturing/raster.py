@@ -1,0 +1,126 @@
+"""Vectorised triangle rasterisation: which pixel centres each triangle covers, with barycentrics.
+
+Every (triangle, pixel of its bounding box) pair is generated at once with ``np.repeat`` (no
+loop over triangles or pixels), tested against the triangle's edge functions, and processed in
+chunks of a few million candidates to bound memory. Pixel (row i, column j) has its centre at
+(j + 0.5, i + 0.5), COLMAP's convention, so image points and pixel indices agree with
+:mod:`.cameras`.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+CHUNK = 1 << 22  # candidate pixels per batch: a few hundred MB at most
+EDGE_EPS = 1e-6  # texel centres exactly on a shared edge belong to both triangles
+
+
+@dataclass(frozen=True)
+class Fragments:
+    """Covered pixel centres of one batch: flat pixel index (k,), triangle (k,), barycentrics (k,3)."""
+
+    pixel: np.ndarray
+    triangle: np.ndarray
+    bary: np.ndarray
+
+
+def fragments(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
+              valid: np.ndarray | None = None, chunk: int = CHUNK) -> Iterator[Fragments]:
+    """Yield batches of the pixel centres covered by each triangle.
+
+    xy: (n,2) vertex positions in pixels; faces: (m,3) vertex indices; valid: optional (m,) bool
+    mask of the triangles to draw. Triangle ids in the output index ``faces``.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    p0, p1, p2 = xy[faces[:, 0]], xy[faces[:, 1]], xy[faces[:, 2]]
+    lo = np.minimum(np.minimum(p0, p1), p2)
+    hi = np.maximum(np.maximum(p0, p1), p2)
+    with np.errstate(invalid="ignore"):
+        col0 = np.clip(np.ceil(lo[:, 0] - 0.5), 0, width)
+        col1 = np.clip(np.floor(hi[:, 0] - 0.5), -1, width - 1)
+        row0 = np.clip(np.ceil(lo[:, 1] - 0.5), 0, height)
+        row1 = np.clip(np.floor(hi[:, 1] - 0.5), -1, height - 1)
+    area2 = (p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1]) - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0])
+    ok = np.isfinite(lo).all(axis=1) & np.isfinite(hi).all(axis=1) & (np.abs(area2) > 1e-12)
+    if valid is not None:
+        ok &= valid
+    nx = np.where(ok, col1 - col0 + 1, 0).astype(np.int64)
+    ny = np.where(ok, row1 - row0 + 1, 0).astype(np.int64)
+    nx[ny <= 0] = 0
+    ny[nx <= 0] = 0
+    tris = np.nonzero(nx * ny)[0]
+    if not len(tris):
+        return
+    nx, ny, col0, row0 = nx[tris], ny[tris], col0[tris].astype(np.int64), row0[tris].astype(np.int64)
+    p0, p1, p2, area2 = p0[tris], p1[tris], p2[tris], area2[tris]
+    # Barycentrics as affine functions of the pixel centre: l_k = a_k x + b_k y + c_k.
+    inv = 1.0 / area2
+    a1, b1 = (p2[:, 1] - p0[:, 1]) * inv, (p0[:, 0] - p2[:, 0]) * inv
+    c1 = -(a1 * p0[:, 0] + b1 * p0[:, 1])
+    a2, b2 = (p0[:, 1] - p1[:, 1]) * inv, (p1[:, 0] - p0[:, 0]) * inv
+    c2 = -(a2 * p0[:, 0] + b2 * p0[:, 1])
+    counts = nx * ny
+    ends = np.cumsum(counts)
+    starts = ends - counts
+    cuts = np.searchsorted(ends, np.arange(chunk, int(ends[-1]), chunk), side="left")
+    bounds = np.unique(np.concatenate([[0], cuts + 1, [len(tris)]]))
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        c = counts[a:b]
+        local_tri = np.repeat(np.arange(a, b), c)
+        local = np.arange(int(c.sum()), dtype=np.int64) - np.repeat(starts[a:b] - starts[a], c)
+        w = nx[local_tri]
+        col = col0[local_tri] + local % w
+        row = row0[local_tri] + local // w
+        x, y = col + 0.5, row + 0.5
+        l1 = a1[local_tri] * x + b1[local_tri] * y + c1[local_tri]
+        l2 = a2[local_tri] * x + b2[local_tri] * y + c2[local_tri]
+        l0 = 1.0 - l1 - l2
+        inside = (l0 >= -EDGE_EPS) & (l1 >= -EDGE_EPS) & (l2 >= -EDGE_EPS)
+        if not inside.any():
+            continue
+        bary = np.stack([l0[inside], l1[inside], l2[inside]], axis=1).astype(np.float32)
+        np.clip(bary, 0.0, 1.0, out=bary)
+        yield Fragments(pixel=row[inside] * width + col[inside], triangle=tris[local_tri[inside]].astype(np.int32),
+                        bary=bary)
+
+
+def depth_buffer(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, height: int, *,
+                 near: float = 1e-9, chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
+    """Z-buffer: ((H,W) float32 depth, inf where empty; (H,W) int32 front triangle, -1 where empty).
+
+    xy: (n,2) projected vertices in pixels, depth: (n,) z of each vertex; triangles with a
+    vertex closer than ``near`` are skipped. Depth is interpolated as 1/z (exact under
+    perspective projection).
+    """
+    faces = np.asarray(faces, dtype=np.int64)
+    depth = np.asarray(depth, dtype=np.float64)
+    valid = (depth[faces] > near).all(axis=1)
+    inv_z = np.where(depth > near, 1.0 / np.maximum(depth, near), 0.0)
+    zbuf = np.full(width * height, np.inf, dtype=np.float64)
+    front = np.full(width * height, -1, dtype=np.int32)
+    for frag in fragments(xy, faces, width, height, valid=valid, chunk=chunk):
+        iz = (frag.bary * inv_z[faces[frag.triangle]]).sum(axis=1)
+        z = 1.0 / iz
+        np.minimum.at(zbuf, frag.pixel, z)
+        won = z <= zbuf[frag.pixel]
+        front[frag.pixel[won]] = frag.triangle[won]
+    return zbuf.astype(np.float32).reshape(height, width), front.reshape(height, width)
+
+
+def coverage(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
+             chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Non-overlapping 2D layouts (a UV atlas): every covered pixel once.
+
+    Returns (k,) flat pixel indices (sorted), (k,) int32 triangle, (k,3) float32 barycentrics; a
+    pixel centre on an edge shared by two triangles is kept for one of them.
+    """
+    owner = np.full(width * height, -1, dtype=np.int32)
+    bary_img = np.zeros((width * height, 3), dtype=np.float32)
+    for frag in fragments(xy, faces, width, height, chunk=chunk):
+        owner[frag.pixel] = frag.triangle
+        bary_img[frag.pixel] = frag.bary
+    pixel = np.flatnonzero(owner >= 0)
+    return pixel, owner[pixel], bary_img[pixel]
