@@ -115,14 +115,30 @@ class TexelSurface:
         return m.reshape(self.resolution, self.resolution)
 
 
+BORDER_TEXELS = 1.5  # texels beyond chart outlines that are baked too (bilinear lookups reach 1 texel out)
+
+
+def chart_border_triangles(atlas: Atlas) -> np.ndarray:
+    """(m,) bool: triangles with an edge on a chart outline (an atlas edge used by one triangle)."""
+    f = atlas.faces
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e.sort(axis=1)
+    key = e[:, 0] * (int(f.max()) + 1) + e[:, 1]
+    _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+    single = counts[inverse.ravel()] == 1
+    return single.reshape(3, -1).any(axis=0)
+
+
 def rasterize_atlas(atlas: Atlas, vertices: np.ndarray, faces: np.ndarray,
                     normals: np.ndarray | None = None) -> TexelSurface:
-    """Every texel whose centre lies in a chart, with its 3D point and interpolated vertex normal."""
+    """Every texel whose centre lies in a chart or within BORDER_TEXELS of its outline, with its 3D
+    point (extrapolated on the triangle's plane beyond the outline) and interpolated vertex normal."""
     v, f = _check_mesh(vertices, faces)
     if len(atlas.faces) != len(f):
         raise TexturingError(f"atlas has {len(atlas.faces)} triangles, the mesh {len(f)}", field="faces")
     r = atlas.resolution
-    pixel, tri, bary = coverage(atlas.texel_xy(), atlas.faces, r, r)
+    pixel, tri, bary = coverage(atlas.texel_xy(), atlas.faces, r, r, border=chart_border_triangles(atlas),
+                                grow=BORDER_TEXELS)
     position = interpolate(v, f, tri, bary)
     vn = vertex_normals(v, f) if normals is None else np.asarray(normals, dtype=np.float64)
     normal = interpolate(vn, f, tri, bary)

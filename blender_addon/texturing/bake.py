@@ -36,6 +36,7 @@ class BakeOptions:
     angle_power: float = 3.0  # weight ~ cos(viewing angle)^p
     border_fraction: float = 0.04  # weight falls to zero over this fraction of min(w, h) at the image border
     edge_px: int = 4  # ... and over this many pixels at silhouettes and occlusion edges
+    silhouette_px: int = 2  # photo pixels this close to the background take their inner neighbours' colour
     sharpness_radius_px: int = 6  # window of the local Laplacian energy
     sharpness_power: float = 0.5  # weight ~ (energy / median energy)^p, clipped to [1/4, 4]^p
     weight_floor: float = 1e-3  # soft terms never reach zero: a grazing or edge view still textures
@@ -105,6 +106,12 @@ def sample_camera(camera: PinholeCamera, photo: np.ndarray, vertices: np.ndarray
     texel = np.flatnonzero(proj.visible)
     uv, z, cos = proj.uv[texel], proj.z[texel], proj.cos[texel]
     linear = photo_to_linear(photo[..., :3])
+    if options.silhouette_px > 0:
+        # Pixels on the subject's outline mix it with the background; a grazing view maps each of
+        # them onto a wide strip of surface. Replace them by their inner neighbours' colour.
+        subject = np.isfinite(depth_map.depth)
+        core = erode_distance(subject, options.silhouette_px) >= options.silhouette_px
+        linear, _ = dilate(linear, core, options.silhouette_px + 1)
     colour = bilinear(linear, uv)
     floor = options.weight_floor
     w = np.power(np.clip(cos, 0.0, 1.0), options.angle_power).astype(np.float32)

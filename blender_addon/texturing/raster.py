@@ -24,20 +24,23 @@ class Fragments:
     pixel: np.ndarray
     triangle: np.ndarray
     bary: np.ndarray
+    outside: np.ndarray | None = None  # (k,) pixels beyond the nearest edge, with ``grow`` > 0
 
 
 def fragments(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
-              valid: np.ndarray | None = None, chunk: int = CHUNK) -> Iterator[Fragments]:
+              valid: np.ndarray | None = None, grow: float = 0.0, chunk: int = CHUNK) -> Iterator[Fragments]:
     """Yield batches of the pixel centres covered by each triangle.
 
     xy: (n,2) vertex positions in pixels; faces: (m,3) vertex indices; valid: optional (m,) bool
-    mask of the triangles to draw. Triangle ids in the output index ``faces``.
+    mask of the triangles to draw. Triangle ids in the output index ``faces``. With ``grow`` > 0
+    pixel centres up to ``grow`` pixels beyond a triangle's edges are included too, with
+    barycentrics extrapolated (outside [0,1]) and their distance beyond the edge in ``outside``.
     """
     xy = np.asarray(xy, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     p0, p1, p2 = xy[faces[:, 0]], xy[faces[:, 1]], xy[faces[:, 2]]
-    lo = np.minimum(np.minimum(p0, p1), p2)
-    hi = np.maximum(np.maximum(p0, p1), p2)
+    lo = np.minimum(np.minimum(p0, p1), p2) - grow
+    hi = np.maximum(np.maximum(p0, p1), p2) + grow
     with np.errstate(invalid="ignore"):
         col0 = np.clip(np.ceil(lo[:, 0] - 0.5), 0, width)
         col1 = np.clip(np.floor(hi[:, 0] - 0.5), -1, width - 1)
@@ -62,6 +65,9 @@ def fragments(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
     c1 = -(a1 * p0[:, 0] + b1 * p0[:, 1])
     a2, b2 = (p0[:, 1] - p1[:, 1]) * inv, (p1[:, 0] - p0[:, 0]) * inv
     c2 = -(a2 * p0[:, 0] + b2 * p0[:, 1])
+    # Pixels per unit of each barycentric (its gradient's length): converts l_k to a distance.
+    g1, g2 = np.hypot(a1, b1), np.hypot(a2, b2)
+    g0 = np.hypot(a1 + a2, b1 + b2)
     counts = nx * ny
     ends = np.cumsum(counts)
     starts = ends - counts
@@ -78,13 +84,21 @@ def fragments(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
         l1 = a1[local_tri] * x + b1[local_tri] * y + c1[local_tri]
         l2 = a2[local_tri] * x + b2[local_tri] * y + c2[local_tri]
         l0 = 1.0 - l1 - l2
-        inside = (l0 >= -EDGE_EPS) & (l1 >= -EDGE_EPS) & (l2 >= -EDGE_EPS)
+        outside = None
+        if grow > 0:
+            outside = np.maximum(np.maximum(-l0 / g0[local_tri], -l1 / g1[local_tri]), -l2 / g2[local_tri])
+            inside = outside <= grow
+        else:
+            inside = (l0 >= -EDGE_EPS) & (l1 >= -EDGE_EPS) & (l2 >= -EDGE_EPS)
         if not inside.any():
             continue
         bary = np.stack([l0[inside], l1[inside], l2[inside]], axis=1).astype(np.float32)
-        np.clip(bary, 0.0, 1.0, out=bary)
+        if grow > 0:
+            outside = outside[inside].astype(np.float32)
+        else:
+            np.clip(bary, 0.0, 1.0, out=bary)
         yield Fragments(pixel=row[inside] * width + col[inside], triangle=tris[local_tri[inside]].astype(np.int32),
-                        bary=bary)
+                        bary=bary, outside=outside)
 
 
 def depth_buffer(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, height: int, *,
@@ -110,17 +124,30 @@ def depth_buffer(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: in
     return zbuf.astype(np.float32).reshape(height, width), front.reshape(height, width)
 
 
-def coverage(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
-             chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def coverage(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *, border: np.ndarray | None = None,
+             grow: float = 0.0, chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Non-overlapping 2D layouts (a UV atlas): every covered pixel once.
 
     Returns (k,) flat pixel indices (sorted), (k,) int32 triangle, (k,3) float32 barycentrics; a
-    pixel centre on an edge shared by two triangles is kept for one of them.
+    pixel centre on an edge shared by two triangles is kept for one of them. With ``grow`` > 0,
+    pixels within ``grow`` of a ``border`` triangle ((m,) bool: those on a chart's outline) but
+    inside none are added too, given to the nearest such triangle with extrapolated
+    barycentrics, so that lookups straddling a chart's edge read real surface colour.
     """
     owner = np.full(width * height, -1, dtype=np.int32)
     bary_img = np.zeros((width * height, 3), dtype=np.float32)
     for frag in fragments(xy, faces, width, height, chunk=chunk):
         owner[frag.pixel] = frag.triangle
         bary_img[frag.pixel] = frag.bary
+    if grow > 0 and border is not None and border.any():
+        best = np.full(width * height, np.inf, dtype=np.float32)
+        best[owner >= 0] = -1.0  # inside a triangle: never given away
+        for frag in fragments(xy, faces, width, height, valid=border, grow=grow, chunk=chunk):
+            out = np.maximum(frag.outside, 0.0)
+            np.minimum.at(best, frag.pixel, out)
+            held = best[frag.pixel]
+            won = (held >= 0) & (out <= held)
+            owner[frag.pixel[won]] = frag.triangle[won]
+            bary_img[frag.pixel[won]] = frag.bary[won]
     pixel = np.flatnonzero(owner >= 0)
     return pixel, owner[pixel], bary_img[pixel]
