@@ -1,0 +1,112 @@
+"""The folder a user receives: models/, textures/, metadata/, logs/ (written whole or not at all).
+
+    OUT/models/<name>.obj + .mtl     textured mesh (texture path ../textures/<name>_albedo.png)
+    OUT/models/<name>.ply            mesh with per-vertex colours (sRGB) and normals
+    OUT/models/<name>.glb, .gltf     added by the Blender layer (blender/export.py)
+    OUT/textures/<name>_albedo.png   8-bit sRGB;  <name>_albedo.exr  linear float
+    OUT/metadata/calibration.json    the cameras the texture was baked from
+    OUT/metadata/parameters.json     every option used
+    OUT/metadata/quality.json        coverage, levelling, seam and re-projection figures
+    OUT/logs/process.log             what was done, in order, with times
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..texturing.atlas import Atlas
+from ..texturing.image import bilinear, srgb_to_uint8
+from ..texturing.surface import vertex_normals
+from . import atomic
+from .images import write_texture
+from .obj import write_obj
+from .ply import write_ply
+from .transform import ExportTransform
+
+FOLDERS = ("models", "textures", "metadata", "logs")
+
+
+@dataclass
+class Deliverable:
+    """An output folder being written (``root`` is a temporary folder until the block ends)."""
+
+    root: Path
+    log_lines: list[str] = field(default_factory=list)
+    started: float = field(default_factory=time.monotonic)
+
+    def folder(self, name: str) -> Path:
+        return self.root / name
+
+    def log(self, message: str) -> None:
+        self.log_lines.append(f"[{time.monotonic() - self.started:8.2f} s] {message}")
+
+
+@contextlib.contextmanager
+def open_deliverable(out_dir: str | Path) -> Iterator[Deliverable]:
+    """Create the layout in a temporary folder beside ``out_dir``; it replaces ``out_dir`` only if
+    the block succeeds (an interrupted export leaves no half-written deliverable)."""
+    with atomic.atomic_dir(out_dir) as tmp:
+        for name in FOLDERS:
+            (tmp / name).mkdir()
+        d = Deliverable(root=tmp)
+        yield d
+        atomic.write_text(tmp / "logs" / "process.log", "\n".join(d.log_lines) + "\n")
+
+
+def vertex_colours(atlas: Atlas, image: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(n,3) per-vertex colour of a baked atlas: the texture at each vertex's UVs, averaged over
+    the vertex's copies at seams."""
+    r = atlas.resolution
+    uv = atlas.uv.astype(np.float64)
+    c = bilinear(image, np.stack([uv[:, 0] * r, (1.0 - uv[:, 1]) * r], axis=1))
+    count = np.bincount(atlas.vertex_map, minlength=n_vertices)
+    out = np.stack([np.bincount(atlas.vertex_map, weights=c[:, ch], minlength=n_vertices) for ch in range(3)], axis=1)
+    return (out / np.maximum(count, 1)[:, None]).astype(np.float32)
+
+
+def write_textured_model(d: Deliverable, name: str, vertices: np.ndarray, faces: np.ndarray, atlas: Atlas,
+                         image: np.ndarray, *, transform: ExportTransform = ExportTransform(),
+                         formats: tuple[str, ...] = ("obj", "ply"), textures: tuple[str, ...] = ("png", "exr")
+                         ) -> dict[str, Path]:
+    """Textures (linear (R,R,3) ``image``) and the OBJ/PLY models of a baked mesh into ``d``."""
+    written: dict[str, Path] = {}
+    for ext in textures:
+        written[f"texture_{ext}"] = write_texture(d.folder("textures") / f"{name}_albedo.{ext}", image)
+        d.log(f"texture {written[f'texture_{ext}'].name}: {image.shape[1]}x{image.shape[0]}")
+    v = transform.points(vertices)
+    normals = transform.directions(vertex_normals(vertices, faces))
+    if "obj" in formats:
+        texture = f"../textures/{name}_albedo.png" if "png" in textures else f"../textures/{name}_albedo.exr"
+        obj, mtl = write_obj(d.folder("models") / f"{name}.obj", v, faces, atlas.uv, atlas.faces,
+                             texture=texture, normals=normals)
+        written["obj"], written["mtl"] = obj, mtl
+        d.log(f"model {obj.name}: {len(v)} vertices, {len(atlas.uv)} texture coordinates, {len(faces)} triangles")
+    if "ply" in formats:
+        colours = srgb_to_uint8(vertex_colours(atlas, image, len(v)))
+        written["ply"] = write_ply(d.folder("models") / f"{name}.ply", v, faces, normals=normals, colors=colours,
+                                   comments=("colmap-bridge textured mesh, vertex colours sRGB",
+                                             f"scale {transform.scale} per world unit, up axis {transform.up_axis}"))
+        d.log(f"model {written['ply'].name}: {len(v)} vertices with colours")
+    return written
+
+
+def write_json(d: Deliverable, name: str, doc: dict) -> Path:
+    path = atomic.write_text(d.folder("metadata") / name, json.dumps(doc, indent=2, default=_jsonable) + "\n")
+    d.log(f"metadata {name}")
+    return path
+
+
+def _jsonable(x):
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
