@@ -24,12 +24,14 @@ class Gains:
 
 
 def fit_gains(pairs: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]], n_cameras: int, *,
-              regularisation: float = 1e-3, seed: int = 0) -> Gains:
+              gain_prior: float = 1e-3, offset_prior: float = 0.1, seed: int = 0) -> Gains:
     """Least squares over overlapping samples: gain_a c_a + offset_a = gain_b c_b + offset_b.
 
     pairs: (a, b, colour_a (k,3), colour_b (k,3), weight (k,)) for each camera pair. The gauge
     (overall brightness) is fixed by mean gain 1 and mean offset 0 over the cameras; a small
-    pull towards the identity keeps cameras without overlap unchanged.
+    pull towards the identity keeps cameras without overlap unchanged. Over the narrow colour
+    range of skin a gain and an offset are nearly interchangeable, so offsets carry the stronger
+    prior: an exposure or white-balance difference is explained as a gain.
     """
     gain = np.ones((n_cameras, 3))
     offset = np.zeros((n_cameras, 3))
@@ -58,10 +60,9 @@ def fit_gains(pairs: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]], 
         scale = np.sqrt(sum(len(r) for r in rows))
         gauge = np.zeros((2, 2 * n_cameras))
         gauge[0, :n_cameras] = gauge[1, n_cameras:] = scale * 10
-        reg = np.eye(2 * n_cameras) * scale * np.sqrt(regularisation)
-        a_mat = np.vstack(rows + [gauge, reg])
-        b_vec = np.concatenate(rhs + [[scale * 10 * n_cameras, 0.0], np.r_[np.ones(n_cameras), np.zeros(n_cameras)]
-                                      * scale * np.sqrt(regularisation)])
+        prior = scale * np.sqrt(np.r_[np.full(n_cameras, gain_prior), np.full(n_cameras, offset_prior)])
+        a_mat = np.vstack(rows + [gauge, np.diag(prior)])
+        b_vec = np.concatenate(rhs + [[scale * 10 * n_cameras, 0.0], np.r_[np.ones(n_cameras), np.zeros(n_cameras)] * prior])
         x = np.linalg.lstsq(a_mat, b_vec, rcond=None)[0]
         gain[:, ch], offset[:, ch] = x[:n_cameras], x[n_cameras:]
     return Gains(gain, offset)
