@@ -17,8 +17,13 @@ import bpy
 from mathutils import Matrix
 
 from ..export import atomic
+from ..export.deliverable import open_deliverable, write_json, write_textured_model
 from ..export.obj import mtl_text
+from ..export.transform import ExportTransform
 from ..texturing.errors import TexturingError
+from .material import load_image, textured_object
+
+FORMATS = ("obj", "ply", "glb", "gltf")
 
 
 @contextlib.contextmanager
@@ -131,3 +136,51 @@ def export_ply(obj: bpy.types.Object, path: str | Path, *, scale: float = 1.0, f
                                        apply_modifiers=True)
         _check(result, tmp, "PLY")
     return path
+
+
+def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, image, *,
+                       transform: ExportTransform = ExportTransform(), formats: tuple[str, ...] = FORMATS,
+                       textures: tuple[str, ...] = ("png", "exr"), metadata: dict[str, dict] | None = None,
+                       log: list[str] | None = None) -> dict[str, Path]:
+    """Write the whole deliverable folder (see :mod:`..export.deliverable`) for a baked mesh.
+
+    vertices (n,3) world units (mm) and faces (m,3) of the mesh, its ``atlas`` and baked linear
+    ``image`` (R,R,3). OBJ and PLY come from the add-on's own writers; GLB and glTF from Blender's
+    exporter through a temporary unlit object placed Z-up in metres (glTF's +Y up is the
+    exporter's conversion). ``metadata``: file name -> JSON document for metadata/ (e.g.
+    calibration.json, parameters.json, quality.json); ``log``: lines to start logs/process.log with.
+    """
+    unknown = set(formats) - set(FORMATS)
+    if unknown:
+        raise TexturingError(f"unknown formats {sorted(unknown)}, expected some of {', '.join(FORMATS)}",
+                             field="formats")
+    textures = tuple(textures) if "png" in textures or not {"glb", "gltf"} & set(formats) else ("png", *textures)
+    with open_deliverable(out_dir) as d:
+        d.log_lines.extend(log or [])
+        written = write_textured_model(d, name, vertices, faces, atlas, image, transform=transform,
+                                       formats=tuple(f for f in formats if f in ("obj", "ply")), textures=textures)
+        gltf_formats = [f for f in formats if f in ("glb", "gltf")]
+        if gltf_formats:
+            blender_up = ExportTransform(scale=transform.scale, up=transform.up, up_axis="Z")
+            img = load_image(written["texture_png"])
+            obj = textured_object(f"{name}", blender_up.points(vertices)[atlas.vertex_map], atlas.faces,
+                                  atlas.corner_uv, img)
+            try:
+                for fmt in gltf_formats:
+                    folder = d.folder("models") / ("gltf" if fmt == "gltf" else "")
+                    written[fmt] = export_gltf(obj, folder / f"{name}.{fmt}", binary=fmt == "glb")
+                    d.log(f"model {written[fmt].relative_to(d.root)} (Blender glTF exporter, KHR_materials_unlit)")
+            finally:
+                _remove(obj, img)
+        for file_name, doc in (metadata or {}).items():
+            written[file_name] = write_json(d, file_name, doc)
+    return {k: Path(out_dir) / p.relative_to(d.root) for k, p in written.items()}
+
+
+def _remove(obj: bpy.types.Object, image: bpy.types.Image) -> None:
+    mesh, materials = obj.data, [m for m in obj.data.materials if m is not None]
+    bpy.data.objects.remove(obj)
+    bpy.data.meshes.remove(mesh)
+    for m in materials:
+        bpy.data.materials.remove(m)
+    bpy.data.images.remove(image)

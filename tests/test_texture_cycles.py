@@ -1,0 +1,95 @@
+"""The baked model rendered by Cycles (emission, Standard view transform) from each texture
+camera reproduces that camera's undistorted photo."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blender_addon.texturing.image import erode_distance
+
+from .texture_fixtures import bridge_camera, face_bake, face_mesh
+
+bpy = pytest.importorskip("bpy")
+
+
+def _scene():
+    import addon_utils
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon_utils.enable("cycles", default_set=True)
+    sc = bpy.context.scene
+    sc.render.engine = "CYCLES"
+    sc.cycles.device = "CPU"
+    sc.cycles.samples = 16
+    sc.cycles.use_denoising = False
+    sc.cycles.use_adaptive_sampling = False
+    sc.cycles.max_bounces = 0
+    sc.render.resolution_percentage = 100
+    sc.render.dither_intensity = 0.0  # 8-bit output without added noise
+    sc.render.image_settings.file_format = "PNG"
+    sc.render.image_settings.color_mode = "RGB"
+    sc.render.image_settings.color_depth = "8"
+    sc.display_settings.display_device = "sRGB"
+    sc.view_settings.view_transform = "Standard"  # no tone mapping: emission colour = pixel colour
+    sc.view_settings.look = "None"
+    sc.view_settings.exposure = 0.0
+    sc.view_settings.gamma = 1.0
+    sc.world = None
+    return sc
+
+
+def _blender_camera(cam):
+    """A Blender camera equal to a PINHOLE camera (K, R, t): lens and sensor from fx, shift from the
+    principal point over max(w, h); computer-vision axes (y down, z forward) to Blender's (y up,
+    looking down -z) by a half turn about x. (fy differs from fx by ~1e-4 here: ignored, < 0.1 px.)"""
+    from mathutils import Matrix
+
+    sc = bpy.context.scene
+    w, h = cam.width, cam.height
+    data = bpy.data.cameras.new(cam.name)
+    data.sensor_fit = "HORIZONTAL" if w >= h else "VERTICAL"
+    data.sensor_width = data.sensor_height = 36.0
+    data.lens = cam.K[0, 0] / max(w, h) * 36.0
+    data.shift_x = (w / 2 - cam.K[0, 2]) / max(w, h)
+    data.shift_y = -(h / 2 - cam.K[1, 2]) / max(w, h)
+    data.clip_start, data.clip_end = 10.0, 10000.0
+    obj = bpy.data.objects.new(cam.name, data)
+    sc.collection.objects.link(obj)
+    world_from_cv = np.eye(4)
+    world_from_cv[:3, :3] = cam.R.T
+    world_from_cv[:3, 3] = cam.centre
+    obj.matrix_world = Matrix((world_from_cv @ np.diag([1.0, -1.0, -1.0, 1.0])).tolist())
+    sc.camera = obj
+    sc.render.resolution_x, sc.render.resolution_y = w, h
+    return obj
+
+
+def test_cycles_render_of_the_baked_model_matches_each_photo(tmp_path):
+    import cv2
+    from colmap_bridge.evaluate.raster import rasterize
+
+    from blender_addon.blender.material import load_image, textured_object
+    from blender_addon.export.images import write_texture
+    from blender_addon.texturing.quality import psnr
+
+    v, f = face_mesh()
+    atlas, surface, cams, photos, result = face_bake()
+    png = write_texture(tmp_path / "albedo.png", result.image)
+    _scene()
+    textured_object("face", v[atlas.vertex_map], atlas.faces, atlas.corner_uv, load_image(png))
+    scores = {}
+    for cam, photo in zip(cams, photos):
+        _blender_camera(cam)
+        out = tmp_path / f"render_{cam.name}.png"
+        bpy.context.scene.render.filepath = str(out)
+        bpy.ops.render.render(write_still=True)
+        render = cv2.imread(str(out), cv2.IMREAD_COLOR)[..., ::-1]
+        assert render.shape == photo.shape
+        _, ids = rasterize(bridge_camera(cam), v, f)
+        # inside the subject, away from its outline (where the photo mixes in the background)
+        mask = erode_distance(ids >= 0, 3) >= 3
+        scores[cam.name] = psnr(render / 255.0, photo / 255.0, mask)
+        outside = erode_distance(ids < 0, 3) >= 3
+        assert render[outside].max() == 0  # nothing rendered where there is no subject
+    print("Cycles re-projection PSNR (sRGB, dB):", {k: round(s, 2) for k, s in scores.items()})
+    assert all(s >= 30.0 for s in scores.values()), scores
