@@ -1,0 +1,12 @@
+"""File writers that need no Blender: textures, OBJ+MTL, PLY, and the deliverable folder.
+
+- ``images.write_texture(path, linear)``: ``.png`` 8-bit sRGB (own zlib encoder), ``.exr`` linear
+  float (OpenEXR); ``write_png``, ``encode_png``, ``write_exr``.
+- ``obj.write_obj(path, vertices, faces, uv, uv_faces, texture=..., normals=None)`` (+ .mtl).
+- ``ply.write_ply(path, vertices, faces, normals=None, colors=None)`` (binary, uint8 colours).
+- ``transform.ExportTransform(scale=0.001, up=(0,1,0), up_axis="Y")``: mm -> m and axes.
+- ``deliverable.open_deliverable(out)`` (models/ textures/ metadata/ logs/, atomic as a whole),
+  ``write_textured_model``, ``write_json``, ``vertex_colours``.
+Every file is written atomically (temporary file in the same folder, then os.replace).
+GLB/glTF come from Blender's exporter: ``blender_addon.blender.export.export_deliverable``.
+"""

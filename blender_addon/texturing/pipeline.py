@@ -1,0 +1,85 @@
+"""One call from a workspace and a mesh to a baked atlas with its quality report."""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .atlas import Atlas, AtlasOptions, TexelSurface, make_atlas, rasterize_atlas
+from .bake import BakeCancelled, BakeOptions, BakeResult, Progress, bake
+from .cameras import PinholeCamera, load_cameras, read_photo
+from .errors import TexturingError
+from .image import erode_distance, linear_to_srgb
+from .quality import psnr, render_atlas, seam_scores
+
+
+@dataclass(frozen=True, kw_only=True)
+class TextureOptions:
+    atlas: AtlasOptions = field(default_factory=AtlasOptions)
+    bake: BakeOptions = field(default_factory=BakeOptions)
+    role: str = "texture"  # cameras of this role are baked
+    frame: str | None = None  # "000"; None: every frame's images (one frame per workspace is usual)
+    quality: bool = True  # re-render into each camera for the PSNR figures (a few seconds)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class TextureResult:
+    cameras: list[PinholeCamera]
+    atlas: Atlas
+    surface: TexelSurface
+    bake: BakeResult
+    quality: dict
+
+
+def quality_report(cameras: list[PinholeCamera], photos: list[np.ndarray], vertices: np.ndarray, faces: np.ndarray,
+                   atlas: Atlas, result: BakeResult, *, outline_px: int = 3) -> dict:
+    """Coverage and levelling figures of the bake, PSNR (sRGB, dB) of the baked model re-rendered
+    into each camera against its photo (inside the subject, ``outline_px`` away from its outline),
+    and seam scores."""
+    report = {"bake": result.stats, "psnr_db": {}, "seams": seam_scores(atlas, linear_to_srgb(result.image))}
+    for cam, photo in zip(cameras, photos):
+        render, covered = render_atlas(cam, vertices, faces, atlas, result.image)
+        mask = erode_distance(covered, outline_px) >= outline_px
+        scale = 255.0 if photo.dtype == np.uint8 else 1.0
+        report["psnr_db"][cam.name] = round(psnr(linear_to_srgb(render), photo[..., :3] / scale, mask), 3)
+    return report
+
+
+def texture_mesh(workspace: str | Path, vertices: np.ndarray, faces: np.ndarray,
+                 options: TextureOptions = TextureOptions(), *, roles: dict[str, str] | None = None,
+                 atlas: Atlas | None = None, progress: Progress | None = None) -> TextureResult:
+    """Bake the workspace's texture cameras onto the mesh (vertices (n,3) in the workspace's world
+    units, faces (m,3)); an existing ``atlas`` (e.g. from Blender UVs) skips xatlas.
+
+    ``progress(fraction, stage)`` returning False cancels (raises BakeCancelled).
+    """
+    def report(fraction: float, stage: str) -> None:
+        if progress is not None and progress(fraction, stage) is False:
+            raise BakeCancelled(stage)
+
+    cameras = load_cameras(workspace, role=options.role, roles=roles, frame=options.frame)
+    if not cameras:
+        raise TexturingError(f"no camera with role {options.role!r}", file=Path(workspace), field="roles")
+    report(0.0, "read photos")
+    photos = [read_photo(c) for c in cameras]
+    started = time.perf_counter()
+    if atlas is None:
+        report(0.05, "UV atlas (xatlas)")
+        atlas = make_atlas(vertices, faces, options.atlas)
+    atlas_seconds = time.perf_counter() - started
+    report(0.4, "atlas texels")
+    surface = rasterize_atlas(atlas, vertices, faces)
+    result = bake(vertices, faces, surface, cameras, photos, options.bake,
+                  progress=lambda f, s: progress(0.45 + 0.45 * f, s) if progress is not None else None)
+    result.stats["seconds"]["atlas"] = round(atlas_seconds, 3)
+    quality = {}
+    if options.quality:
+        report(0.9, "quality report")
+        quality = quality_report(cameras, photos, vertices, faces, atlas, result)
+    report(1.0, "done")
+    return TextureResult(cameras=cameras, atlas=atlas, surface=surface, bake=result, quality=quality)
