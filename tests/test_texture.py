@@ -326,3 +326,25 @@ def test_srgb_round_trip():
     x = np.linspace(0, 1, 1001, dtype=np.float32)
     assert np.abs(linear_to_srgb(srgb_to_linear(x)) - x).max() < 1e-5
     assert np.allclose(photo_to_linear(np.arange(256, dtype=np.uint8)), srgb_to_linear(np.arange(256) / 255))
+
+
+def test_texture_mesh_pipeline_reports_progress_quality_and_cancels():
+    from dataclasses import replace
+
+    from blender_addon.texturing import BakeCancelled, TextureOptions, texture_mesh
+
+    from .texture_fixtures import face_atlas
+
+    v, f = face_mesh()
+    atlas = replace(face_atlas(), resolution=256)
+    seen = []
+    result = texture_mesh(face_workspace(), v, f, TextureOptions(), atlas=atlas,
+                          progress=lambda fraction, stage: seen.append((fraction, stage)))
+    fractions = [s[0] for s in seen]
+    assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
+    assert [c.name for c in result.cameras] == ["1C", "2C"]
+    assert set(result.quality["psnr_db"]) == {"1C", "2C"}
+    assert min(result.quality["psnr_db"].values()) > 35  # a 256^2 atlas: coarser, still close
+    json.dumps(result.quality)
+    with pytest.raises(BakeCancelled):
+        texture_mesh(face_workspace(), v, f, atlas=atlas, progress=lambda fraction, stage: not stage.startswith("sample"))

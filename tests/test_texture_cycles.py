@@ -93,3 +93,32 @@ def test_cycles_render_of_the_baked_model_matches_each_photo(tmp_path):
         assert render[outside].max() == 0  # nothing rendered where there is no subject
     print("Cycles re-projection PSNR (sRGB, dB):", {k: round(s, 2) for k, s in scores.items()})
     assert all(s >= 30.0 for s in scores.values()), scores
+
+
+def test_corner_uvs_survive_a_round_trip_through_a_blender_mesh():
+    from blender_addon.blender.mesh_arrays import arrays_from_mesh, corner_uv_from_mesh, mesh_from_arrays
+
+    rng = np.random.default_rng(0)
+    v = rng.random((6, 3))
+    f = np.array([[0, 1, 2], [2, 3, 0], [3, 4, 5]])
+    uv = rng.random((9, 2)).astype(np.float32)
+    mesh = mesh_from_arrays("uv", v, f, corner_uv=uv)
+    v2, f2 = arrays_from_mesh(mesh)
+    assert np.array_equal(f2, f) and np.allclose(v2, v, atol=1e-6)
+    assert np.allclose(corner_uv_from_mesh(mesh), uv)
+    # a quad is fanned into two triangles with matching UVs
+    import bmesh
+
+    bm = bmesh.new()
+    verts = [bm.verts.new(p) for p in ((0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0))]
+    bm.faces.new(verts)
+    quad = bpy.data.meshes.new("quad")
+    bm.to_mesh(quad)
+    bm.free()
+    layer = quad.uv_layers.new(name="UVMap")
+    layer.data.foreach_set("uv", np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float32).ravel())
+    _, tris = arrays_from_mesh(quad)
+    cuv = corner_uv_from_mesh(quad)
+    pos = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])[tris.ravel()]
+    assert tris.shape == (2, 3) and np.allclose(cuv, pos)
+    assert corner_uv_from_mesh(bpy.data.meshes.new("none")) is None

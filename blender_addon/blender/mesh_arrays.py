@@ -34,23 +34,38 @@ def mesh_from_arrays(name: str, vertices: np.ndarray, faces: np.ndarray | None =
     return mesh
 
 
+def _fan_loops(mesh: bpy.types.Mesh) -> np.ndarray:
+    """(m,3) loop (corner) indices of the triangles that fan each polygon from its first corner."""
+    starts = np.empty(len(mesh.polygons), np.int32)
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_start", starts)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    fans = np.maximum(sizes - 2, 0)  # n-2 triangles per n-gon
+    poly = np.repeat(np.arange(len(starts)), fans)
+    k = np.arange(fans.sum()) - np.repeat(np.cumsum(fans) - fans, fans)
+    base = starts[poly]
+    return np.stack([base, base + k + 1, base + k + 2], axis=1).astype(np.int64)
+
+
 def arrays_from_mesh(mesh: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:
     """(n,3) float64 vertices and (m,3) int triangles; polygons with more corners are fanned."""
     vertices = np.empty(len(mesh.vertices) * 3, np.float32)
     mesh.vertices.foreach_get("co", vertices)
     corners = np.empty(len(mesh.loops), np.int32)
     mesh.loops.foreach_get("vertex_index", corners)
-    starts = np.empty(len(mesh.polygons), np.int32)
-    sizes = np.empty(len(mesh.polygons), np.int32)
-    mesh.polygons.foreach_get("loop_start", starts)
-    mesh.polygons.foreach_get("loop_total", sizes)
-    # Fan each n-gon from its first corner: n-2 triangles per polygon.
-    fans = np.maximum(sizes - 2, 0)
-    poly = np.repeat(np.arange(len(starts)), fans)
-    k = np.arange(fans.sum()) - np.repeat(np.cumsum(fans) - fans, fans)
-    base = starts[poly]
-    tris = np.stack([corners[base], corners[base + k + 1], corners[base + k + 2]], axis=1)
+    tris = corners[_fan_loops(mesh)]
     return vertices.reshape(-1, 3).astype(np.float64), tris.astype(np.int64)
+
+
+def corner_uv_from_mesh(mesh: bpy.types.Mesh, layer: str | None = None) -> np.ndarray | None:
+    """(m*3,2) UVs of the triangles of :func:`arrays_from_mesh` (same fan, same order), from the
+    named or active UV layer; None if the mesh has no UV layer."""
+    uv_layer = mesh.uv_layers.get(layer) if layer else mesh.uv_layers.active
+    if uv_layer is None:
+        return None
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    uv_layer.data.foreach_get("uv", uv)
+    return uv.reshape(-1, 2)[_fan_loops(mesh).ravel()]
 
 
 def replace_geometry(mesh: bpy.types.Mesh, vertices: np.ndarray, faces: np.ndarray) -> None:
