@@ -39,29 +39,12 @@ def _scene():
 
 
 def _blender_camera(cam):
-    """A Blender camera equal to a PINHOLE camera (K, R, t): lens and sensor from fx, shift from the
-    principal point over max(w, h); computer-vision axes (y down, z forward) to Blender's (y up,
-    looking down -z) by a half turn about x. (fy differs from fx by ~1e-4 here: ignored, < 0.1 px.)"""
-    from mathutils import Matrix
+    """A Blender camera equal to the PINHOLE camera (K, R, t), placed by the sample generator's own
+    function (lens from fx, shift from the principal point over max(w, h), CV -> Blender axes by a
+    half turn about x). fy differs from fx by ~1e-4 here: ignored, < 0.1 px at the border."""
+    from samples.generator.cycles import place_camera
 
-    sc = bpy.context.scene
-    w, h = cam.width, cam.height
-    data = bpy.data.cameras.new(cam.name)
-    data.sensor_fit = "HORIZONTAL" if w >= h else "VERTICAL"
-    data.sensor_width = data.sensor_height = 36.0
-    data.lens = cam.K[0, 0] / max(w, h) * 36.0
-    data.shift_x = (w / 2 - cam.K[0, 2]) / max(w, h)
-    data.shift_y = -(h / 2 - cam.K[1, 2]) / max(w, h)
-    data.clip_start, data.clip_end = 10.0, 10000.0
-    obj = bpy.data.objects.new(cam.name, data)
-    sc.collection.objects.link(obj)
-    world_from_cv = np.eye(4)
-    world_from_cv[:3, :3] = cam.R.T
-    world_from_cv[:3, 3] = cam.centre
-    obj.matrix_world = Matrix((world_from_cv @ np.diag([1.0, -1.0, -1.0, 1.0])).tolist())
-    sc.camera = obj
-    sc.render.resolution_x, sc.render.resolution_y = w, h
-    return obj
+    return place_camera(bridge_camera(cam), cam.K[0, 0], cam.K[0, 2], cam.K[1, 2], cam.width, cam.height)
 
 
 def test_cycles_render_of_the_baked_model_matches_each_photo(tmp_path):
