@@ -105,3 +105,29 @@ def test_corner_uvs_survive_a_round_trip_through_a_blender_mesh():
     pos = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])[tris.ravel()]
     assert tris.shape == (2, 3) and np.allclose(cuv, pos)
     assert corner_uv_from_mesh(bpy.data.meshes.new("none")) is None
+
+
+def test_blender_smart_uv_atlas_bakes_as_well_as_xatlas():
+    from blender_addon.blender.uv import smart_uv_atlas
+    from blender_addon.texturing import AtlasOptions, bake, rasterize_atlas
+    from blender_addon.texturing.image import linear_to_srgb
+    from blender_addon.texturing.quality import psnr, render_atlas, seam_scores
+    from blender_addon.texturing.raster import fragments
+
+    from .texture_fixtures import texture_cameras
+
+    v, f = face_mesh()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    atlas = smart_uv_atlas(v, f, AtlasOptions(resolution=512, padding=2))
+    assert atlas.faces.shape == f.shape and np.array_equal(atlas.vertex_map[atlas.faces], f)
+    assert atlas.uv.min() >= 0 and atlas.uv.max() <= 1
+    claims = np.concatenate([fr.pixel for fr in fragments(atlas.texel_xy(), atlas.faces, 512, 512)])
+    assert (np.unique(claims, return_counts=True)[1] > 1).mean() < 0.05  # charts do not overlap
+    cams, photos = texture_cameras()
+    result = bake(v, f, rasterize_atlas(atlas, v, f), cams, photos)
+    for cam, photo in zip(cams, photos):
+        render, covered = render_atlas(cam, v, f, atlas, result.image)
+        mask = erode_distance(covered, 3) >= 3
+        assert psnr(linear_to_srgb(render), photo / 255.0, mask) > 38
+    s = seam_scores(atlas, linear_to_srgb(result.image))
+    assert s["seam_mean"] <= s["interior_mean"]
