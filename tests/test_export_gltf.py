@@ -56,15 +56,33 @@ def validate(script: Path, file: Path) -> dict:
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     from blender_addon.blender.export import export_deliverable
+    from blender_addon.export.deliverable import metadata_documents
     from blender_addon.export.transform import ExportTransform
+    from blender_addon.texturing import TextureOptions
 
     v, f = face_mesh()
     atlas, surface, cams, photos, result = face_bake()
     bpy.ops.wm.read_factory_settings(use_empty=True)
     out = tmp_path_factory.mktemp("gltf") / "face"
-    written = export_deliverable(out, "face", v, f, atlas, result.image, transform=ExportTransform(scale=0.001),
-                                 metadata={"quality.json": {"stats": result.stats}})
+    transform = ExportTransform(scale=0.001)
+    docs = metadata_documents(cams, TextureOptions().to_dict(), {"bake": result.stats}, transform)
+    written = export_deliverable(out, "face", v, f, atlas, result.image, transform=transform, metadata=docs)
     return out, written
+
+
+def test_deliverable_holds_every_format_and_the_metadata(exported):
+    out, written = exported
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    for expected in ("models/face.glb", "models/face.obj", "models/face.mtl", "models/face.ply",
+                     "models/gltf/face.gltf", "models/gltf/face.bin", "textures/face_albedo.png",
+                     "textures/face_albedo.exr", "metadata/calibration.json", "metadata/parameters.json",
+                     "metadata/quality.json", "logs/process.log"):
+        assert expected in files, files
+    calib = json.loads((out / "metadata" / "calibration.json").read_text())
+    assert [c["name"] for c in calib["cameras"]] == ["1C", "2C"] and calib["units"] == "mm"
+    assert json.loads((out / "metadata" / "parameters.json").read_text())["export"]["scale"] == 0.001
+    assert "glTF exporter" in (out / "logs" / "process.log").read_text()
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
 
 
 def test_glb_and_gltf_pass_the_khronos_validator(validator, exported):

@@ -348,3 +348,30 @@ def test_texture_mesh_pipeline_reports_progress_quality_and_cancels():
     json.dumps(result.quality)
     with pytest.raises(BakeCancelled):
         texture_mesh(face_workspace(), v, f, atlas=atlas, progress=lambda fraction, stage: not stage.startswith("sample"))
+
+
+def test_weights_prefer_the_sharper_and_the_more_frontal_view():
+    from blender_addon.texturing.image import box_mean
+
+    v, f = face_mesh()
+    atlas, surface = face_surface(256)
+    cams, photos = texture_cameras()
+    blurred = np.stack([box_mean(photos[1][..., c], 3) for c in range(3)], axis=2).round().astype(np.uint8)
+
+    def overlap_weights(ph):
+        r = bake(v, f, surface, cams, ph, BakeOptions(level_global=False, level_local=False), keep_samples=True)
+        a, b = r.samples
+        both, ia, ib = np.intersect1d(a.texel, b.texel, return_indices=True)
+        return a, b, ia, ib
+
+    a, b, ia, ib = overlap_weights(photos)
+    sharp_ratio = np.median(b.weight[ib] / a.weight[ia])
+    a2, b2, ia2, ib2 = overlap_weights([photos[0], blurred])
+    blur_ratio = np.median(b2.weight[ib2] / a2.weight[ia2])
+    print(f"median weight 2C/1C on shared texels: sharp {sharp_ratio:.3f}, 2C blurred {blur_ratio:.3f}")
+    assert blur_ratio < 0.6 * sharp_ratio
+    # the more frontal camera weighs more: where 1C looks at the surface more squarely than 2C
+    proj = [project_points(render_depth(c, v, f), surface.position, surface.normal) for c in cams]
+    cos_a, cos_b = proj[0].cos[a.texel[ia]], proj[1].cos[b.texel[ib]]
+    frontal_a = cos_a > cos_b + 0.3
+    assert frontal_a.sum() > 50 and (a.weight[ia][frontal_a] > b.weight[ib][frontal_a]).mean() > 0.95

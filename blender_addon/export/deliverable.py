@@ -110,3 +110,15 @@ def _jsonable(x):
     if isinstance(x, Path):
         return str(x)
     raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
+def metadata_documents(cameras, parameters: dict, quality: dict, transform: ExportTransform,
+                       *, units: str = "mm") -> dict[str, dict]:
+    """The three metadata files: calibration.json (each camera's K, pose, image), parameters.json
+    (the options used and the export transform), quality.json (the bake's quality report)."""
+    return {
+        "calibration.json": {"units": units, "convention": "x_cam = R x_world + t; COLMAP pixels (top-left centre 0.5)",
+                             "cameras": [c.to_dict() for c in cameras]},
+        "parameters.json": {"texturing": parameters, "export": transform.to_dict()},
+        "quality.json": quality,
+    }

@@ -96,8 +96,11 @@ def edge_distance(depth_map: DepthMap, options: BakeOptions) -> np.ndarray:
 
 
 def sample_camera(camera: PinholeCamera, photo: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
-                  surface: TexelSurface, options: BakeOptions) -> CameraSamples:
-    """Visibility, colour, weight (without the sharpness term) and raw sharpness of one camera."""
+                  surface: TexelSurface, options: BakeOptions, reference_distance: float) -> CameraSamples:
+    """Visibility, colour, weight (without the sharpness term) and raw sharpness of one camera.
+
+    The distance term is (reference_distance / z)^2, the same reference for every camera so
+    that a closer camera (more pixels on the surface) weighs more."""
     if photo.shape[:2] != (camera.height, camera.width):
         raise TexturingError(f"photo is {photo.shape[1]}x{photo.shape[0]}, camera {camera.name} is "
                              f"{camera.width}x{camera.height}", field="photo")
@@ -115,7 +118,7 @@ def sample_camera(camera: PinholeCamera, photo: np.ndarray, vertices: np.ndarray
     colour = bilinear(linear, uv)
     floor = options.weight_floor
     w = np.power(np.clip(cos, 0.0, 1.0), options.angle_power).astype(np.float32)
-    w *= np.float32(np.median(z)) ** 2 / (z * z)
+    w *= np.float32(reference_distance) ** 2 / (z * z)
     margin = np.minimum(np.minimum(uv[:, 0], camera.width - uv[:, 0]), np.minimum(uv[:, 1], camera.height - uv[:, 1]))
     w *= np.maximum(_smoothstep(margin / (options.border_fraction * min(camera.width, camera.height))), floor)
     dist = edge_distance(depth_map, options)
@@ -251,9 +254,11 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
             raise BakeCancelled(name)
 
     n_texels = len(surface.pixel)
+    centroid = vertices.mean(axis=0)
+    reference = float(np.median([np.linalg.norm(c.centre - centroid) for c in cameras]))
     samples = []
     for k, (cam, photo) in enumerate(zip(cameras, photos)):
-        samples.append(sample_camera(cam, np.asarray(photo), vertices, faces, surface, options))
+        samples.append(sample_camera(cam, np.asarray(photo), vertices, faces, surface, options, reference))
         stage(k + 1, f"sample {cam.name}")
     _apply_sharpness(samples, options)
     before = _disagreement(samples, n_texels)
