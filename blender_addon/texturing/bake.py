@@ -25,6 +25,7 @@ from .surface import interpolate
 from .visibility import DepthMap, VisibilityOptions, project_points, render_depth
 
 Progress = Callable[[float, str], object]
+BACKGROUND_SKIP_LEVELS = 2  # the atlas background beyond the padding is filled at 1/4 resolution
 
 
 class BakeCancelled(Exception):
@@ -287,8 +288,8 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     chart = surface.mask
     if seen.any():
         image, grown = dilate(image, chart, options.padding)
-        # Beyond the gutter: a smooth continuation, so mip-maps do not pull in black.
-        image = np.where(grown[..., None], image, push_pull(image, grown))
+        # Beyond the gutter: a coarse continuation, so mip-maps do not pull in black.
+        image = push_pull(image, grown, skip_levels=BACKGROUND_SKIP_LEVELS)
     stage(len(cameras) + 4, "fill")
     stats = {
         "resolution": r,

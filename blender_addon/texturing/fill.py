@@ -2,20 +2,23 @@
 dilation past chart borders."""
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 
 def _downsample(color: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Weighted 2^d-cell mean of a d-dimensional grid: colour (*S, C), weight (*S) -> half size."""
-    d = weight.ndim
     pad = [(0, n % 2) for n in weight.shape]
     if any(p[1] for p in pad):
         color = np.pad(color, pad + [(0, 0)])
         weight = np.pad(weight, pad)
-    split = [x for n in weight.shape for x in (n // 2, 2)]
-    axes = tuple(range(1, 2 * d, 2))
-    wsum = weight.reshape(split).sum(axis=axes)
-    csum = (color * weight[..., None]).reshape(split + [color.shape[-1]]).sum(axis=axes)
+    wc = color * weight[..., None]
+    # Sum the 2^d interleaved sub-grids (strided views: much faster than a reshape and a sum
+    # over the interleaved axes).
+    corners = list(itertools.product((slice(0, None, 2), slice(1, None, 2)), repeat=weight.ndim))
+    wsum = sum(weight[c] for c in corners)
+    csum = sum(wc[c] for c in corners)
     mean = np.divide(csum, wsum[..., None], out=np.zeros_like(csum), where=wsum[..., None] > 0)
     return mean, np.minimum(wsum, 1.0)
 
@@ -48,11 +51,21 @@ def _pyramid_fill(color: np.ndarray, weight: np.ndarray) -> np.ndarray:
     return filled.astype(np.float32)
 
 
-def push_pull(color: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """Fill the unknown texels of an (H,W,C) image (known: (H,W) bool) smoothly from the known ones."""
-    out = _pyramid_fill(np.asarray(color, np.float32), np.asarray(known, np.float32))
-    out[known] = np.asarray(color, np.float32)[known]
-    return out
+def push_pull(color: np.ndarray, known: np.ndarray, *, skip_levels: int = 0) -> np.ndarray:
+    """Fill the unknown texels of an (H,W,C) image (known: (H,W) bool) smoothly from the known ones.
+
+    ``skip_levels`` > 0 fills at 1/2^k resolution and repeats each coarse texel over its block:
+    much cheaper, for regions where smoothness does not matter (the atlas background).
+    """
+    color = np.asarray(color, np.float32)
+    c, w = color, np.asarray(known, np.float32)
+    for _ in range(skip_levels):
+        c, w = _downsample(c, w)
+    out = _pyramid_fill(c, w)
+    if skip_levels:
+        k = 2**skip_levels
+        out = np.repeat(np.repeat(out, k, axis=0), k, axis=1)[: color.shape[0], : color.shape[1]]
+    return np.where(np.asarray(known, bool)[..., None], color, out).astype(np.float32, copy=False)
 
 
 MAX_GRID_CELLS = 128  # per axis: the fill is smooth, a finer grid only costs memory
@@ -68,9 +81,10 @@ def push_pull_points(known: np.ndarray, colour: np.ndarray, query: np.ndarray, c
     """
     known = np.asarray(known, np.float64)
     query = np.asarray(query, np.float64)
-    both = np.concatenate([known, query]) if len(query) else known
-    lo = both.min(axis=0)
-    extent = both.max(axis=0) - lo
+    lo, hi = known.min(axis=0), known.max(axis=0)
+    if len(query):
+        lo, hi = np.minimum(lo, query.min(axis=0)), np.maximum(hi, query.max(axis=0))
+    extent = hi - lo
     cell = max(float(cell), float(extent.max()) / (MAX_GRID_CELLS - 2), 1e-12)
     dims = np.ceil(extent / cell).astype(np.int64) + 2
     cells = np.floor((known - lo) / cell).astype(np.int64)
@@ -80,16 +94,19 @@ def push_pull_points(known: np.ndarray, colour: np.ndarray, query: np.ndarray, c
     grid = np.stack([np.bincount(flat, weights=colour[:, ch], minlength=size) for ch in range(colour.shape[1])], axis=1)
     grid = np.divide(grid, count[:, None], out=np.zeros_like(grid), where=count[:, None] > 0)
     filled = _pyramid_fill(grid.reshape(tuple(dims) + (colour.shape[1],)), np.minimum(count, 1.0).reshape(tuple(dims)))
-    # Trilinear read-back with cell centres at integer + 0.5.
+    # Trilinear read-back with cell centres at integer + 0.5, gathering rows of the flat grid.
     x = (query - lo) / cell - 0.5
     i0 = np.clip(np.floor(x).astype(np.int64), 0, dims - 2)
     fx = np.clip(x - i0, 0.0, 1.0).astype(np.float32)
+    base = np.ravel_multi_index(i0.T, dims)
+    strides = np.array([dims[1] * dims[2], dims[2], 1])
+    flat = filled.reshape(-1, colour.shape[1])
+    weights = [(1.0 - fx[:, a], fx[:, a]) for a in range(3)]
     out = np.zeros((len(query), colour.shape[1]), np.float32)
     for corner in range(8):
-        offs = np.array([(corner >> a) & 1 for a in range(3)])
-        w = np.prod(np.where(offs, fx, 1.0 - fx), axis=1)
-        idx = i0 + offs
-        out += filled[idx[:, 0], idx[:, 1], idx[:, 2]] * w[:, None]
+        bits = [(corner >> a) & 1 for a in range(3)]
+        w = weights[0][bits[0]] * weights[1][bits[1]] * weights[2][bits[2]]
+        out += flat[base + int(np.dot(bits, strides))] * w[:, None]
     return out
 
 
