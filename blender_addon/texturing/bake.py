@@ -153,36 +153,42 @@ def _blend(samples: list[CameraSamples], n_texels: int) -> tuple[np.ndarray, np.
     return colour, den
 
 
-def _overlaps(samples: list[CameraSamples], n_texels: int):
-    """For each camera pair: (a, b, slots in a, slots in b) of the texels both see."""
+Overlap = tuple[int, int, np.ndarray, np.ndarray]
+
+
+def overlaps(samples: list[CameraSamples], n_texels: int) -> list[Overlap]:
+    """For each camera pair: (a, b, slots in a's samples, slots in b's) of the texels both see."""
     slots = []
     for s in samples:
         slot = np.full(n_texels, -1, np.int64)
         slot[s.texel] = np.arange(len(s.texel))
         slots.append(slot)
+    pairs = []
     for a in range(len(samples)):
         for b in range(a + 1, len(samples)):
             both = np.flatnonzero((slots[a] >= 0) & (slots[b] >= 0))
-            yield a, b, slots[a][both], slots[b][both]
+            pairs.append((a, b, slots[a][both], slots[b][both]))
+    return pairs
 
 
-def _disagreement(samples: list[CameraSamples], n_texels: int) -> float:
+def _disagreement(samples: list[CameraSamples], pairs: list[Overlap]) -> float:
     """Mean absolute linear colour difference between cameras on the texels they share,
     weighted by the smaller of the two weights (what a blend would show)."""
     total, count = 0.0, 0.0
-    for a, b, ia, ib in _overlaps(samples, n_texels):
+    for a, b, ia, ib in pairs:
         w = np.minimum(samples[a].weight[ia], samples[b].weight[ib]).astype(np.float64)
         total += float((np.abs(samples[a].levelled[ia] - samples[b].levelled[ib]).mean(axis=1) * w).sum())
         count += float(w.sum())
     return total / count if count else 0.0
 
 
-def level_global(samples: list[CameraSamples], n_texels: int) -> Gains:
-    pairs = []
-    for a, b, ia, ib in _overlaps(samples, n_texels):
+def level_global(samples: list[CameraSamples], pairs: list[Overlap]) -> Gains:
+    """Fit and apply a gain and offset per camera and channel (see :func:`.levelling.fit_gains`)."""
+    data = []
+    for a, b, ia, ib in pairs:
         w = np.minimum(samples[a].weight[ia], samples[b].weight[ib])
-        pairs.append((a, b, samples[a].levelled[ia], samples[b].levelled[ib], w))
-    gains = fit_gains(pairs, len(samples))
+        data.append((a, b, samples[a].levelled[ia], samples[b].levelled[ib], w))
+    gains = fit_gains(data, len(samples))
     for k, s in enumerate(samples):
         s.levelled = (s.levelled * gains.gain[k].astype(np.float32) + gains.offset[k].astype(np.float32))
     return gains
@@ -262,16 +268,17 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         samples.append(sample_camera(cam, np.asarray(photo), vertices, faces, surface, options, reference))
         stage(k + 1, f"sample {cam.name}")
     _apply_sharpness(samples, options)
-    before = _disagreement(samples, n_texels)
+    pairs = overlaps(samples, n_texels)
+    before = _disagreement(samples, pairs)
     gains = Gains(np.ones((len(samples), 3)), np.zeros((len(samples), 3)))
     if options.level_global and len(samples) > 1:
-        gains = level_global(samples, n_texels)
-    after_global = _disagreement(samples, n_texels)
+        gains = level_global(samples, pairs)
+    after_global = _disagreement(samples, pairs)
     stage(len(cameras) + 1, "level global")
     local = [0.0] * len(samples)
     if options.level_local and len(samples) > 1:
         local = level_local(samples, surface, faces, len(vertices), options)
-    after_local = _disagreement(samples, n_texels)
+    after_local = _disagreement(samples, pairs)
     stage(len(cameras) + 2, "level local")
     colour, total = _blend(samples, n_texels)
     seen = total > 0

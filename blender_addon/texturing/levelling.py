@@ -97,7 +97,7 @@ class MeshLaplacian:
 
 
 def smooth_field(laplacian: MeshLaplacian, mass: np.ndarray, target: np.ndarray, *, smoothness: float,
-                 decay_edges: float, iterations: int = 120, tol: float = 1e-3) -> np.ndarray:
+                 decay_edges: float, iterations: int = 60, tol: float = 1e-3) -> np.ndarray:
     """Per-vertex field d (n,c) minimising sum mass (d - target)^2 + smoothness |grad d|^2 + eps |d|^2.
 
     mass: (n,) or (n,c) data weight per vertex (and column); target: (n,c). eps =
