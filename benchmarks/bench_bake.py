@@ -61,19 +61,22 @@ def main() -> None:
               f"photos read in {time.perf_counter() - t:.2f} s")
         kinds = ("xatlas", "blender") if args.atlas == "both" else (args.atlas,)
         for kind in kinds:
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             atlas = make_uv(kind, v, f, AtlasOptions(resolution=args.resolution))
             t_atlas = time.perf_counter() - t
-            print(f"== [{kind}] UV atlas: {t_atlas:.2f} s ({len(atlas.uv)} atlas vertices)")
+            print(f"== [{kind}] UV atlas: {t_atlas:.2f} s, CPU {time.process_time() - c:.2f} s "
+                  f"({len(atlas.uv)} atlas vertices)")
             for run in range(args.repeat):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 surface = rasterize_atlas(atlas, v, f)
                 t_raster = time.perf_counter() - t0
                 result = bake(v, f, surface, cams, photos)
                 t_bake = time.perf_counter() - t0
+                cpu = time.process_time() - c0
                 stages = {"atlas texels": round(t_raster, 2), **{k: round(x, 2) for k, x in result.stats["seconds"].items()}}
                 print(f"== [{kind}] bake run {run + 1}: {args.resolution}^2, {len(surface.pixel)} chart texels: "
-                      f"{t_bake:.2f} s (texel rasterisation + bake), {t_bake + t_atlas:.2f} s with the atlas")
+                      f"{t_bake:.2f} s (texel rasterisation + bake), {t_bake + t_atlas:.2f} s with the atlas; "
+                      f"process CPU time {cpu:.2f} s (wall time minus waiting for the shared cores)")
                 print("   per stage (s):", json.dumps(stages))
             t = time.perf_counter()
             write_texture(Path(tmp) / "albedo.png", result.image)
