@@ -6,6 +6,7 @@ A few calls do what the ``colmap-bridge`` command does::
     capture = cb.load_capture("capture/")
     print(cb.validate_rig(capture.rig).format_text())
     result = cb.import_rig("capture/", "workspace/")
+    out = cb.reconstruct("capture/", "out/", cb.ReconstructOptions(max_image_size=640))
 """
 __version__ = "0.1.0"
 
@@ -15,6 +16,17 @@ from .colmap_model import ImportOptions, SparseOptions, import_rig  # noqa: E402
 from .errors import BridgeError, CalibrationError, CaptureError, RigError, WorkspaceError  # noqa: E402
 from .rig import CaptureOptions, load_capture, read_rig, validate_rig, write_rig  # noqa: E402
 
-__all__ = ["BridgeError", "CalibrationError", "CancelToken", "Cancelled", "CaptureError", "CaptureOptions",
+
+
+def __getattr__(name):
+    # the pipeline pulls in every stage (numba kernels, OpenCV); load it only when asked for
+    if name in ("reconstruct", "ReconstructOptions"):
+        from . import pipeline
+
+        return getattr(pipeline, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["BridgeError", "ReconstructOptions", "reconstruct", "CalibrationError", "CancelToken", "Cancelled", "CaptureError", "CaptureOptions",
            "ImportOptions", "ReaderOptions", "RigError", "SparseOptions", "WorkspaceError", "__version__",
            "import_rig", "load_capture", "read_calibration", "read_rig", "validate_rig", "write_rig"]

@@ -134,6 +134,46 @@ def cmd_patch_match(args) -> int:
     return 0
 
 
+def cmd_reconstruct(args) -> int:
+    from dataclasses import replace
+
+    from .pipeline import ReconstructOptions, reconstruct
+    from .pipeline.matchers import parse_matchers
+    from .pipeline.options import STAGES
+
+    capture = _capture_options(args)
+    force: bool | tuple[str, ...] = False
+    if args.force is not None:
+        force = True if args.force == "all" else tuple(s.strip() for s in args.force.split(","))
+        unknown = [s for s in (force if isinstance(force, tuple) else ()) if s not in STAGES]
+        if unknown:
+            from .errors import BridgeError
+
+            raise BridgeError(f"unknown stage {unknown[0]!r}, expected 'all' or some of {', '.join(STAGES)}", field="--force")
+    options = ReconstructOptions(frames=capture.frames, reader=capture.reader,
+                                 matchers=parse_matchers(args.matchers) if args.matchers else None,
+                                 max_image_size=args.max_image_size, allow_invalid_rig=args.allow_invalid_rig,
+                                 gt=None if args.gt == "none" else args.gt, force=force)
+    if args.poisson_depth:
+        options = replace(options, meshing=replace(options.meshing, depth=args.poisson_depth))
+    token = CancelToken()
+    with cancel_on_sigint(token):
+        result = reconstruct(args.capture, args.output, options, progress=not args.quiet, cancel=token)
+    for fr in result.frames:
+        q = fr.quality
+        ran = [n for n, t in fr.timings["stages"].items() if t["ran"]]
+        line = (f"frame {fr.key}: {q.get('fused_points', 0)} fused points, mesh {q.get('mesh_faces', 0)} faces "
+                f"({'manifold' if q.get('manifold') else 'NOT manifold'}), {fr.timings['total_s']:.1f} s; "
+                f"ran {', '.join(ran) if ran else 'nothing (all stages unchanged)'}")
+        if "mesh_accuracy_mm" in q:
+            line += (f"; against ground truth: mesh accuracy {q['mesh_accuracy_mm']:.4f} mm, "
+                     f"completeness {q['mesh_completeness_pct']:.2f} % within {q['mesh_completeness_within_mm']:g} mm, "
+                     f"fused F1 {q['fused_f1_pct']:.2f} %")
+        print(line)
+    print(f"manifest: {result.manifest}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="colmap-bridge", description="Calibrated multi-camera captures -> COLMAP.")
     parser.add_argument("--version", action="version", version=f"colmap-bridge {__version__}")
@@ -178,6 +218,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="recompute maps that already exist")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_patch_match)
+
+    p = sub.add_parser("reconstruct", help="capture -> per-frame workspace, fused cloud, mesh and quality report")
+    p.add_argument("capture", type=Path)
+    p.add_argument("-o", "--output", type=Path, required=True, help="output folder (manifest.json, frame_<key>/)")
+    p.add_argument("--matchers", help="comma list of patchmatch, seedgrow (default: every installed matcher)")
+    p.add_argument("--max-image-size", type=int, default=-1, help="match and fuse at this image size (fast preset)")
+    p.add_argument("--gt", default="auto", help="ground-truth mesh, or a folder with frame_<key>/mesh.ply, for the "
+                                               "report's scores; 'auto' (default): the capture's ground_truth/ folder if "
+                                               "any; 'none': no scores")
+    p.add_argument("--force", nargs="?", const="all", default=None,
+                   help="redo stages even if unchanged: all (no value) or a comma list of stages")
+    p.add_argument("--poisson-depth", type=int, default=0, help="Poisson octree depth (default: from point spacing)")
+    p.add_argument("--allow-invalid-rig", action="store_true", help="reconstruct even when the rig report has errors")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    _reader_args(p)
+    p.set_defaults(func=cmd_reconstruct)
 
     p = sub.add_parser("evaluate", help="score a point cloud, mesh or depth map against ground truth")
     p.add_argument("input", type=Path, help="a .ply point cloud or mesh, or a depth map (.exr, COLMAP .bin)")

@@ -59,9 +59,10 @@ def read_ply(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
             elements.append(current)
         elif tok[:1] == ["property"] and current is not None:
             if tok[1] == "list":
-                if tok[2] != "uchar" or tok[3] not in ("int", "uint"):
+                # COLMAP's Poisson mesher counts with int, most writers with uchar
+                if tok[2] not in ("uchar", "int", "uint") or tok[3] not in ("int", "uint"):
                     raise BridgeError(f"unsupported list property {ln!r}", file=path, field=tok[-1])
-                current[2].append((tok[-1], "list", _DTYPES[tok[3]]))
+                current[2].append((tok[-1], _DTYPES[tok[2]], _DTYPES[tok[3]]))
             else:
                 current[2].append((tok[2], None, _DTYPES[tok[1]]))
     pos = end + len(b"end_header\n")
@@ -69,7 +70,7 @@ def read_ply(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     for name, count, props in elements:
         fields = []
         for pname, kind, dt in props:
-            fields += [("_n", "u1"), (pname, "<" + dt, (3,))] if kind == "list" else [(pname, "<" + dt)]
+            fields += [("_n", "<" + kind), (pname, "<" + dt, (3,))] if kind else [(pname, "<" + dt)]
         dtype = np.dtype(fields)
         rec = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
         if "_n" in dtype.names and np.any(rec["_n"] != 3):

@@ -1,0 +1,8 @@
+"""Depth maps of one or two matchers -> one fused, cleaned, oriented point cloud."""
+from .cleanup import CleanupOptions, clean_cloud
+from .cloud import FusedCloud, read_fused, write_fused
+from .fuse import FusionOptions, fuse
+from .sources import MATCHERS, PATCHMATCH, SEEDGROW, CombineOptions
+
+__all__ = ["CleanupOptions", "CombineOptions", "FusedCloud", "FusionOptions", "MATCHERS", "PATCHMATCH", "SEEDGROW",
+           "clean_cloud", "fuse", "read_fused", "write_fused"]

@@ -1,0 +1,104 @@
+"""Fused cloud cleanup (seed step 13): statistical outliers, optional voxel grid, normals.
+
+Normals are re-estimated from each point's neighbourhood (a plane fit is steadier than the
+average of per-pixel matcher normals that fusion stores) and turned towards the cameras that
+saw the point, so Poisson meshing gets a consistently oriented field.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .cloud import FusedCloud
+
+
+@dataclass(frozen=True, kw_only=True)
+class CleanupOptions:
+    outlier_neighbours: int = 16  # k of the statistical outlier test (0 = off)
+    outlier_std_ratio: float = 2.5  # drop points whose mean k-NN distance exceeds mean + ratio * std
+    voxel_mm: float = 0.0  # keep one point per voxel of this size (0 = off)
+    normal_neighbours: int = 16  # plane fit over this many neighbours (0 = keep fusion's normals)
+    chunk: int = 100_000
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def statistical_outliers(xyz: np.ndarray, k: int, std_ratio: float, tree: cKDTree | None = None) -> np.ndarray:
+    """(N,) bool: points whose mean distance to their k nearest neighbours is unusually large."""
+    if k <= 0 or len(xyz) <= k:
+        return np.zeros(len(xyz), dtype=bool)
+    tree = tree or cKDTree(xyz)
+    d, _ = tree.query(xyz, k=k + 1, workers=-1)
+    mean = d[:, 1:].mean(axis=1)
+    return mean > mean.mean() + std_ratio * mean.std()
+
+
+def voxel_representatives(xyz: np.ndarray, voxel_mm: float) -> np.ndarray:
+    """Indices of one point per occupied voxel: the one nearest the voxel's mean."""
+    keys = np.floor(xyz / voxel_mm).astype(np.int64)
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse)
+    mean = np.stack([np.bincount(inverse, weights=xyz[:, i]) for i in range(3)], axis=1) / counts[:, None]
+    dist = np.linalg.norm(xyz - mean[inverse], axis=1)
+    order = np.lexsort((dist, inverse))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = inverse[order][1:] != inverse[order][:-1]
+    return np.sort(order[first])
+
+
+def plane_normals(xyz: np.ndarray, k: int, tree: cKDTree | None = None, chunk: int = 100_000) -> np.ndarray:
+    """(N, 3) unit normals of the least-squares plane through each point's k nearest neighbours (unoriented)."""
+    tree = tree or cKDTree(xyz)
+    out = np.empty_like(xyz)
+    for s in range(0, len(xyz), chunk):
+        _, idx = tree.query(xyz[s:s + chunk], k=min(k, len(xyz)), workers=-1)
+        nb = xyz[idx] - xyz[idx].mean(axis=1, keepdims=True)
+        cov = np.einsum("nki,nkj->nij", nb, nb)
+        _, vecs = np.linalg.eigh(cov)
+        out[s:s + chunk] = vecs[:, :, 0]  # eigenvalues ascending: the smallest spans the normal
+    return out
+
+
+def orient_towards_cameras(cloud: FusedCloud, normals: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Flip each normal to face the mean viewing direction of the cameras that saw the point.
+
+    ``centres`` (I, 3): camera centre per workspace image index. Points without visibility
+    keep the side of fusion's own normal (which faces the cameras by construction).
+    """
+    owner = cloud.point_of_each_view()
+    rays = centres[cloud.vis_images] - cloud.xyz[owner]
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    towards = np.zeros_like(cloud.xyz)
+    np.add.at(towards, owner, rays)
+    none = cloud.visibility_counts() == 0
+    towards[none] = cloud.normals[none]
+    flip = np.einsum("ij,ij->i", normals, towards) < 0
+    return np.where(flip[:, None], -normals, normals)
+
+
+def clean_cloud(cloud: FusedCloud, centres: np.ndarray, options: CleanupOptions = CleanupOptions()) -> tuple[FusedCloud, dict]:
+    """Outlier removal, optional voxel grid, oriented plane-fit normals; returns (cloud, statistics)."""
+    stats = {"input_points": len(cloud)}
+    tree = cKDTree(cloud.xyz)
+    outliers = statistical_outliers(cloud.xyz, options.outlier_neighbours, options.outlier_std_ratio, tree)
+    stats["outliers_removed"] = int(outliers.sum())
+    if outliers.any():
+        cloud = cloud.select(~outliers)
+        tree = None
+    if options.voxel_mm > 0:
+        before = len(cloud)
+        cloud = cloud.select(voxel_representatives(cloud.xyz, options.voxel_mm))
+        stats["voxel_removed"] = before - len(cloud)
+        tree = None
+    if options.normal_neighbours > 0 and len(cloud) >= 3:
+        tree = tree or cKDTree(cloud.xyz)
+        normals = plane_normals(cloud.xyz, options.normal_neighbours, tree, options.chunk)
+    else:
+        normals = cloud.normals
+    cloud.normals = orient_towards_cameras(cloud, normals, centres)
+    stats["output_points"] = len(cloud)
+    return cloud, stats

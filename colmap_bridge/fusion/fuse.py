@@ -1,0 +1,97 @@
+"""Both matchers' depth maps -> one fused cloud with ``pycolmap.stereo_fusion``."""
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..cancel import CancelToken
+from ..errors import WorkspaceError
+from .cloud import FusedCloud, read_fused
+from .sources import MATCHERS, CombineOptions
+from .workspace import FusionWorkspace, build_fusion_workspace
+
+
+@dataclass(frozen=True, kw_only=True)
+class FusionOptions:
+    """COLMAP's StereoFusionOptions where named alike; the defaults suit a rig of vertical pairs."""
+
+    # 2: what one vertical pair alone sees (the sides of a face) is kept; COLMAP's 5 fuses nothing there
+    min_num_pixels: int = 2
+    max_num_pixels: int = 10000
+    max_traversal_depth: int = 100
+    max_reproj_error: float = 2.0
+    max_depth_error: float = 0.01
+    max_normal_error: float = 10.0
+    check_num_images: int = 50
+    max_image_size: int = -1  # must match the size the depth maps were computed at
+    link_all_views: bool = True  # let fusion test every stereo view against every other (see workspace.py)
+    combine: CombineOptions = field(default_factory=CombineOptions)
+    num_threads: int = -1
+
+    def colmap(self):
+        import pycolmap
+
+        o = pycolmap.StereoFusionOptions()
+        for key in ("min_num_pixels", "max_num_pixels", "max_traversal_depth", "max_reproj_error", "max_depth_error",
+                    "max_normal_error", "check_num_images", "max_image_size", "num_threads"):
+            setattr(o, key, getattr(self, key))
+        return o
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _remap_visibility(cloud: FusedCloud, index_map: np.ndarray) -> FusedCloud:
+    """Fusion-workspace image indices -> the frame workspace's, each camera once per point."""
+    owner = cloud.point_of_each_view()
+    real = index_map[cloud.vis_images].astype(np.int64)
+    key = np.unique(owner * (int(index_map.max()) + 1) + real)
+    owner, real = key // (int(index_map.max()) + 1), key % (int(index_map.max()) + 1)
+    offsets = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=len(cloud)))]).astype(np.int64)
+    return FusedCloud(cloud.xyz, cloud.normals, cloud.colors, offsets, real.astype(np.uint32))
+
+
+def _support(cloud: FusedCloud, fws: FusionWorkspace) -> dict[str, int]:
+    """How many fused points each matcher (or both) contributed to."""
+    matcher = np.array([MATCHERS.index(fws.matcher_of[n]) for n in fws.indexed])[cloud.vis_images]
+    owner = cloud.point_of_each_view()
+    has = np.zeros((len(cloud), len(MATCHERS)), dtype=bool)
+    has[owner, matcher] = True
+    out = {f"points_with_{m}": int(has[:, i].sum()) for i, m in enumerate(MATCHERS) if f"{m}_pixels" in fws.stats}
+    if has[:, 0].any() and has[:, 1].any():
+        out["points_with_both"] = int((has[:, 0] & has[:, 1]).sum())
+    return out
+
+
+def fuse(workspace: str | Path, out_ply: str | Path, matchers: tuple[str, ...], options: FusionOptions = FusionOptions(),
+         *, cancel: CancelToken | None = None, keep_workspace: str | Path | None = None) -> tuple[FusedCloud, dict]:
+    """Fuse ``matchers``' maps of ``workspace``'s stereo images; returns the cloud (visibility in the
+    workspace's image indices) and statistics. ``out_ply`` is only a scratch file of COLMAP's output."""
+    cancel = cancel or CancelToken()
+    workspace, out_ply = Path(workspace), Path(out_ply)
+    scratch = Path(tempfile.mkdtemp(prefix=".tmp-fusion-", dir=out_ply.parent))
+    try:
+        fws = build_fusion_workspace(workspace, scratch / "workspace", tuple(matchers), options.combine,
+                                     link_all_views=options.link_all_views)
+        cancel.check()
+        import pycolmap
+
+        raw = scratch / "raw.ply"
+        pycolmap.stereo_fusion(str(raw), str(fws.path), input_type="geometric", options=options.colmap(),
+                               output_type="PLY", cancellation_token=cancel.colmap())
+        cancel.check()
+        if not raw.is_file():
+            raise WorkspaceError("stereo fusion wrote no point cloud", file=fws.path)
+        cloud = read_fused(raw)
+        stats = dict(fws.stats) | _support(cloud, fws) | {"fused_points": len(cloud)}
+        cloud = _remap_visibility(cloud, fws.index_map)
+        if keep_workspace:
+            shutil.rmtree(keep_workspace, ignore_errors=True)
+            shutil.move(str(fws.path), str(keep_workspace))
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return cloud, stats

@@ -1,0 +1,135 @@
+"""A fusion workspace in which every stereo image appears once per matcher.
+
+COLMAP fuses one depth map per image. To fuse two matchers in one ``stereo_fusion`` call each
+image gets a "virtual" twin per extra matcher: same camera, same pose, same sparse tracks, its
+own name (``seedgrow/<image>``) and that matcher's maps. Fusion then checks every depth against
+every other map of every camera, across matchers as well as across views.
+
+The sparse tracks only tell fusion which images overlap (``GetMaxOverlappingImages``). On a rig
+of vertical pairs SIFT rarely matches across pairs, so the tracks would keep the pairs apart
+and the face centre, which both pairs see, would come out twice, once per pair. One extra
+track through every image says "all of these overlap"; fusion's own depth, normal and
+reprojection tests then decide per pixel.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import atomic
+from ..colmap_model.maps import map_path, write_map
+from ..errors import WorkspaceError
+from .sources import MATCHERS, CombineOptions, combine, load_source
+
+
+@dataclass
+class FusionWorkspace:
+    path: Path
+    names: list[str]  # fusion image names, in fusion.cfg order
+    real_name: dict[str, str]  # fusion image name -> workspace image name
+    matcher_of: dict[str, str]  # fusion image name -> matcher
+    indexed: list[str]  # fusion image names in COLMAP's index order (by image id)
+    index_map: np.ndarray  # fusion image index -> workspace image index
+    stats: dict = field(default_factory=dict)
+
+
+def virtual_name(image: str, matcher: str, first: str) -> str:
+    return image if matcher == first else f"{matcher}/{image}"
+
+
+def _link(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.symlink(src.resolve(), dst)
+    except OSError:  # file systems without symlinks
+        os.link(src, dst)
+
+
+def _model_text(rec, images: list[tuple[int, object, str]], link_all: bool) -> tuple[str, str, str]:
+    """cameras.txt, images.txt, points3D.txt for ``images`` = [(new id, workspace image, name)].
+
+    No rigs or frames: COLMAP then gives each image a trivial rig and frame of its own, which
+    is what a twin sharing another image's pose needs.
+    """
+    cams = sorted({im.camera_id for _, im, _ in images})
+    cam_lines = []
+    for cid in cams:
+        c = rec.cameras[cid]
+        cam_lines.append(f"{cid} {c.model.name} {c.width} {c.height} " + " ".join(repr(float(p)) for p in c.params))
+    tracks: dict[int, list[tuple[int, int]]] = {}
+    img_lines = []
+    link_id = max(rec.points3D, default=0) + 1
+    for new_id, im, name in images:
+        pose = im.cam_from_world()
+        qx, qy, qz, qw = pose.rotation.quat
+        tx, ty, tz = pose.translation
+        obs = [(p.xy, p.point3D_id) for p in im.points2D if p.has_point3D()]
+        if link_all:
+            c = rec.cameras[im.camera_id]
+            obs.append((np.array([c.width / 2, c.height / 2]), link_id))
+        for idx, (_, pid) in enumerate(obs):
+            tracks.setdefault(pid, []).append((new_id, idx))
+        img_lines.append(f"{new_id} {qw!r} {qx!r} {qy!r} {qz!r} {tx!r} {ty!r} {tz!r} {im.camera_id} {name}")
+        img_lines.append(" ".join(f"{xy[0]!r} {xy[1]!r} {pid}" for xy, pid in obs))
+    pt_lines = []
+    for pid, track in tracks.items():
+        xyz = rec.points3D[pid].xyz if pid in rec.points3D else np.zeros(3)
+        pt_lines.append(f"{pid} {xyz[0]!r} {xyz[1]!r} {xyz[2]!r} 128 128 128 0 " + " ".join(f"{i} {j}" for i, j in track))
+    return "\n".join(cam_lines) + "\n", "\n".join(img_lines) + "\n", "\n".join(pt_lines) + "\n"
+
+
+def build_fusion_workspace(workspace: str | Path, out: str | Path, matchers: tuple[str, ...],
+                           combine_options: CombineOptions = CombineOptions(), *, link_all_views: bool = True,
+                           images: list[str] | None = None) -> FusionWorkspace:
+    """Write a fusion workspace under ``out`` from ``workspace``'s stereo images and matchers' maps."""
+    import pycolmap
+
+    workspace, out = Path(workspace), Path(out)
+    unknown = [m for m in matchers if m not in MATCHERS]
+    if unknown or not matchers:
+        raise WorkspaceError(f"unknown matcher {unknown[0] if unknown else '(none)'!r}; expected some of "
+                             f"{', '.join(MATCHERS)}", field="matchers")
+    cfg = workspace / "stereo" / "fusion.cfg"
+    if not cfg.is_file():
+        raise WorkspaceError("not a COLMAP dense workspace (no stereo/fusion.cfg)", file=workspace)
+    stereo = images or [ln.strip() for ln in cfg.read_text().splitlines() if ln.strip()]
+    rec = pycolmap.Reconstruction(str(workspace / "sparse"))
+    by_name = {im.name: im for im in rec.images.values()}
+    missing = [n for n in stereo if n not in by_name]
+    if missing:
+        raise WorkspaceError(f"image {missing[0]!r} of fusion.cfg is not in the sparse model", file=cfg)
+    real_order = {im.name: i for i, im in enumerate(sorted(rec.images.values(), key=lambda im: im.image_id))}
+
+    next_id = max(rec.images) + 1
+    entries, real_name, matcher_of = [], {}, {}
+    for m in matchers:
+        for name in stereo:
+            vname = virtual_name(name, m, matchers[0])
+            im = by_name[name]
+            new_id = im.image_id if m == matchers[0] else next_id
+            next_id += m != matchers[0]
+            entries.append((new_id, im, vname))
+            real_name[vname], matcher_of[vname] = name, m
+    entries.sort(key=lambda e: e[0])
+
+    stats: dict[str, int] = {}
+    for name in stereo:
+        maps, s = combine({m: load_source(workspace, name, m) for m in matchers}, combine_options)
+        for k, v in s.items():
+            stats[k] = stats.get(k, 0) + v
+        for m, sm in maps.items():
+            vname = virtual_name(name, m, matchers[0])
+            write_map(map_path(out, vname, "geometric"), sm.depth)
+            write_map(map_path(out, vname, "geometric", "normal"), sm.normal)
+            _link(workspace / "images" / name, out / "images" / vname)
+    cameras, images_txt, points = _model_text(rec, entries, link_all_views)
+    for fname, text in (("cameras.txt", cameras), ("images.txt", images_txt), ("points3D.txt", points)):
+        atomic.write_text(out / "sparse" / fname, text)
+    names = [e[2] for e in sorted(entries, key=lambda e: (matchers.index(matcher_of[e[2]]), stereo.index(real_name[e[2]])))]
+    atomic.write_text(out / "stereo" / "fusion.cfg", "\n".join(names) + "\n")
+    atomic.write_text(out / "stereo" / "patch-match.cfg", "".join(f"{n}\n__auto__, 1\n" for n in names))
+    index_map = np.array([real_order[real_name[e[2]]] for e in entries], dtype=np.uint32)
+    return FusionWorkspace(out, names, real_name, matcher_of, [e[2] for e in entries], index_map, stats)

@@ -1,0 +1,181 @@
+"""Fused cloud -> trimmed Poisson surface (seed step 14).
+
+``pycolmap.poisson_meshing`` closes the surface everywhere, also where no camera looked (the
+back of the head) and across gaps. What no fused point supports is cut away: faces farther
+than ``trim_distance_mm`` from the cloud, faces no stereo camera sees from their front side,
+and small disconnected parts (bubbles around outlier clusters). The octree depth follows the
+cloud's point spacing, so a finer capture gets a finer mesh.
+"""
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import WorkspaceError
+from ..fusion.cleanup import voxel_representatives
+from ..fusion.cloud import FusedCloud, read_fused, write_fused
+from ..fusion.views import View
+from ..meshio import read_ply, write_ply
+from .topology import check_topology, clean_faces, compact, make_manifold, remove_small_parts
+
+# PoissonRecon fits its grid to the points' bounding box enlarged by this factor
+POISSON_BOX_SCALE = 1.1
+
+
+@dataclass(frozen=True, kw_only=True)
+class MeshingOptions:
+    depth: int = 0  # Poisson octree depth; 0 = from the point spacing
+    # wanted finest cell over the cloud's median point spacing: Poisson places the surface well
+    # inside a cell (measured: 0.025 mm mean error at 0.9 mm cells on the sample), and every
+    # level deeper costs about twice the time
+    cell_spacing_ratio: float = 3.0
+    # Poisson gets one point per this share of a cell (the rest adds time, not accuracy); 0 = all
+    points_per_cell_voxel: float = 0.5
+    min_depth: int = 6
+    max_depth: int = 11
+    point_weight: float = 1.0  # COLMAP's default: how strongly the surface is pulled through the points
+    trim_distance_mm: float = 0.0  # keep faces within this of a fused point; 0 = 4 point spacings or 1.5 cells
+    trim_out_of_view: bool = True  # drop faces no stereo camera sees from the front
+    min_part_share: float = 0.05  # parts smaller than this share of the largest are removed
+    num_threads: int = -1
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def median_spacing(points: np.ndarray, tree: cKDTree | None = None, sample: int = 20000) -> float:
+    """Median distance from a point to its nearest neighbour (on a fixed subsample)."""
+    tree = tree or cKDTree(points)
+    step = max(1, len(points) // sample)
+    d, _ = tree.query(points[::step], k=2)
+    return float(np.median(d[:, 1]))
+
+
+def poisson_depth(points: np.ndarray, spacing_mm: float, options: MeshingOptions) -> int:
+    """Octree depth whose finest cell is about ``cell_spacing_ratio`` point spacings."""
+    if options.depth > 0:
+        return options.depth
+    extent = float(np.max(points.max(axis=0) - points.min(axis=0))) * POISSON_BOX_SCALE
+    depth = round(math.log2(max(extent / (options.cell_spacing_ratio * spacing_mm), 2.0)))
+    return int(np.clip(depth, options.min_depth, options.max_depth))
+
+
+def seen_from_front(vertices: np.ndarray, faces: np.ndarray, cameras: list[View]) -> np.ndarray:
+    """(F,) bool: the face centre lies inside some camera's image, in front of it, facing it."""
+    tri = vertices[faces]
+    centre = tri.mean(axis=1)
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    seen = np.zeros(len(faces), dtype=bool)
+    for cam in cameras:
+        uv, z = cam.project(centre)
+        inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] < cam.height)
+        seen |= inside & (np.einsum("ij,ij->i", normal, cam.centre - centre) > 0)
+    return seen
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted
+    vn = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], fn)
+    length = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.divide(vn, length, out=np.zeros_like(vn), where=length > 0)
+
+
+@dataclass
+class Mesh:
+    vertices: np.ndarray  # (V, 3) mm
+    faces: np.ndarray  # (F, 3)
+    normals: np.ndarray  # (V, 3)
+    colors: np.ndarray  # (V, 3) uint8
+
+
+def run_poisson(cloud: FusedCloud, scratch_dir: Path, depth: int, options: MeshingOptions) -> tuple[np.ndarray, np.ndarray]:
+    """Untrimmed Poisson surface of an oriented cloud: (vertices, faces)."""
+    import pycolmap
+
+    po = pycolmap.PoissonMeshingOptions()
+    po.depth = depth
+    po.point_weight = options.point_weight
+    po.trim = 0  # trimmed here, with the cameras and the cloud at hand
+    po.color = 0  # colours come from the nearest fused point: interpolating them costs Poisson 3x the time
+    po.num_threads = options.num_threads
+    with tempfile.TemporaryDirectory(prefix=".tmp-poisson-", dir=scratch_dir) as tmp:
+        points, mesh = Path(tmp) / "points.ply", Path(tmp) / "mesh.ply"
+        write_fused(points, cloud)
+        pycolmap.poisson_meshing(str(points), str(mesh), po)
+        ply = read_ply(mesh) if mesh.is_file() else {}
+    if "face" not in ply or len(ply["face"]["vertex_indices"]) == 0:
+        raise WorkspaceError("Poisson meshing produced no surface", field="poisson")
+    v = ply["vertex"]
+    return np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64), ply["face"]["vertex_indices"].astype(np.int64)
+
+
+def trim_surface(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, tree: cKDTree, trim_mm: float,
+                 cameras: list[View], options: MeshingOptions) -> tuple[np.ndarray, dict]:
+    """Faces of the observed surface; and how many each rule removed."""
+    removed = {}
+    support, _ = tree.query(vertices, k=1, distance_upper_bound=trim_mm * 1.001, workers=-1)
+    keep = np.all(np.isfinite(support)[faces], axis=1)
+    removed["unsupported"] = int((~keep).sum())
+    faces = faces[keep]
+    if options.trim_out_of_view and cameras:
+        view = seen_from_front(vertices, faces, cameras)
+        removed["out_of_view"] = int((~view).sum())
+        faces = faces[view]
+    faces = clean_faces(faces)
+    n = len(faces)
+    faces = remove_small_parts(faces, len(vertices), options.min_part_share)
+    removed["small_parts"] = n - len(faces)
+    faces, removed["nonmanifold"] = make_manifold(faces, len(vertices))
+    n = len(faces)
+    faces = remove_small_parts(faces, len(vertices), options.min_part_share)  # repairs can split off slivers
+    removed["small_parts"] += n - len(faces)
+    return faces, removed
+
+
+def mesh_cloud(fused_ply: str | Path, out_ply: str | Path, cameras: list[View],
+               options: MeshingOptions = MeshingOptions()) -> dict:
+    """Poisson-mesh ``fused_ply`` (oriented normals), trim it and write ``out_ply``; returns statistics."""
+    fused_ply, out_ply = Path(fused_ply), Path(out_ply)
+    cloud = read_fused(fused_ply)
+    if len(cloud) < 100:
+        raise WorkspaceError(f"only {len(cloud)} fused points, too few to mesh", file=fused_ply)
+    tree = cKDTree(cloud.xyz)
+    spacing = median_spacing(cloud.xyz, tree)
+    depth = poisson_depth(cloud.xyz, spacing, options)
+    cell = float(np.max(np.ptp(cloud.xyz, axis=0))) * POISSON_BOX_SCALE / 2**depth
+    sparse = cloud
+    if options.points_per_cell_voxel > 0 and options.points_per_cell_voxel * cell > spacing:
+        sparse = cloud.select(voxel_representatives(cloud.xyz, options.points_per_cell_voxel * cell))
+    vertices, faces = run_poisson(sparse, out_ply.parent, depth, options)
+    raw_faces = len(faces)
+    trim_mm = options.trim_distance_mm if options.trim_distance_mm > 0 else max(4.0 * spacing, 1.5 * cell)
+    faces, removed = trim_surface(vertices, faces, cloud.xyz, tree, trim_mm, cameras, options)
+    if len(faces) == 0:
+        raise WorkspaceError("trimming left no surface (no Poisson face lies near the fused points)", file=fused_ply)
+    vertices, faces, _ = compact(vertices, faces)
+    normals = vertex_normals(vertices, faces)
+    _, nearest = tree.query(vertices, k=1)
+    if np.mean(np.einsum("ij,ij->i", normals, cloud.normals[nearest])) < 0:  # winding against the cameras
+        faces = faces[:, ::-1].copy()
+        normals = -normals
+    mesh = Mesh(vertices, faces, normals, cloud.colors[nearest])
+    write_mesh(out_ply, mesh)
+    topo = check_topology(vertices, faces)
+    return {"points": len(cloud), "poisson_points": len(sparse), "point_spacing_mm": spacing, "poisson_depth": depth,
+            "poisson_cell_mm": cell,
+            "trim_distance_mm": trim_mm, "raw_faces": raw_faces, "removed_faces": removed,
+            "topology": topo.to_dict()}
+
+
+def write_mesh(path: str | Path, mesh: Mesh) -> Path:
+    props = {f"n{k}": mesh.normals[:, i].astype(np.float32) for i, k in enumerate("xyz")}
+    props |= {k: mesh.colors[:, i].astype(np.uint8) for i, k in enumerate(("red", "green", "blue"))}
+    return write_ply(path, mesh.vertices, mesh.faces, vertex_props=props, comments=("colmap-bridge mesh, mm",))

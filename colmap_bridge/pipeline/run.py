@@ -1,0 +1,132 @@
+"""``reconstruct``: a capture folder -> OUT/ with one folder per frame and a manifest.json."""
+from __future__ import annotations
+
+import datetime
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, atomic
+from ..cancel import CancelToken
+from ..errors import BridgeError
+from ..rig.capture import Capture, CaptureOptions, load_capture
+from .frame import FrameResult, frame_folder, run_frame
+from .matchers import parse_matchers
+from .options import ReconstructOptions
+
+MANIFEST = "manifest.json"
+GT_FOLDER = "ground_truth"
+
+
+@dataclass
+class ReconstructResult:
+    out: Path
+    manifest: Path
+    frames: list[FrameResult] = field(default_factory=list)
+
+
+def rig_up(capture: Capture) -> np.ndarray:
+    """World "up": the mean of the cameras' image-up directions (image y points down)."""
+    up = -np.mean([c.rotation[1] for c in capture.rig.cameras], axis=0)
+    return up / np.linalg.norm(up)
+
+
+def ground_truth_for(gt, capture: Capture, key: str) -> Path | None:
+    """A frame's ground-truth mesh: the given mesh, ``<folder>/frame_<key>/mesh.ply``, or with
+    "auto" the capture's own ``ground_truth/`` folder if it has one."""
+    if gt is None:
+        return None
+    if str(gt) == "auto":
+        folder = capture.root / GT_FOLDER
+        candidate = folder / frame_folder(key) / "mesh.ply"
+        return candidate if candidate.is_file() else None
+    gt = Path(gt)
+    if gt.is_dir():
+        candidate = gt / frame_folder(key) / "mesh.ply"
+        if not candidate.is_file():
+            raise BridgeError(f"ground-truth folder has no mesh for frame {key} (expected {candidate})", file=gt, field="gt")
+        return candidate
+    if not gt.is_file():
+        raise BridgeError("ground-truth mesh does not exist", file=gt, field="gt")
+    if len(capture.frames) > 1:
+        raise BridgeError("one ground-truth mesh for several frames; give a folder with frame_<key>/mesh.ply",
+                          file=gt, field="gt")
+    return gt
+
+
+def _manifest_entry(result: FrameResult, out: Path) -> dict:
+    def rel(p: Path) -> str | None:
+        return p.relative_to(out).as_posix() if p.is_file() or p.is_dir() else None
+
+    return {"name": result.key, "workspace": rel(result.workspace), "fused": rel(result.fused), "mesh": rel(result.mesh),
+            "report": rel(result.report), "quality": result.quality}
+
+
+def write_manifest(out: Path, capture: Capture, frames: list[FrameResult], matchers: tuple[str, ...]) -> Path:
+    """OUT/manifest.json, the bridge -> Blender add-on contract (version 1). Frames of earlier runs
+    whose folders are still there stay listed."""
+    path = out / MANIFEST
+    entries = {}
+    if path.is_file():
+        try:
+            for e in json.loads(path.read_text()).get("frames", []):
+                if (out / frame_folder(e["name"])).is_dir():
+                    entries[e["name"]] = e
+        except (json.JSONDecodeError, KeyError, TypeError):
+            entries = {}
+    entries |= {r.key: _manifest_entry(r, out) for r in frames}
+    rig = capture.rig
+    doc = {
+        "format": "colmap-bridge-output", "version": 1, "units": "mm",
+        "up": [float(u) for u in rig_up(capture)],
+        "cameras": {c.name: {"role": rig.roles[c.name].value} for c in rig.cameras},
+        "pairs": [[p.top, p.bottom] for p in rig.pairs],
+        "frames": [entries[k] for k in sorted(entries, key=lambda k: (len(k), k))],
+        "matchers": list(matchers),
+        "bridge_version": __version__,
+        "capture": str(capture.root.resolve()),
+        "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+    return atomic.write_text(path, json.dumps(doc, indent=2) + "\n")
+
+
+def reconstruct(capture: str | Path, out: str | Path, options: ReconstructOptions = ReconstructOptions(), *,
+                progress: bool = True, cancel: CancelToken | None = None, log=None) -> ReconstructResult:
+    """Capture folder -> OUT/frame_<key>/{workspace/, fused.ply(.vis), mesh.ply, report.json/html, params.json,
+    timings.json, logs/} and OUT/manifest.json. Stages whose inputs and parameters did not change are skipped
+    (``options.force`` redoes them). Bad input raises a BridgeError naming the file and field."""
+    cancel = cancel or CancelToken()
+    options = options.resolved()
+    out = Path(out)
+    matchers = parse_matchers(options.matchers)
+    cap = load_capture(capture, CaptureOptions(reader=options.reader, frames=options.frames))
+    gts = {f.key: ground_truth_for(options.gt, cap, f.key) for f in cap.frames}
+    up = rig_up(cap)
+    out.mkdir(parents=True, exist_ok=True)
+    result = ReconstructResult(out, out / MANIFEST)
+    for frame in cap.frames:
+        cancel.check()
+        logger = _FrameLog(out / frame_folder(frame.key) / "logs" / "reconstruct.log", log)
+        logger(f"reconstruct {cap.root} frame {frame.key} with {', '.join(matchers)} (colmap-bridge {__version__})")
+        result.frames.append(run_frame(cap, frame, out, options, matchers, gt_mesh=gts[frame.key], up=up,
+                                       cancel=cancel, progress=progress, log=logger))
+    write_manifest(out, cap, result.frames, matchers)
+    return result
+
+
+class _FrameLog:
+    """Appends timestamped lines to a frame's log (a log may end mid-run; it is a log)."""
+
+    def __init__(self, path: Path, echo=None):
+        self.path = path
+        self.echo = echo
+        path.parent.mkdir(parents=True, exist_ok=True)
+
+    def __call__(self, message: str) -> None:
+        stamp = datetime.datetime.now().strftime("%Y-%m-%d %H:%M:%S")
+        with open(self.path, "a", encoding="utf-8") as f:
+            f.write(f"{stamp} {message}\n")
+        if self.echo:
+            self.echo(message)

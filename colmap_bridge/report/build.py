@@ -1,0 +1,189 @@
+"""A frame's quality report (seed step 22): ``report.json`` for machines, ``report.html`` for people.
+
+Without ground truth it says what can be said from the data itself: how much of each stereo
+image each matcher matched, how many cameras agree on each fused point, how much of the matched
+surface the mesh keeps, and whether the mesh is manifold. With a ground-truth mesh it adds the
+evaluator's scores and an error picture.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .. import atomic
+from ..calibration.camera import CalibratedCamera
+from ..colmap_model.maps import map_path, read_map
+from ..evaluate.distance import sample_surface
+from ..evaluate.raster import rasterize
+from ..fusion.cloud import read_fused
+from ..fusion.sources import MAP_KIND
+from ..fusion.views import View
+from ..meshio import read_mesh, read_ply
+from . import pictures
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReportOptions:
+    min_stereo_views: int = 2  # ground truth counts where this many stereo cameras see it
+    cloud_tolerance_mm: float = 0.5
+    mesh_tolerance_mm: float = 1.0
+    heatmap_max_mm: float = 0.5
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _calibrated(view: View) -> CalibratedCamera:
+    return CalibratedCamera(name=view.name, width=view.width, height=view.height, fx=view.K[0, 0], fy=view.K[1, 1],
+                            cx=view.K[0, 2], cy=view.K[1, 2], rotation=view.R, translation=view.t)
+
+
+def _depth_section(workspace: Path, stereo: list[View], matchers: tuple[str, ...]) -> tuple[dict, dict, dict]:
+    maps = {(v.name, m): read_map(map_path(workspace, v.name, MAP_KIND[m])) for v in stereo for m in matchers}
+    valid = np.concatenate([d[d > 0] for d in maps.values()] or [np.zeros(1)])
+    lo, hi = (np.percentile(valid, [1, 99]) if valid.size > 1 else (0.0, 1.0))
+    stats = {f"{n}|{m}": {"valid_pct": 100 * float((d > 0).mean()), "size": [d.shape[1], d.shape[0]]}
+             for (n, m), d in maps.items()}
+    pics = {f"depth {m} {Path(n).stem}": pictures.depth_picture(d, lo, hi) for (n, m), d in maps.items()}
+    return stats, pics, maps
+
+
+def _coverage(workspace: Path, stereo: list[View], maps: dict, matchers, vertices, faces) -> tuple[dict, dict]:
+    stats, pics = {}, {}
+    for view in stereo:
+        matched = np.zeros_like(maps[(view.name, matchers[0])], dtype=bool)
+        for m in matchers:
+            matched |= maps[(view.name, m)] > 0
+        h, w = matched.shape
+        cam = _calibrated(view.scaled(w, h))
+        _, ids = rasterize(cam, vertices, faces, pixel_offset=0.0)
+        meshed = ids >= 0
+        grey = cv2.imread(str(workspace / "images" / view.name), cv2.IMREAD_GRAYSCALE)
+        grey = cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA) if grey is not None else np.zeros((h, w), np.uint8)
+        stats[view.name] = {"matched_pct_of_image": 100 * float(matched.mean()),
+                            "meshed_pct_of_matched": 100 * float((meshed & matched).sum() / max(matched.sum(), 1)),
+                            "filled_pct_of_matched": 100 * float((meshed & ~matched).sum() / max(matched.sum(), 1))}
+        pics[f"coverage {Path(view.name).stem}"] = pictures.coverage_picture(grey, matched, meshed)
+    return stats, pics
+
+
+def _triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> dict:
+    tri = vertices[faces]
+    edges = np.linalg.norm(tri[:, [1, 2, 0]] - tri, axis=2)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    # 1 for an equilateral triangle, towards 0 for slivers
+    quality = 4 * np.sqrt(3) * area / np.maximum((edges**2).sum(axis=1), 1e-12)
+    return {"area_mm2": float(area.sum()), "edge_mm_median": float(np.median(edges)),
+            "triangle_quality_median": float(np.median(quality)), "triangle_quality_p5": float(np.percentile(quality, 5))}
+
+
+def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions, frame) -> tuple[dict, dict]:
+    from ..evaluate import score_points
+
+    gt = read_ply(gt_mesh)
+    gv = np.stack([gt["vertex"][k] for k in "xyz"], axis=1).astype(np.float64)
+    gf = gt["face"]["vertex_indices"].astype(np.int64)
+    visible = gt["face"]["stereo_views"] >= options.min_stereo_views if "stereo_views" in gt["face"] else None
+    fused, to_gt = score_points(cloud.xyz, gv, gf, tolerance_mm=options.cloud_tolerance_mm, gt_visible_faces=visible,
+                                return_distances=True)
+    samples, _ = sample_surface(vertices, faces, options.mesh_tolerance_mm / 5, seed=1)
+    mesh, mesh_d = score_points(samples, gv, gf, tolerance_mm=options.mesh_tolerance_mm, gt_visible_faces=visible,
+                                return_distances=True)
+    cams = cloud.visibility_counts()
+    regions = {}
+    for label, sel in (("seen_by_1_camera", cams <= 1), ("seen_by_2_cameras", cams == 2), ("seen_by_3+_cameras", cams >= 3)):
+        if sel.any():
+            regions[label] = {"points": int(sel.sum()), "accuracy_mm": float(np.mean(to_gt[sel])),
+                              "within_tolerance_pct": 100 * float(np.mean(to_gt[sel] <= options.cloud_tolerance_mm))}
+    out = {"mesh": str(gt_mesh), "fused": fused.to_dict(), "mesh_scores": mesh.to_dict(), "fused_by_support": regions,
+           "mesh_accuracy_mm": mesh.accuracy_mm, "mesh_completeness_pct": mesh.recall_pct,
+           "mesh_completeness_within_mm": options.mesh_tolerance_mm, "fused_f1_pct": fused.f1_pct,
+           "fused_f1_tolerance_mm": options.cloud_tolerance_mm}
+    pics = {"mesh error against ground truth (mm)": pictures.front_heatmap(samples, mesh_d, frame, options.heatmap_max_mm)}
+    return out, pics
+
+
+def build_report(frame_dir: Path, workspace: Path, views: list[View], matchers: tuple[str, ...], stage_stats: dict,
+                 up: np.ndarray, *, gt_mesh: Path | None = None, options: ReportOptions = ReportOptions(),
+                 title: str = "") -> dict:
+    """Write ``frame_dir/report.json`` and ``report.html``; returns the JSON content."""
+    cfg = [ln.strip() for ln in (workspace / "stereo" / "fusion.cfg").read_text().splitlines() if ln.strip()]
+    stereo = [v for v in views if v.name in cfg]
+    cloud = read_fused(frame_dir / "fused.ply")
+    vertices, faces = read_mesh(frame_dir / "mesh.ply")
+    depth_stats, pics, maps = _depth_section(workspace, stereo, matchers)
+    coverage, cov_pics = _coverage(workspace, stereo, maps, matchers, vertices, faces)
+    pics |= cov_pics
+    forward = np.mean([v.R[2] for v in stereo], axis=0)
+    frame = pictures.front_frame(np.asarray(up, float), forward)
+    d, _ = cKDTree(cloud.xyz).query(cloud.xyz, k=9, workers=-1)
+    spacing = d[:, 1:].mean(axis=1)
+    pics["fused point spacing (mm; dense = blue)"] = pictures.front_heatmap(cloud.xyz, spacing, frame,
+                                                                            3 * float(np.median(spacing)))
+    cams = cloud.visibility_counts()
+    mesh_stats = stage_stats.get("mesh", {})
+    report = {
+        "format": "colmap-bridge-report", "version": 1, "units": "mm", "title": title, "matchers": list(matchers),
+        "depth_maps": depth_stats,
+        "fusion": stage_stats.get("fusion", {}), "cleanup": stage_stats.get("cleanup", {}),
+        "fused": {"points": len(cloud), "median_spacing_mm": float(np.median(spacing)),
+                  "cameras_per_point": {str(k): int(v) for k, v in enumerate(np.bincount(cams)) if v}},
+        "mesh": mesh_stats | _triangle_quality(vertices, faces),
+        "coverage": coverage,
+    }
+    meshed = [c["meshed_pct_of_matched"] for c in coverage.values()]
+    report["quality"] = {
+        "fused_points": len(cloud), "mesh_faces": int(len(faces)),
+        "manifold": bool(mesh_stats.get("topology", {}).get("manifold", False)),
+        "mesh_parts": mesh_stats.get("topology", {}).get("parts"),
+        "meshed_pct_of_matched": float(np.mean(meshed)) if meshed else 0.0,
+        "multi_camera_points_pct": 100 * float(np.mean(cams >= 2)) if len(cams) else 0.0,
+    }
+    if gt_mesh is not None:
+        report["ground_truth"], gt_pics = _ground_truth(Path(gt_mesh), cloud, vertices, faces, options, frame)
+        pics |= gt_pics
+        report["quality"] |= {k: report["ground_truth"][k] for k in ("mesh_accuracy_mm", "mesh_completeness_pct",
+                                                                      "mesh_completeness_within_mm", "fused_f1_pct")}
+    report["pictures"] = list(pics)
+    atomic.write_text(frame_dir / "report.json", json.dumps(report, indent=2) + "\n")
+    atomic.write_text(frame_dir / "report.html", render_html(report, pics))
+    return report
+
+
+def _table(d: dict) -> str:
+    rows = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            v = _table(v)
+        elif isinstance(v, float):
+            v = html.escape(f"{v:.4g}")
+        else:
+            v = html.escape(str(v))
+        rows.append(f"<tr><th>{html.escape(str(k))}</th><td>{v}</td></tr>")
+    return "<table>" + "".join(rows) + "</table>"
+
+
+def render_html(report: dict, pics: dict[str, bytes]) -> str:
+    figures = "".join(
+        f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{base64.b64encode(data).decode()}">'
+        f"<figcaption>{html.escape(name)}</figcaption></figure>" for name, data in pics.items())
+    sections = "".join(f"<h2>{html.escape(k)}</h2>{_table(v)}" for k, v in report.items() if isinstance(v, dict))
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>colmap-bridge report {html.escape(report.get('title', ''))}</title>
+<style>body{{font-family:sans-serif;margin:1em 2em}}table{{border-collapse:collapse;margin:.3em 0}}
+th,td{{border:1px solid #ccc;padding:2px 6px;text-align:left;vertical-align:top;font-size:90%}}
+figure{{display:inline-block;margin:4px}}figcaption{{font-size:80%}}</style></head>
+<body><h1>Reconstruction report {html.escape(report.get('title', ''))}</h1>
+<p>Matchers: {html.escape(', '.join(report.get('matchers', [])))}. Units: mm.</p>
+{_table(report['quality'])}
+<h2>Pictures</h2>{figures}
+{sections}
+</body></html>
+"""
