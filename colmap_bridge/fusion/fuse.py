@@ -67,13 +67,15 @@ def _support(cloud: FusedCloud, fws: FusionWorkspace) -> dict[str, int]:
     return out
 
 
-def fuse(workspace: str | Path, out_ply: str | Path, matchers: tuple[str, ...], options: FusionOptions = FusionOptions(),
-         *, cancel: CancelToken | None = None, keep_workspace: str | Path | None = None) -> tuple[FusedCloud, dict]:
+def fuse(workspace: str | Path, matchers: tuple[str, ...], options: FusionOptions = FusionOptions(), *,
+         scratch_dir: str | Path | None = None, cancel: CancelToken | None = None,
+         keep_workspace: str | Path | None = None) -> tuple[FusedCloud, dict]:
     """Fuse ``matchers``' maps of ``workspace``'s stereo images; returns the cloud (visibility in the
-    workspace's image indices) and statistics. ``out_ply`` is only a scratch file of COLMAP's output."""
+    workspace's image indices) and statistics. The fusion workspace is built in a temporary folder
+    under ``scratch_dir`` (default: the workspace) and removed, unless ``keep_workspace`` names a place."""
     cancel = cancel or CancelToken()
-    workspace, out_ply = Path(workspace), Path(out_ply)
-    scratch = Path(tempfile.mkdtemp(prefix=".tmp-fusion-", dir=out_ply.parent))
+    workspace = Path(workspace)
+    scratch = Path(tempfile.mkdtemp(prefix=".tmp-fusion-", dir=scratch_dir or workspace))
     try:
         fws = build_fusion_workspace(workspace, scratch / "workspace", tuple(matchers), options.combine,
                                      link_all_views=options.link_all_views)
@@ -95,3 +97,16 @@ def fuse(workspace: str | Path, out_ply: str | Path, matchers: tuple[str, ...], 
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     return cloud, stats
+
+
+def fuse_and_clean(workspace: str | Path, matchers: tuple[str, ...], options: FusionOptions = FusionOptions(),
+                   cleanup=None, *, cancel: CancelToken | None = None) -> tuple[FusedCloud, dict]:
+    """:func:`fuse` then :func:`~colmap_bridge.fusion.cleanup.clean_cloud`, nothing kept on disk."""
+    from .cleanup import CleanupOptions, clean_cloud
+    from .views import workspace_views
+
+    workspace = Path(workspace)
+    cloud, stats = fuse(workspace, matchers, options, cancel=cancel)
+    centres = np.array([v.centre for v in workspace_views(workspace)])
+    cloud, clean_stats = clean_cloud(cloud, centres, cleanup or CleanupOptions())
+    return cloud, stats | {"cleanup": clean_stats}

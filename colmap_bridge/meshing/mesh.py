@@ -30,19 +30,23 @@ POISSON_BOX_SCALE = 1.1
 @dataclass(frozen=True, kw_only=True)
 class MeshingOptions:
     depth: int = 0  # Poisson octree depth; 0 = from the point spacing
-    # wanted finest cell over the cloud's median point spacing: Poisson places the surface well
-    # inside a cell (measured: 0.025 mm mean error at 0.9 mm cells on the sample), and every
-    # level deeper costs about twice the time
-    cell_spacing_ratio: float = 3.0
+    # wanted finest cell over the cloud's median point spacing. Poisson places a smooth surface well
+    # inside a cell: on the sample's fused cloud (0.29 mm spacing) depth 7 (1.8 mm cells) measured
+    # 0.03-0.04 mm mean error, depth 8 0.025-0.027 mm, at 4.3 s against 14 s (benchmarks/bench_reconstruct.py)
+    cell_spacing_ratio: float = 5.0
     # Poisson gets one point per this share of a cell (the rest adds time, not accuracy); 0 = all
     points_per_cell_voxel: float = 0.5
     min_depth: int = 6
     max_depth: int = 11
     point_weight: float = 1.0  # COLMAP's default: how strongly the surface is pulled through the points
-    trim_distance_mm: float = 0.0  # keep faces within this of a fused point; 0 = 4 point spacings or 1.5 cells
+    # keep faces within this of a fused point; 0 = 4 point spacings or 2 cells, whichever is more (a
+    # Poisson surface bridges gaps narrower than that, which is completeness, not invention)
+    trim_distance_mm: float = 0.0
     trim_out_of_view: bool = True  # drop faces no stereo camera sees from the front
     min_part_share: float = 0.05  # parts smaller than this share of the largest are removed
-    num_threads: int = -1
+    # PoissonRecon's OpenMP threads spin while they wait: on a shared machine two threads measured
+    # 2-6x slower than one (5.5 s vs 12-34 s at depth 7), so one is the default
+    num_threads: int = 1
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -156,7 +160,7 @@ def mesh_cloud(fused_ply: str | Path, out_ply: str | Path, cameras: list[View],
         sparse = cloud.select(voxel_representatives(cloud.xyz, options.points_per_cell_voxel * cell))
     vertices, faces = run_poisson(sparse, out_ply.parent, depth, options)
     raw_faces = len(faces)
-    trim_mm = options.trim_distance_mm if options.trim_distance_mm > 0 else max(4.0 * spacing, 1.5 * cell)
+    trim_mm = options.trim_distance_mm if options.trim_distance_mm > 0 else max(4.0 * spacing, 2.0 * cell)
     faces, removed = trim_surface(vertices, faces, cloud.xyz, tree, trim_mm, cameras, options)
     if len(faces) == 0:
         raise WorkspaceError("trimming left no surface (no Poisson face lies near the fused points)", file=fused_ply)

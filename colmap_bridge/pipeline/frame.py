@@ -171,7 +171,7 @@ def _patchmatch(ws: Path, options: ReconstructOptions, resume: bool, cancel: Can
 
 
 def _fusion(ws: Path, raw: Path, matchers: tuple[str, ...], options: ReconstructOptions, cancel: CancelToken) -> dict:
-    cloud, stats = fuse(ws, raw, matchers, options.fusion, cancel=cancel)
+    cloud, stats = fuse(ws, matchers, options.fusion, cancel=cancel)
     write_fused(raw, cloud)
     return stats
 

@@ -1,0 +1,141 @@
+"""Whole ``reconstruct`` on the sample capture: per-stage seconds, and quality against ground truth.
+
+    .venv/bin/python benchmarks/bench_reconstruct.py [--max-image-size -1] [--no-compare]
+
+Prints: per-stage times of one full-resolution frame (after a small warm-up run so numba's
+compiled kernels are cached, as in any run after the first), the rerun time (every stage
+unchanged), the mesh's accuracy and completeness and the fused cloud's F1 over ground truth two
+stereo cameras see, F1 of the fused cloud from PatchMatch only, seed-and-grow only and both,
+and what fusion keeps of the surface only one vertical pair sees at min_num_pixels 2 and 5.
+Without the seed-and-grow matcher installed, its maps are a STAND-IN (ground truth + noise,
+holes and outliers; tests/test_fusion_maps.py) and the comparison says so.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from colmap_bridge import load_capture  # noqa: E402
+from colmap_bridge.evaluate import sample_surface, score_mesh, score_points  # noqa: E402
+from colmap_bridge.evaluate.raster import visible_faces  # noqa: E402
+from colmap_bridge.fusion import FusionOptions, fuse_and_clean, read_fused  # noqa: E402
+from colmap_bridge.meshio import read_mesh, read_ply  # noqa: E402
+from colmap_bridge.pipeline import ReconstructOptions, reconstruct  # noqa: E402
+from colmap_bridge.pipeline.matchers import available_matchers  # noqa: E402
+from samples.generator.ground_truth import ensure_ground_truth  # noqa: E402
+
+SAMPLE = REPO / "samples" / "face_rig"
+
+
+def load_gt():
+    gt = read_ply(ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply")
+    gv = np.stack([gt["vertex"][k] for k in "xyz"], axis=1).astype(np.float64)
+    gf = gt["face"]["vertex_indices"].astype(np.int64)
+    return gv, gf, gt["face"]["stereo_views"]
+
+
+def single_pair_faces(gv, gf, views) -> np.ndarray:
+    """Faces two stereo cameras see, both of one vertical pair (the sides of the face)."""
+    rig = load_capture(SAMPLE).rig
+    seen = {c.name: visible_faces(c, gv, gf) for c in rig.stereo_cameras}
+    out = np.zeros(len(gf), bool)
+    for p in rig.pairs:
+        out |= (views == 2) & seen[p.top] & seen[p.bottom]
+    return out
+
+
+def recall_on(points, gv, gf, faces_mask, tol=0.5) -> float:
+    from scipy.spatial import cKDTree
+
+    samples, _ = sample_surface(gv, gf[faces_mask], tol / 5, seed=0)
+    d, _ = cKDTree(points).query(samples)
+    return 100 * float(np.mean(d <= tol))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--max-image-size", type=int, default=-1)
+    ap.add_argument("--no-compare", action="store_true", help="only the timed run and its scores")
+    args = ap.parse_args()
+    import numba
+
+    print(f"numba threads {numba.get_num_threads()}, cpus {os.cpu_count()}, load average before "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (other jobs share this machine)")
+    gv, gf, views = load_gt()
+    visible = views >= 2
+    matchers = available_matchers()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        reconstruct(SAMPLE, tmp / "warm", ReconstructOptions(max_image_size=200, gt=None), progress=False)
+        t0 = time.perf_counter()
+        options = ReconstructOptions(max_image_size=args.max_image_size, gt=None)
+        result = reconstruct(SAMPLE, tmp / "out", options, progress=False)
+        wall = time.perf_counter() - t0
+        frame = result.frames[0]
+        timings = json.loads((frame.folder / "timings.json").read_text())["stages"]
+        size = "full resolution" if args.max_image_size < 0 else f"max_image_size {args.max_image_size}"
+        print(f"\n== reconstruct, one frame, {size}, matchers {', '.join(matchers)}: {wall:.1f} s wall")
+        for name, t in timings.items():
+            print(f"  {name:<11} {t['seconds']:6.1f} s")
+        print(f"  load average after {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        t0 = time.perf_counter()
+        rerun = reconstruct(SAMPLE, tmp / "out", options, progress=False)
+        ran = [n for n, t in rerun.frames[0].timings["stages"].items() if t["ran"]]
+        print(f"  rerun: {time.perf_counter() - t0:.1f} s, stages run: {ran or 'none'}")
+
+        mv, mf = read_mesh(frame.mesh)
+        m1 = score_mesh(mv, mf, gv, gf, tolerance_mm=1.0, gt_visible_faces=visible)
+        m05 = score_mesh(mv, mf, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
+        fused = read_fused(frame.fused)
+        f05 = score_points(fused.xyz, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
+        mesh_stats = (json.loads((frame.folder / "report.json").read_text())["mesh"])
+        print(f"\n== quality over ground truth seen by >= 2 stereo cameras")
+        print(f"  mesh: accuracy {m1.accuracy_mm:.4f} mm (mean), 90 % within {m1.accuracy90_mm:.4f} mm; completeness "
+              f"{m1.recall_pct:.2f} % within 1 mm, {m05.recall_pct:.2f} % within 0.5 mm; {len(mf)} faces, Poisson depth "
+              f"{mesh_stats['poisson_depth']} ({mesh_stats['poisson_cell_mm']:.2f} mm cells), manifold "
+              f"{mesh_stats['topology']['manifold']}, {mesh_stats['topology']['parts']} part(s)")
+        print(f"  fused cloud ({len(fused)} points): F1 {f05.f1_pct:.2f} % at 0.5 mm (precision {f05.precision_pct:.2f}, "
+              f"recall {f05.recall_pct:.2f}), accuracy {f05.accuracy_mm:.4f} mm")
+        if args.no_compare:
+            return
+        compare(frame.workspace, gv, gf, views, args.max_image_size, matchers)
+
+
+def compare(ws: Path, gv, gf, views, max_image_size: int, matchers) -> None:
+    from tests.test_fusion_maps import StandIn, mesh_truth, write_standin_maps
+
+    visible = views >= 2
+    label = "seedgrow"
+    if "seedgrow" not in matchers:
+        write_standin_maps(ws, mesh_truth(gv, gf), StandIn())
+        label = "seedgrow STAND-IN (ground truth + 0.06 mm noise, holes, outliers: NOT the matcher)"
+    one_pair = single_pair_faces(gv, gf, views)
+    print(f"\n== fused cloud by source (F1 at 0.5 mm, ground truth seen by >= 2 stereo cameras); {label}")
+    base = FusionOptions(max_image_size=max_image_size)
+    for combo in (("patchmatch",), ("seedgrow",), ("patchmatch", "seedgrow")):
+        for mnp in (2, 5):
+            t0 = time.perf_counter()
+            cloud, stats = fuse_and_clean(ws, combo, replace(base, min_num_pixels=mnp))
+            sec = time.perf_counter() - t0
+            if len(cloud) == 0:
+                print(f"  {'+'.join(combo):<20} min_num_pixels {mnp}: no points")
+                continue
+            s = score_points(cloud.xyz, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
+            print(f"  {'+'.join(combo):<20} min_num_pixels {mnp}: F1 {s.f1_pct:6.2f} % (precision {s.precision_pct:6.2f}, "
+                  f"recall {s.recall_pct:6.2f}), accuracy {s.accuracy_mm:.4f} mm, {len(cloud)} points, "
+                  f"single-pair surface kept {recall_on(cloud.xyz, gv, gf, one_pair):6.2f} % ({sec:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
