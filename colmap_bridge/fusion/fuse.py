@@ -30,7 +30,9 @@ class FusionOptions:
     max_image_size: int = -1  # must match the size the depth maps were computed at
     link_all_views: bool = True  # let fusion test every stereo view against every other (see workspace.py)
     combine: CombineOptions = field(default_factory=CombineOptions)
-    num_threads: int = -1
+    # COLMAP fuses images in parallel tasks whose results vary in order and grouping run to run; one
+    # thread makes fusion deterministic, so an unchanged rerun skips the stages after it
+    num_threads: int = 1
 
     def colmap(self):
         import pycolmap

@@ -1,0 +1,197 @@
+"""Fusion of one or two matchers' depth maps, and cleanup, on the small synthetic rig (an ellipsoid
+head whose true surface is known exactly). The second matcher is a stand-in (tests/test_fusion_maps.py)
+until seed-and-grow lands."""
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from colmap_bridge import load_capture
+from colmap_bridge.colmap_model.maps import map_path, read_map
+from colmap_bridge.errors import WorkspaceError
+from colmap_bridge.evaluate import sample_surface, score_points
+from colmap_bridge.evaluate.raster import visible_faces
+from colmap_bridge.fusion import CleanupOptions, CombineOptions, FusionOptions, clean_cloud, fuse, fuse_and_clean
+from colmap_bridge.fusion.cleanup import voxel_representatives
+from colmap_bridge.fusion.cloud import read_fused, read_vis, write_fused
+from colmap_bridge.fusion.sources import SourceMaps, combine
+from colmap_bridge.fusion.views import workspace_views
+from colmap_bridge.mvs.patchmatch import PatchMatchOptions, patch_match
+from colmap_bridge.synthetic import Ellipsoid
+
+from .test_fusion_maps import StandIn, ellipsoid_truth, write_standin_maps
+
+SIZE = 320  # half the small capture's 640x512
+# mm: at this size a pixel spans 1.2 mm of surface, so fused points are that far apart and ground
+# truth within 1 mm of one is a matter of sampling; 0.1 px of disparity is about 0.5 mm of depth
+TOL = 2.0
+BOTH = ("patchmatch", "seedgrow")
+
+
+def ellipsoid_mesh(scene: Ellipsoid, n_lat: int = 120, n_lon: int = 240):
+    lat = np.linspace(0, np.pi, n_lat + 1)
+    lon = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
+    la, lo = np.meshgrid(lat[1:-1], lon, indexing="ij")
+    unit = np.stack([np.sin(la) * np.cos(lo), np.cos(la), np.sin(la) * np.sin(lo)], axis=-1).reshape(-1, 3)
+    v = np.vstack([[0, 1, 0], unit, [0, -1, 0]]) * np.asarray(scene.axes) + np.asarray(scene.centre)
+    ring = lambda i: 1 + i * n_lon + (np.arange(n_lon) % n_lon)  # noqa: E731
+    faces = [np.stack([np.zeros(n_lon, int), ring(0)[np.r_[1:n_lon, 0]], ring(0)], 1)]
+    for i in range(n_lat - 2):
+        a, b = ring(i), ring(i + 1)
+        a1, b1 = np.roll(a, -1), np.roll(b, -1)
+        faces += [np.stack([a, a1, b], 1), np.stack([a1, b1, b], 1)]
+    last = ring(n_lat - 2)
+    faces.append(np.stack([np.full(n_lon, len(v) - 1), last, last[np.r_[1:n_lon, 0]]], 1))
+    return v, np.vstack(faces)
+
+
+@pytest.fixture(scope="module")
+def truth(small_capture):
+    v, f = ellipsoid_mesh(Ellipsoid())
+    rig = load_capture(small_capture).rig
+    seen = {c.name: visible_faces(c, v, f) for c in rig.stereo_cameras}
+    views = np.sum(list(seen.values()), axis=0)
+    one_pair = np.zeros(len(f), bool)
+    for p in rig.pairs:
+        one_pair |= (views == 2) & seen[p.top] & seen[p.bottom]
+    return v, f, views, one_pair
+
+
+@pytest.fixture(scope="module")
+def matched(small_workspace, tmp_path_factory):
+    ws = shutil.copytree(small_workspace.workspace, tmp_path_factory.mktemp("fusion") / "ws")
+    patch_match(ws, PatchMatchOptions(max_image_size=SIZE))
+    write_standin_maps(ws, ellipsoid_truth(Ellipsoid()), StandIn(noise_mm=0.15))
+    return ws
+
+
+def _score(cloud, truth):
+    v, f, views, _ = truth
+    return score_points(cloud.xyz, v, f, tolerance_mm=TOL, gt_visible_faces=views >= 2)
+
+
+def _kept(cloud, truth, tol=TOL):
+    """% of the surface only one vertical pair sees that has a fused point within tol."""
+    v, f, _, one_pair = truth
+    samples, _ = sample_surface(v, f[one_pair], tol / 3, seed=0)
+    d, _ = cKDTree(cloud.xyz).query(samples)
+    return 100 * float(np.mean(d <= tol))
+
+
+@pytest.fixture(scope="module")
+def clouds(matched):
+    opts = FusionOptions(max_image_size=SIZE)
+    return {m: fuse_and_clean(matched, m, opts) for m in (("patchmatch",), ("seedgrow",), BOTH)}
+
+
+def test_patchmatch_fusion_matches_the_true_surface(clouds, truth):
+    cloud, stats = clouds[("patchmatch",)]
+    s = _score(cloud, truth)
+    # measured: accuracy 0.137 mm, precision 99.9 %, recall 81.7 % (at a quarter of the sample's resolution)
+    assert s.accuracy_mm < 0.2 and s.precision_pct > 99 and s.recall_pct > 77, s
+    assert stats["fused_points"] > 10000
+
+
+def test_both_matchers_fuse_in_one_call_and_beat_either_alone(clouds, truth):
+    f1 = {m: _score(c, truth).f1_pct for m, (c, _) in clouds.items()}
+    assert f1[BOTH] > f1[("patchmatch",)] and f1[BOTH] > f1[("seedgrow",)], f1
+    _, stats = clouds[BOTH]
+    # points that pixels of both matchers went into: the twins' maps met inside one fusion
+    assert stats["points_with_both"] > 0.3 * stats["fused_points"], stats
+
+
+def test_single_pair_surface_is_kept_and_colmaps_default_loses_it(matched, clouds, truth):
+    assert truth[3].sum() > 200  # the rig does leave surface only one pair sees
+    # measured 75.6 % (PatchMatch) and 87.7 % (both) of that surface within 2 mm of a fused point
+    assert _kept(clouds[("patchmatch",)][0], truth) > 70
+    assert _kept(clouds[BOTH][0], truth) > 82
+    # COLMAP's default with one depth map per image: a point of one pair's surface gathers too few
+    # pixels. (With two matchers' maps per camera some do reach 5: measured 31 % kept.)
+    strict, _ = fuse(matched, ("patchmatch",), FusionOptions(max_image_size=SIZE, min_num_pixels=5))
+    assert len(strict) == 0 or _kept(strict, truth) < 5
+    assert len(strict) < 0.05 * len(clouds[("patchmatch",)][0])
+
+
+def test_visibility_lists_the_workspace_cameras_that_see_each_point(clouds, matched):
+    cloud, _ = clouds[BOTH]
+    views = workspace_views(matched)
+    stereo = {i for i, v in enumerate(views) if "STEREO" in v.name}
+    assert set(np.unique(cloud.vis_images).tolist()) == stereo  # indices in sorted-image-id order; no texture camera
+    owner = cloud.point_of_each_view()
+    assert np.all(np.diff(cloud.vis_offsets) >= 1)
+    for i in stereo:
+        sel = owner[cloud.vis_images == i]
+        d = read_map(map_path(matched, views[i].name, "geometric"))
+        view = views[i].scaled(d.shape[1], d.shape[0])
+        uv, z = view.project(cloud.xyz[sel])
+        assert np.all(z > 0)
+        inside = (uv[:, 0] > -1) & (uv[:, 1] > -1) & (uv[:, 0] < view.width) & (uv[:, 1] < view.height)
+        assert inside.mean() > 0.999
+
+
+def test_confidence_rules():
+    depth = np.full((4, 4), 800.0, np.float32)
+    normal = np.zeros((4, 4, 3), np.float32)
+    normal[..., 2] = -1
+    sg_depth = depth.copy()
+    sg_depth[0, 0] += 5  # confident and far from PatchMatch: vetoes it
+    sg_depth[0, 1] += 5  # unsure: neither vetoes nor survives
+    conf = np.full((4, 4), 0.9, np.float32)
+    conf[0, 1] = 0.1
+    out, stats = combine({"patchmatch": SourceMaps(depth, normal), "seedgrow": SourceMaps(sg_depth, normal, conf)},
+                         CombineOptions(min_confidence=0.2, override_confidence=0.6, override_mm=1.0))
+    assert out["patchmatch"].depth[0, 0] == 0 and out["patchmatch"].depth[0, 1] == 800
+    assert out["seedgrow"].depth[0, 1] == 0 and out["seedgrow"].depth[0, 0] == 805
+    assert np.all(out["seedgrow"].normal[0, 1] == 0)
+    assert stats["patchmatch_vetoed"] == 1 and stats["seedgrow_low_confidence"] == 1
+    assert depth[0, 0] == 800  # inputs untouched
+
+
+def test_cleanup_removes_outliers_and_orients_normals(clouds, matched):
+    cloud, _ = clouds[("patchmatch",)]
+    rng = np.random.default_rng(0)
+    n_out = 300
+    pick = rng.choice(len(cloud), n_out)
+    dirty = cloud.select(np.concatenate([np.arange(len(cloud)), pick]))
+    # off the surface along its normal (a shift along it would be no outlier)
+    off = Ellipsoid().normal(dirty.xyz[len(cloud):]) * rng.choice([-1, 1], (n_out, 1))
+    dirty.xyz[len(cloud):] += off * rng.uniform(4, 15, (n_out, 1))
+    centres = np.array([v.centre for v in workspace_views(matched)])
+    clean, stats = clean_cloud(dirty, centres)
+    tree = cKDTree(clean.xyz)
+    survivors = tree.query(dirty.xyz[len(cloud):], distance_upper_bound=1e-9)[0] == 0
+    assert survivors.mean() < 0.1, stats
+    assert stats["outliers_removed"] < n_out + 0.03 * len(cloud)
+    true_n = Ellipsoid().normal(clean.xyz)
+    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", clean.normals, true_n), -1, 1)))
+    assert np.median(angle) < 4 and np.percentile(angle, 95) < 15  # plane fits, facing out (towards the cameras)
+
+
+def test_voxel_grid_keeps_one_point_per_voxel(clouds, matched):
+    cloud, _ = clouds[("patchmatch",)]
+    centres = np.array([v.centre for v in workspace_views(matched)])
+    coarse, stats = clean_cloud(cloud, centres, CleanupOptions(outlier_neighbours=0, voxel_mm=3.0))
+    keys = np.floor(coarse.xyz / 3.0).astype(np.int64)
+    assert len(np.unique(keys, axis=0)) == len(coarse) < 0.5 * len(cloud)
+    assert len(voxel_representatives(cloud.xyz, 3.0)) == len(coarse) and stats["voxel_removed"] > 0
+    assert np.all(np.diff(coarse.vis_offsets) >= 1)
+
+
+def test_fusion_is_deterministic_and_files_round_trip(matched, clouds, tmp_path):
+    again, _ = fuse_and_clean(matched, ("patchmatch",), FusionOptions(max_image_size=SIZE))
+    first, _ = clouds[("patchmatch",)]
+    assert np.array_equal(again.xyz, first.xyz) and np.array_equal(again.vis_images, first.vis_images)
+    write_fused(tmp_path / "f.ply", first)
+    back = read_fused(tmp_path / "f.ply")
+    assert np.allclose(back.xyz, first.xyz, atol=1e-4) and np.array_equal(back.vis_offsets, first.vis_offsets)
+    data = (tmp_path / "f.ply.vis").read_bytes()
+    (tmp_path / "f.ply.vis").write_bytes(data[:-4])
+    with pytest.raises(WorkspaceError, match="f.ply.vis"):
+        read_vis(tmp_path / "f.ply.vis", len(first))
+
+
+def test_fusion_options_reach_colmap():
+    o = replace(FusionOptions(), min_num_pixels=3, max_reproj_error=1.5).colmap()
+    assert o.min_num_pixels == 3 and o.max_reproj_error == 1.5 and FusionOptions().colmap().min_num_pixels == 2
