@@ -16,8 +16,13 @@ from .cloud import FusedCloud
 
 @dataclass(frozen=True, kw_only=True)
 class CleanupOptions:
-    outlier_neighbours: int = 16  # k of the statistical outlier test (0 = off)
-    outlier_std_ratio: float = 2.5  # drop points whose mean k-NN distance exceeds mean + ratio * std
+    outlier_neighbours: int = 16  # k of the statistical outlier tests (0 = off)
+    # Two statistics over the k nearest neighbours; a point goes when either is beyond mean + ratio * std:
+    # its distance off their fitted plane (the classic mean-distance test alone also removes the
+    # sparse but true points of surfaces seen at grazing angles: measured -6 % recall on the sample)
+    outlier_std_ratio: float = 3.0
+    # and, for isolated points, their mean distance
+    isolated_std_ratio: float = 6.0
     voxel_mm: float = 0.0  # keep one point per voxel of this size (0 = off)
     normal_neighbours: int = 16  # plane fit over this many neighbours (0 = keep fusion's normals)
     chunk: int = 100_000
@@ -26,14 +31,28 @@ class CleanupOptions:
         return asdict(self)
 
 
-def statistical_outliers(xyz: np.ndarray, k: int, std_ratio: float, tree: cKDTree | None = None) -> np.ndarray:
-    """(N,) bool: points whose mean distance to their k nearest neighbours is unusually large."""
+def statistical_outliers(xyz: np.ndarray, k: int, std_ratio: float, isolated_ratio: float,
+                         tree: cKDTree | None = None, chunk: int = 100_000) -> np.ndarray:
+    """(N,) bool: points unusually far off the plane of their k nearest neighbours, or unusually isolated."""
     if k <= 0 or len(xyz) <= k:
         return np.zeros(len(xyz), dtype=bool)
     tree = tree or cKDTree(xyz)
-    d, _ = tree.query(xyz, k=k + 1, workers=-1)
-    mean = d[:, 1:].mean(axis=1)
-    return mean > mean.mean() + std_ratio * mean.std()
+    off = np.empty(len(xyz))
+    spread = np.empty(len(xyz))
+    for s in range(0, len(xyz), chunk):
+        d, idx = tree.query(xyz[s:s + chunk], k=k + 1, workers=-1)
+        nb = xyz[idx[:, 1:]]
+        centre = nb.mean(axis=1)
+        normal = _smallest_axis(nb - centre[:, None])
+        off[s:s + chunk] = np.abs(np.einsum("ij,ij->i", xyz[s:s + chunk] - centre, normal))
+        spread[s:s + chunk] = d[:, 1:].mean(axis=1)
+    return (off > off.mean() + std_ratio * off.std()) | (spread > spread.mean() + isolated_ratio * spread.std())
+
+
+def _smallest_axis(centred: np.ndarray) -> np.ndarray:
+    """(N, 3) unit direction of least spread of each (N, k, 3) neighbourhood (the plane normal)."""
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))
+    return vecs[:, :, 0]  # eigenvalues ascending
 
 
 def voxel_representatives(xyz: np.ndarray, voxel_mm: float) -> np.ndarray:
@@ -56,10 +75,7 @@ def plane_normals(xyz: np.ndarray, k: int, tree: cKDTree | None = None, chunk: i
     out = np.empty_like(xyz)
     for s in range(0, len(xyz), chunk):
         _, idx = tree.query(xyz[s:s + chunk], k=min(k, len(xyz)), workers=-1)
-        nb = xyz[idx] - xyz[idx].mean(axis=1, keepdims=True)
-        cov = np.einsum("nki,nkj->nij", nb, nb)
-        _, vecs = np.linalg.eigh(cov)
-        out[s:s + chunk] = vecs[:, :, 0]  # eigenvalues ascending: the smallest spans the normal
+        out[s:s + chunk] = _smallest_axis(xyz[idx] - xyz[idx].mean(axis=1, keepdims=True))
     return out
 
 
@@ -84,7 +100,8 @@ def clean_cloud(cloud: FusedCloud, centres: np.ndarray, options: CleanupOptions 
     """Outlier removal, optional voxel grid, oriented plane-fit normals; returns (cloud, statistics)."""
     stats = {"input_points": len(cloud)}
     tree = cKDTree(cloud.xyz)
-    outliers = statistical_outliers(cloud.xyz, options.outlier_neighbours, options.outlier_std_ratio, tree)
+    outliers = statistical_outliers(cloud.xyz, options.outlier_neighbours, options.outlier_std_ratio,
+                                    options.isolated_std_ratio, tree, options.chunk)
     stats["outliers_removed"] = int(outliers.sum())
     if outliers.any():
         cloud = cloud.select(~outliers)
