@@ -1,84 +1,69 @@
-"""``make demo``: the pipeline as far as it exists, on the committed sample capture.
+"""``make demo``: ``reconstruct`` on the committed sample capture, scored against its ground truth,
+then the Blender side when it exists.
 
-Stages that have landed run; the report says which have not yet.
+The Blender hook: once the add-on provides ``blender_addon.pipeline.run(manifest, out_dir)``
+(manifest.json in, textured export out), the demo calls it; until then it says it is not built.
 """
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 import time
 from pathlib import Path
 
-from . import atomic, import_rig
-from .meshio import write_ply
+from . import atomic
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "samples" / "face_rig"
-NOT_YET = ["seed-grow", "fusion", "meshing", "blender import", "texture", "export"]
+BLENDER_HOOK = ("blender_addon.pipeline", "run")  # module, function(manifest_path, out_dir)
+
+
+def blender_side(manifest: Path, out: Path):
+    """Run the add-on's manifest -> textured export step if it exists; None if not built yet."""
+    module, function = BLENDER_HOOK
+    try:
+        run = getattr(importlib.import_module(module), function)
+    except (ImportError, AttributeError):
+        return None
+    return run(manifest, out)
 
 
 def run(out: Path) -> int:
-    import numpy as np
-    import pycolmap
-
-    from .evaluate import EvaluateOptions, evaluate
+    from .pipeline import ReconstructOptions, reconstruct
+    from .pipeline.matchers import available_matchers
 
     sys.path.insert(0, str(REPO))
     from samples.generator.ground_truth import ensure_ground_truth
 
     out = Path(out)
-    t0 = time.perf_counter()
     print(f"sample capture: {SAMPLE}")
-    gt = ensure_ground_truth(SAMPLE)
-    t1 = time.perf_counter()
-    print("importing the rig into a COLMAP workspace ...")
-    result = import_rig(SAMPLE, out / "workspace")
-    t2 = time.perf_counter()
-    print(result.report.format_text())
-    rec = pycolmap.Reconstruction(str(out / "workspace" / "sparse"))
-    sparse = write_ply(out / "sparse_points.ply", np.array([p.xyz for p in rec.points3D.values()]))
-    print("\nsparse points against the ground-truth mesh (all of it, since sparse points cover little):")
-    scores = evaluate(sparse, gt_mesh=gt / "ground_truth" / "frame_000" / "mesh.ply",
-                      options=EvaluateOptions(tolerance_mm=0.5, min_stereo_views=0),
-                      json_path=out / "sparse_scores.json", heatmap_path=out / "sparse_error.png")
-    print(scores.format_text())
-    t3 = time.perf_counter()
-    print("\nPatchMatch (CPU) on the stereo images ...")
-    from .mvs.patchmatch import PatchMatchOptions, patch_match
-
-    timings = patch_match(out / "workspace", PatchMatchOptions(), force=True,
-                          on_image=lambda kind, name: print(f"  {kind:<11} {name}"))
-    t4 = time.perf_counter()
-    depth_scores = _score_depth_maps(out / "workspace", gt / "ground_truth" / "frame_000" / "mesh.ply", out)
-    for name, sc in depth_scores.items():
-        print(f"  {name}: median {sc['median_abs_mm']:.3f} mm, {sc['valid_within_pct']:.1f} % within 1 mm, "
-              f"{sc['outliers_pct']:.2f} % beyond 2 mm")
-    report = {
-        "capture": str(SAMPLE), "workspace": str(result.workspace), "sparse_points": result.num_points3D,
-        "median_reprojection_px": result.median_reprojection_px, "sparse_scores": scores.to_dict(),
-        "depth_maps": depth_scores,
-        "seconds": {"ground_truth": round(t1 - t0, 2), "import_rig": round(t2 - t1, 2), "evaluate": round(t3 - t2, 2),
-                    "patch_match": round(t4 - t3, 2),
-                    "patch_match_per_image": {t.name: round(t.photometric_s + t.geometric_s, 2) for t in timings}},
-        "stages_not_yet_built": NOT_YET,
-    }
-    atomic.write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
-    print(f"\nworkspace: {result.workspace}\nreport: {out / 'report.json'}, error picture: {out / 'sparse_error.png'}")
-    print(f"{result.num_points3D} sparse points, median reprojection {result.median_reprojection_px:.3f} px, "
-          f"accuracy {scores.accuracy_mm:.3f} mm; import {t2 - t1:.1f} s")
-    print("not yet built (see the issues): " + ", ".join(NOT_YET))
+    gt = ensure_ground_truth(SAMPLE) / "ground_truth"
+    matchers = available_matchers()
+    print(f"reconstruct with {', '.join(matchers)} (stages already done with the same inputs are skipped) ...")
+    t0 = time.perf_counter()
+    result = reconstruct(SAMPLE, out / "reconstruct", ReconstructOptions(gt=gt))
+    seconds = time.perf_counter() - t0
+    summary = {"capture": str(SAMPLE), "manifest": str(result.manifest), "matchers": list(matchers),
+               "seconds": round(seconds, 1), "frames": {}}
+    for fr in result.frames:
+        q = fr.quality
+        summary["frames"][fr.key] = {"quality": q, "timings": fr.timings, "report": str(fr.folder / "report.html")}
+        print(f"frame {fr.key}: {q['fused_points']} fused points, mesh {q['mesh_faces']} faces, "
+              f"{'manifold' if q['manifold'] else 'NOT manifold'}")
+        if "mesh_accuracy_mm" in q:
+            print(f"  against ground truth (surface two stereo cameras see): mesh accuracy {q['mesh_accuracy_mm']:.4f} mm, "
+                  f"completeness {q['mesh_completeness_pct']:.2f} % within {q['mesh_completeness_within_mm']:g} mm, "
+                  f"fused cloud F1 {q['fused_f1_pct']:.2f} % at 0.5 mm")
+        for name, t in fr.timings["stages"].items():
+            print(f"  {name:<11} {t['seconds']:6.1f} s{'' if t['ran'] else ' (unchanged, skipped)'}")
+        print(f"  report: {fr.folder / 'report.html'}")
+    exported = blender_side(result.manifest, out / "deliverable")
+    summary["blender"] = str(exported) if exported is not None else "not built yet"
+    print(f"Blender side: {summary['blender']}")
+    atomic.write_text(out / "report.json", json.dumps(summary, indent=2) + "\n")
+    print(f"manifest: {result.manifest}\ndemo summary: {out / 'report.json'}")
     return 0
-
-
-def _score_depth_maps(workspace: Path, gt_mesh: Path, out: Path) -> dict:
-    from .evaluate.heatmap import depth_heatmap
-    from .evaluate.workspace_depth import score_workspace_depth_maps
-
-    scores = {}
-    for name, (sc, depth, gt) in score_workspace_depth_maps(workspace, gt_mesh).items():
-        scores[name] = sc.to_dict()
-        depth_heatmap(out / f"depth_error_{Path(name).stem}.png", depth, gt, max_mm=0.2)
-    return scores
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ class ReportOptions:
     cloud_tolerance_mm: float = 0.5
     mesh_tolerance_mm: float = 1.0
     heatmap_max_mm: float = 0.5
+    sample_spacing_mm: float | None = None  # ground-truth sampling; None = tolerance / 5 (the evaluator's)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -91,11 +92,12 @@ def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions,
     gv = np.stack([gt["vertex"][k] for k in "xyz"], axis=1).astype(np.float64)
     gf = gt["face"]["vertex_indices"].astype(np.int64)
     visible = gt["face"]["stereo_views"] >= options.min_stereo_views if "stereo_views" in gt["face"] else None
+    spacing = options.sample_spacing_mm
     fused, to_gt = score_points(cloud.xyz, gv, gf, tolerance_mm=options.cloud_tolerance_mm, gt_visible_faces=visible,
-                                return_distances=True)
-    samples, _ = sample_surface(vertices, faces, options.mesh_tolerance_mm / 5, seed=1)
+                                sample_spacing_mm=spacing, return_distances=True)
+    samples, _ = sample_surface(vertices, faces, spacing or options.mesh_tolerance_mm / 5, seed=1)
     mesh, mesh_d = score_points(samples, gv, gf, tolerance_mm=options.mesh_tolerance_mm, gt_visible_faces=visible,
-                                return_distances=True)
+                                sample_spacing_mm=spacing, return_distances=True)
     cams = cloud.visibility_counts()
     regions = {}
     for label, sel in (("seen_by_1_camera", cams <= 1), ("seen_by_2_cameras", cams == 2), ("seen_by_3+_cameras", cams >= 3)):
