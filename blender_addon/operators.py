@@ -204,6 +204,73 @@ def _finish_step(op, run) -> set[str]:
     return {'FINISHED'}
 
 
+class ThreadedStep:
+    """An operator over a :class:`.blender.jobs.BackgroundJob`: ``execute`` runs it blocking (scripts,
+    background mode, Redo panel); ``invoke`` with a window runs it in a thread while the modal
+    handler shows progress and takes Esc. Other events are swallowed so the data cannot change
+    under the job. Subclasses give ``job_label``, ``_make_job(context)`` (None after reporting an
+    error) and ``_apply_job(context, job)``."""
+
+    job_label = "Working"
+    _job = None
+    _timer = None
+    _progress = None
+
+    def execute(self, context):
+        from .blender.progress import Progress
+
+        job = self._make_job(context)
+        if job is None:
+            return {'CANCELLED'}
+        try:
+            with Progress(context, 1000, self.job_label) as progress:
+                job.run(progress.update)
+        except job.cancel_errors:
+            return {'CANCELLED'}
+        except ValueError as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        return self._apply_job(context, job)
+
+    def invoke(self, context, event):
+        from .blender.progress import Progress
+
+        if bpy.app.background or context.window is None:  # no event loop to drive a modal operator
+            return self.execute(context)
+        self._job = self._make_job(context)
+        if self._job is None:
+            return {'CANCELLED'}
+        self._progress = Progress(context, 1000, f"{self.job_label} (Esc cancels)").__enter__()
+        self._job.start()
+        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._job.cancel()
+        if event.type != 'TIMER':
+            return {'RUNNING_MODAL'}
+        try:
+            done = self._job.finished()
+        except Exception as error:  # the worker's error, raised here in the main thread
+            self._stop(context)
+            self.report({'ERROR'}, f"{self.job_label} failed: {error}")
+            return {'CANCELLED'}
+        self._progress.update(self._job.fraction, self._job.message)
+        if not done:
+            return {'RUNNING_MODAL'}
+        self._stop(context)
+        if self._job.cancelled:
+            self.report({'WARNING'}, f"{self.job_label} cancelled: nothing changed")
+            return {'CANCELLED'}
+        return self._apply_job(context, self._job)
+
+    def _stop(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        self._progress.__exit__(None, None, None)
+
+
 class MeshStep:
     """Works on the active mesh object and the other selected ones (meshes with faces), in Object Mode."""
 
@@ -251,7 +318,7 @@ class COLMAP_BRIDGE_OT_clean_mesh(MeshStep, bpy.types.Operator):
         return _finish_step(self, run)
 
 
-class COLMAP_BRIDGE_OT_fill_holes(MeshStep, bpy.types.Operator):
+class COLMAP_BRIDGE_OT_fill_holes(ThreadedStep, MeshStep, bpy.types.Operator):
     """Fill the holes of the scan smoothly (Liepa); the outer border stays open. Esc cancels"""
 
     bl_idname = "colmap_bridge.fill_holes"
@@ -273,9 +340,7 @@ class COLMAP_BRIDGE_OT_fill_holes(MeshStep, bpy.types.Operator):
                ('1', "Membrane (C0)", "Laplacian: the patch meets the surroundings, tangents may kink"),
                ('0', "None", "Refined triangulation only")))
 
-    _job = None
-    _timer = None
-    _progress = None
+    job_label = "Filling holes"
 
     def _make_job(self, context):
         from .blender.mesh_steps import FillHolesJob, mesh_targets
@@ -289,60 +354,8 @@ class COLMAP_BRIDGE_OT_fill_holes(MeshStep, bpy.types.Operator):
             self.report({'ERROR'}, str(error))
             return None
 
-    def execute(self, context):
-        """Blocking run (scripts, background mode, Redo panel)."""
-        from .blender.progress import Progress
-        from .geometry import Cancelled
-
-        job = self._make_job(context)
-        if job is None:
-            return {'CANCELLED'}
-        try:
-            with Progress(context, 1000, "Filling holes") as progress:
-                job.run(progress.update)
-        except Cancelled:
-            return {'CANCELLED'}
+    def _apply_job(self, context, job) -> set[str]:
         return _finish_step(self, job.apply())
-
-    def invoke(self, context, event):
-        """With a window: the geometry runs in a thread; the modal handler shows progress and
-        takes Esc. Other events are swallowed so the mesh cannot change under the job."""
-        from .blender.progress import Progress
-
-        if bpy.app.background or context.window is None:  # no event loop to drive a modal operator
-            return self.execute(context)
-        self._job = self._make_job(context)
-        if self._job is None:
-            return {'CANCELLED'}
-        self._progress = Progress(context, 1000, "Filling holes (Esc cancels)").__enter__()
-        self._job.start()
-        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
-        context.window_manager.modal_handler_add(self)
-        return {'RUNNING_MODAL'}
-
-    def modal(self, context, event):
-        if event.type == 'ESC':
-            self._job.cancel()
-        if event.type != 'TIMER':
-            return {'RUNNING_MODAL'}
-        try:
-            done = self._job.finished()
-        except Exception as error:  # the worker's error, raised here in the main thread
-            self._stop(context)
-            self.report({'ERROR'}, f"Hole filling failed: {error}")
-            return {'CANCELLED'}
-        self._progress.update(self._job.fraction, self._job.message)
-        if not done:
-            return {'RUNNING_MODAL'}
-        self._stop(context)
-        if self._job.cancelled:
-            self.report({'WARNING'}, "Hole filling cancelled: nothing changed")
-            return {'CANCELLED'}
-        return _finish_step(self, self._job.apply())
-
-    def _stop(self, context):
-        context.window_manager.event_timer_remove(self._timer)
-        self._progress.__exit__(None, None, None)
 
 
 class COLMAP_BRIDGE_OT_smooth(MeshStep, bpy.types.Operator):

@@ -79,3 +79,19 @@ def replace_geometry(mesh: bpy.types.Mesh, vertices: np.ndarray, faces: np.ndarr
     bm.free()
     bpy.data.meshes.remove(fresh)
     mesh.update()
+
+
+def set_corner_uv(mesh: bpy.types.Mesh, corner_uv: np.ndarray, layer: str = "UVMap") -> None:
+    """Write (m*3,2) per-triangle-corner UVs (the order of :func:`arrays_from_mesh`) into the named
+    UV layer (created if missing) and make it the active and rendered one. The mesh must be
+    triangles: a fanned n-gon's shared corners could not hold two UVs."""
+    uv_layer = mesh.uv_layers.get(layer) or mesh.uv_layers.new(name=layer)
+    loops = _fan_loops(mesh).ravel()
+    if len(loops) != len(mesh.loops) or len(corner_uv) != len(loops):
+        raise ValueError(f"mesh {mesh.name!r}: {len(corner_uv)} corner UVs for {len(mesh.loops)} corners "
+                         "(triangulate the mesh first)")
+    uv = np.empty((len(mesh.loops), 2), np.float32)
+    uv[loops] = np.asarray(corner_uv, np.float32).reshape(-1, 2)
+    uv_layer.data.foreach_set("uv", uv.ravel())
+    mesh.uv_layers.active = uv_layer
+    uv_layer.active_render = True

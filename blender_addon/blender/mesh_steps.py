@@ -8,7 +8,6 @@ document: ``{"step", "objects": {name: {"mm_per_unit", "summary", "report"}}}``.
 from __future__ import annotations
 
 import json
-import threading
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -16,6 +15,7 @@ import bpy
 import numpy as np
 
 from ..geometry import Cancelled, CleanupOptions, HoleOptions, HoleReport, fill_holes
+from .jobs import BackgroundJob
 from .mesh_ops import apply_filled, clean_object, mm_arrays, mm_per_unit_of, smooth_object
 
 REPORT_PROPERTY = "colmap_bridge_{step}"
@@ -89,62 +89,27 @@ def smooth_objects(objects, preset: int | None = None, method: str | None = None
                  progress)
 
 
-class FillHolesJob:
-    """Hole filling for several objects. The meshes are read when the job is made (main thread);
-    :meth:`run` only does numpy work, so it may run in a thread (:meth:`start`) while a modal
-    operator shows progress and listens for Esc; :meth:`apply` writes the results back (main
-    thread). Cancelling before apply leaves every object as it was."""
+class FillHolesJob(BackgroundJob):
+    """Hole filling for several objects as a :class:`.jobs.BackgroundJob`: the meshes are read when
+    the job is made, :meth:`apply` writes the results back."""
+
+    name = "fill holes"
+    cancel_errors = (Cancelled,)
 
     def __init__(self, objects: list[bpy.types.Object], options: HoleOptions):
+        super().__init__()
         self.options = options
         self.inputs = [(obj.name, *mm_arrays(obj)) for obj in objects]
         self.results: list[tuple[str, float, int, np.ndarray, np.ndarray, HoleReport]] = []
-        self.fraction, self.message = 0.0, "starting"
-        self.error: BaseException | None = None
-        self._cancel = threading.Event()
-        self._thread: threading.Thread | None = None
 
-    def run(self, progress: Progress | None = None) -> "FillHolesJob":
-        """Fill every object's holes; raises Cancelled when cancel() was called or progress
-        returned False."""
+    def work(self, step) -> None:
         count = len(self.inputs)
         for i, (name, vertices, faces, scale) in enumerate(self.inputs):
-            def step(fraction: float, message: str, i=i, name=name) -> bool:
-                self.fraction, self.message = (i + fraction) / count, f"{name}: {message}"
-                if progress is not None and progress(self.fraction, self.message) is False:
-                    self._cancel.set()
-                return not self._cancel.is_set()
+            def per_object(fraction: float, message: str, i=i, name=name) -> bool:
+                return step((i + fraction) / count, f"{name}: {message}")
 
-            out_v, out_f, report = fill_holes(vertices, faces, self.options, progress=step)
+            out_v, out_f, report = fill_holes(vertices, faces, self.options, progress=per_object)
             self.results.append((name, scale, len(faces), out_v, out_f, report))
-        self.fraction, self.message = 1.0, "done"
-        return self
-
-    def start(self) -> "FillHolesJob":
-        def work():
-            try:
-                self.run()
-            except BaseException as error:  # handed to the main thread by finished()
-                self.error = error
-
-        self._thread = threading.Thread(target=work, name="colmap_bridge fill holes", daemon=True)
-        self._thread.start()
-        return self
-
-    def cancel(self) -> None:
-        self._cancel.set()
-
-    @property
-    def cancelled(self) -> bool:
-        return self._cancel.is_set() or isinstance(self.error, Cancelled)
-
-    def finished(self) -> bool:
-        """True once the thread is done; re-raises an error it met (other than cancelling)."""
-        if self._thread is not None and self._thread.is_alive():
-            return False
-        if self.error is not None and not isinstance(self.error, Cancelled):
-            raise self.error
-        return True
 
     def apply(self) -> StepRun:
         run = StepRun("fill_holes")

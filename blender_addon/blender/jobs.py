@@ -1,0 +1,69 @@
+"""Work that can run in a thread beside Blender's event loop while a modal operator shows its
+progress and listens for Esc.
+
+A job reads everything it needs from Blender when it is made (main thread), does only numpy work
+in :meth:`BackgroundJob.run` (any thread), and writes back in its own ``apply`` (main thread).
+Cancelling before ``apply`` leaves the scene as it was.
+"""
+from __future__ import annotations
+
+import threading
+from typing import Callable
+
+Progress = Callable[[float, str], object]
+
+
+class BackgroundJob:
+    """Subclasses implement ``work(step)``, calling ``step(fraction, message)`` between stages; a
+    False return means "stop" and the work raises one of ``cancel_errors``."""
+
+    name = "job"
+    cancel_errors: tuple[type[BaseException], ...] = ()
+
+    def __init__(self):
+        self.fraction, self.message = 0.0, "starting"
+        self.error: BaseException | None = None
+        self._cancel = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def work(self, step: Callable[[float, str], bool]) -> None:
+        raise NotImplementedError
+
+    def run(self, progress: Progress | None = None) -> "BackgroundJob":
+        """The whole work, blocking; raises a cancel error when cancel() was called or
+        ``progress`` returned False."""
+        def step(fraction: float, message: str) -> bool:
+            self.fraction, self.message = fraction, message
+            if progress is not None and progress(fraction, message) is False:
+                self._cancel.set()
+            return not self._cancel.is_set()
+
+        self.work(step)
+        self.fraction, self.message = 1.0, "done"
+        return self
+
+    def start(self) -> "BackgroundJob":
+        def target():
+            try:
+                self.run()
+            except BaseException as error:  # handed to the main thread by finished()
+                self.error = error
+
+        self._thread = threading.Thread(target=target, name=f"colmap_bridge {self.name}", daemon=True)
+        self._thread.start()
+        return self
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancel.is_set() or isinstance(self.error, self.cancel_errors)
+
+    def finished(self) -> bool:
+        """True once the thread is done; re-raises an error it met (other than cancelling)."""
+        if self._thread is not None and self._thread.is_alive():
+            return False
+        if self.error is not None and not isinstance(self.error, self.cancel_errors):
+            raise self.error
+        return True

@@ -1,0 +1,324 @@
+"""Bake and export for imported mesh objects, as the operators and the CLI run them.
+
+Where the photos are: the importer records the source on the root empty (``colmap_source``,
+``colmap_scale``) and the frame on the frame empty (``colmap_frame``); :func:`capture_of` walks up
+from a mesh to find them and the texture cameras' workspace. The bake works in the workspace's
+world units (the mesh's local coordinates taken through the object's transform relative to the
+root), so a mesh moved or re-parented in Blender still lines up with the photos.
+
+A baked object carries: the UV layer ``colmap_bridge_bake``, an unlit material with the texture
+(packed into the .blend, PNG 8-bit sRGB or EXR float), and the custom property
+``colmap_bridge_bake`` (JSON: workspace, frame, options, quality report), which Export reads.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..export.transform import ExportTransform
+from ..io.errors import ReconstructionError
+from ..io.manifest import UNITS, read_manifest
+from ..texturing import (AtlasOptions, BakeCancelled, BakeOptions, TextureOptions, TexturingError, load_cameras,
+                         texture_mesh)
+from ..texturing.atlas import Atlas, atlas_from_corner_uv
+from ..texturing.image import srgb_to_linear
+from .export import FORMATS, export_deliverable
+from .jobs import BackgroundJob
+from .material import load_image, unlit_material
+from .mesh_arrays import arrays_from_mesh, corner_uv_from_mesh, set_corner_uv
+
+BAKE_PROPERTY = "colmap_bridge_bake"
+UV_LAYER = "colmap_bridge_bake"
+ATLAS_METHODS = ("smart", "xatlas")
+TEXTURE_FORMATS = ("png", "exr")
+FILE_UNITS_MM = {"m": 1000.0, "cm": 10.0, "mm": 1.0}  # millimetres per file unit
+
+
+@dataclass(frozen=True)
+class Capture:
+    """What a mesh was reconstructed from: the dense workspace with the texture photos, the frame,
+    camera roles (None: the workspace's own), the world up (workspace coordinates), millimetres per
+    workspace unit, and the (4,4) matrix from the object's local coordinates to workspace coordinates."""
+
+    source: Path
+    workspace: Path
+    frame: str | None
+    roles: dict[str, str] | None
+    up: tuple[float, float, float]
+    mm_per_unit: float
+    model_from_local: np.ndarray
+
+
+def _imported_ancestors(obj: bpy.types.Object) -> tuple[bpy.types.Object | None, bpy.types.Object | None]:
+    frame = root = None
+    node = obj
+    while node is not None:
+        if frame is None and "colmap_frame" in node:
+            frame = node
+        if "colmap_source" in node:
+            root = node
+        node = node.parent
+    return root, frame
+
+
+def capture_of(obj: bpy.types.Object) -> Capture:
+    """The capture an imported mesh came from; ValueError naming the object when there is none."""
+    root, frame_empty = _imported_ancestors(obj)
+    if root is None:
+        raise ValueError(f"object {obj.name!r} was not imported by colmap-bridge (no 'colmap_source' on it or a "
+                         "parent): import the reconstruction with File > Import > COLMAP Reconstruction")
+    source = Path(root["colmap_source"])
+    frame = str(frame_empty["colmap_frame"]) if frame_empty is not None else None
+    roles, up, mm_per_unit = None, None, 1.0
+    if source.name == "manifest.json":
+        manifest = read_manifest(source)
+        entry = next((f for f in manifest.frames if f.name == frame), None)
+        if entry is None:
+            entry = manifest.frames[0] if len(manifest.frames) == 1 else None
+        if entry is None:
+            raise ReconstructionError(source, f"field 'frames': no frame named {frame!r} (object {obj.name!r})")
+        workspace, roles, up, mm_per_unit = entry.workspace, dict(manifest.roles), manifest.up, UNITS[manifest.units]
+        frame = entry.name if frame else None
+    elif (source / "sparse").is_dir():
+        workspace = source
+    elif source.name == "sparse" and (source.parent / "images").is_dir():
+        workspace = source.parent
+    else:
+        raise ReconstructionError(source, "a bare sparse model has no undistorted photos to bake from: import the "
+                                          "dense workspace or the bridge's output folder")
+    if not (workspace / "images").is_dir():
+        raise ReconstructionError(workspace, "no images/ folder: the texture photos are missing")
+    scale = float(root.get("colmap_scale", 1.0))
+    root_matrix = np.array(root.matrix_world, dtype=np.float64)
+    model_from_local = np.diag([1 / scale] * 3 + [1.0]) @ np.linalg.inv(root_matrix) @ np.array(obj.matrix_world)
+    if up is None:  # the importer turned the rig's up onto +Z (or kept the axes: then +Z it is)
+        up = tuple(root_matrix[:3, :3].T @ np.array([0.0, 0.0, 1.0]))
+    return Capture(source=source, workspace=workspace, frame=frame, roles=roles, up=tuple(map(float, up)),
+                   mm_per_unit=mm_per_unit, model_from_local=model_from_local)
+
+
+def _triangulate(mesh: bpy.types.Mesh) -> None:
+    """UVs are per corner; a chart seam through an n-gon cannot be stored, so bake triangles."""
+    sizes = np.empty(len(mesh.polygons), np.int32)
+    mesh.polygons.foreach_get("loop_total", sizes)
+    if (sizes != 3).any():
+        import bmesh
+
+        bm = bmesh.new()
+        bm.from_mesh(mesh)
+        bmesh.ops.triangulate(bm, faces=bm.faces[:])
+        bm.to_mesh(mesh)
+        bm.free()
+        mesh.update()
+
+
+def model_arrays(obj: bpy.types.Object, capture: Capture) -> tuple[np.ndarray, np.ndarray]:
+    """(n,3) vertices in workspace coordinates and (m,3) triangles of a mesh object."""
+    if obj.type != 'MESH' or not len(obj.data.polygons):
+        raise ValueError(f"object {obj.name!r} is not a mesh with faces")
+    if obj.mode == 'EDIT':
+        raise ValueError(f"object {obj.name!r} is in Edit Mode; switch to Object Mode first")
+    local, faces = arrays_from_mesh(obj.data)
+    m = capture.model_from_local
+    return local @ m[:3, :3].T + m[:3, 3], faces
+
+
+@dataclass(frozen=True, kw_only=True)
+class BakeSettings:
+    resolution: int = 4096
+    padding: int = 4
+    atlas: str = "smart"  # "smart": Blender's Smart UV Project (seconds); "xatlas": tighter charts, minutes
+    texture_format: str = "png"  # how the texture is packed into the .blend: png (8-bit sRGB) | exr (float)
+    quality: bool = True  # re-render into each camera for the PSNR figures
+
+    def __post_init__(self):
+        if self.atlas not in ATLAS_METHODS:
+            raise ValueError(f"atlas {self.atlas!r}: expected one of {', '.join(ATLAS_METHODS)}")
+        if self.texture_format not in TEXTURE_FORMATS:
+            raise ValueError(f"texture format {self.texture_format!r}: expected png or exr")
+        if not 16 <= self.resolution <= 16384:
+            raise ValueError(f"resolution {self.resolution}: expected 16..16384 texels")
+        if self.padding < 0:
+            raise ValueError(f"padding {self.padding}: expected >= 0 texels")
+
+    def texture_options(self, capture: Capture) -> TextureOptions:
+        return TextureOptions(atlas=AtlasOptions(resolution=self.resolution, padding=self.padding),
+                              bake=BakeOptions(padding=self.padding), frame=capture.frame, quality=self.quality)
+
+
+class BakeJob(BackgroundJob):
+    """Bake one object. Made in the main thread (mesh arrays, the capture and, for the "smart"
+    method, the UV atlas, which needs Blender's operators); :meth:`run` bakes in plain numpy;
+    :meth:`apply` puts UVs, texture and material on the object."""
+
+    name = "bake"
+    cancel_errors = (BakeCancelled,)
+
+    def __init__(self, obj: bpy.types.Object, settings: BakeSettings = BakeSettings()):
+        super().__init__()
+        self.object_name, self.settings = obj.name, settings
+        self.capture = capture_of(obj)
+        _triangulate(obj.data)
+        self.vertices, self.faces = model_arrays(obj, self.capture)
+        self.options = settings.texture_options(self.capture)
+        self.atlas: Atlas | None = None
+        if settings.atlas == "smart":
+            from .uv import smart_uv_atlas
+
+            self.atlas = smart_uv_atlas(self.vertices, self.faces, self.options.atlas)
+        self.result = None
+
+    def work(self, step) -> None:
+        self.result = texture_mesh(self.capture.workspace, self.vertices, self.faces, self.options,
+                                   roles=self.capture.roles, atlas=self.atlas, progress=step)
+
+    def apply(self) -> dict:
+        """Write the bake onto the object; returns the report stored on it."""
+        obj = bpy.data.objects[self.object_name]
+        result = self.result
+        set_corner_uv(obj.data, result.atlas.corner_uv, UV_LAYER)
+        image = _packed_texture(f"{obj.name}_albedo", result.bake.image, self.settings.texture_format)
+        obj.data.materials.clear()
+        obj.data.materials.append(unlit_material(f"{obj.name}_baked", image))
+        report = {"workspace": str(self.capture.workspace), "frame": self.capture.frame,
+                  "cameras": [c.name for c in result.cameras], "atlas_method": self.settings.atlas,
+                  "texture_format": self.settings.texture_format, "options": self.options.to_dict(),
+                  "quality": result.quality}
+        obj[BAKE_PROPERTY] = json.dumps(report, default=float)
+        return report
+
+
+def bake_summary(name: str, report: dict) -> str:
+    q = report["quality"]
+    bake = q.get("bake", {})
+    psnr = ", ".join(f"{k} {v:.1f} dB" for k, v in q.get("psnr_db", {}).items())
+    seconds = sum(bake.get("seconds", {}).values())
+    return (f"{name}: {bake.get('resolution')}² texture from {', '.join(report['cameras'])} "
+            f"({report['atlas_method']} atlas), {100 * bake.get('textured_fraction', 0):.1f} % of chart texels seen"
+            + (f", PSNR {psnr}" if psnr else "") + f", {seconds:.1f} s")
+
+
+def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> bpy.types.Image:
+    """The texture as a packed image: written as a file once (PNG 8-bit sRGB or EXR float), packed,
+    the file removed; the .blend then carries exactly those bytes."""
+    from ..export.images import write_texture
+
+    old = bpy.data.images.get(name)
+    if old is not None:
+        bpy.data.images.remove(old)
+    folder = Path(tempfile.mkdtemp(prefix="colmap_bridge_bake-"))
+    path = folder / f"{name}.{fmt}"
+    try:
+        write_texture(path, linear)
+        image = load_image(path)
+        image.name = name
+        image.pack()
+        image.filepath_raw = f"//textures/{name}.{fmt}"  # where "unpack" would put it, beside the .blend
+    finally:
+        path.unlink(missing_ok=True)
+        os.rmdir(folder)
+    return image
+
+
+def baked_texture(obj: bpy.types.Object) -> tuple[Atlas, np.ndarray]:
+    """(atlas from the bake's UV layer, linear (R,R,3) texture) of a baked object."""
+    if BAKE_PROPERTY not in obj or obj.data.uv_layers.get(UV_LAYER) is None:
+        raise ValueError(f"object {obj.name!r} has no baked texture: run Bake Texture first")
+    image = next((n.image for m in obj.data.materials if m and m.node_tree
+                  for n in m.node_tree.nodes if n.type == 'TEX_IMAGE' and n.image is not None), None)
+    if image is None:
+        raise ValueError(f"object {obj.name!r}: its material has lost the baked texture image; bake again")
+    w, h = image.size
+    pixels = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(pixels)
+    rgb = pixels.reshape(h, w, 4)[::-1, :, :3]  # Blender rows run bottom-up
+    linear = rgb if image.is_float else srgb_to_linear(rgb)
+    faces = arrays_from_mesh(obj.data)[1]
+    atlas = atlas_from_corner_uv(faces, corner_uv_from_mesh(obj.data, UV_LAYER), w)
+    return atlas, np.ascontiguousarray(linear, dtype=np.float32)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportSettings:
+    formats: tuple[str, ...] = FORMATS
+    units: str = "m"  # file units: m, cm or mm
+    up_axis: str = "Y"  # the file axis the world's up becomes (OBJ, PLY); glTF is always +Y up
+    textures: tuple[str, ...] = ("png", "exr")
+
+    def __post_init__(self):
+        unknown = set(self.formats) - set(FORMATS)
+        if unknown or not self.formats:
+            raise ValueError(f"formats {sorted(unknown) or '(none)'}: expected some of {', '.join(FORMATS)}")
+        if self.units not in FILE_UNITS_MM:
+            raise ValueError(f"units {self.units!r}: expected one of {', '.join(FILE_UNITS_MM)}")
+        if self.up_axis not in ("X", "Y", "Z", "-X", "-Y", "-Z"):
+            raise ValueError(f"up axis {self.up_axis!r}: expected X, Y, Z, -X, -Y or -Z")
+
+    def transform(self, capture: Capture) -> ExportTransform:
+        return ExportTransform(scale=capture.mm_per_unit / FILE_UNITS_MM[self.units], up=capture.up,
+                               up_axis=self.up_axis)
+
+
+def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSettings = ExportSettings(), *,
+                  name: str | None = None, log: list[str] | None = None,
+                  metadata: dict[str, dict] | None = None) -> dict[str, Path]:
+    """Write the deliverable folder of a baked object (atomically, see :mod:`..export.deliverable`):
+    models in ``settings.formats``, textures, metadata (calibration, parameters, quality), logs."""
+    from ..export.deliverable import metadata_documents
+
+    report = json.loads(obj[BAKE_PROPERTY]) if BAKE_PROPERTY in obj else None
+    atlas, image = baked_texture(obj)
+    capture = capture_of(obj)
+    vertices, faces = model_arrays(obj, capture)
+    cameras = load_cameras(capture.workspace, role="texture", roles=capture.roles, frame=capture.frame)
+    transform = settings.transform(capture)
+    parameters = {**report["options"], "atlas_method": report["atlas_method"], "workspace": report["workspace"]}
+    docs = metadata_documents(cameras, parameters, report["quality"], transform,
+                              units="mm" if capture.mm_per_unit == 1.0 else "m")
+    docs.update(metadata or {})
+    name = name or bpy.path.clean_name(obj.name)
+    lines = [*(log or []), f"export {obj.name!r} ({len(vertices)} vertices, {len(faces)} triangles) as "
+             f"{', '.join(settings.formats)}; {settings.units}, up -> {settings.up_axis}"]
+    return export_deliverable(out_dir, name, vertices, faces, atlas, image, transform=transform,
+                              formats=tuple(settings.formats), textures=settings.textures, metadata=docs, log=lines)
+
+
+@dataclass
+class BakeRun:
+    """Reports of one Bake on several objects, stored like the mesh steps' (text block, property)."""
+
+    objects: dict[str, dict] = field(default_factory=dict)
+
+    def lines(self) -> list[str]:
+        return [bake_summary(name, report) for name, report in self.objects.items()]
+
+
+def store_bake_reports(run: BakeRun) -> bpy.types.Text:
+    title = f"{BAKE_PROPERTY}.json"
+    text = bpy.data.texts.get(title) or bpy.data.texts.new(title)
+    text.clear()
+    text.write(json.dumps({"step": "bake", "objects": run.objects}, indent=1, default=float) + "\n")
+    return text
+
+
+def bake_objects(objects, settings: BakeSettings, progress=None) -> BakeRun:
+    """Bake every object (blocking); the CLI's and scripts' entry point."""
+    run = BakeRun()
+    for i, obj in enumerate(objects):
+        def step(fraction, message, i=i, name=obj.name):
+            return progress((i + fraction) / len(objects), f"{name}: {message}") if progress else True
+
+        job = BakeJob(obj, settings).run(step)
+        run.objects[obj.name] = job.apply()
+    return run
+
+
+__all__ = ["BAKE_PROPERTY", "UV_LAYER", "Capture", "capture_of", "model_arrays", "BakeSettings", "BakeJob",
+           "bake_objects", "BakeRun", "store_bake_reports", "baked_texture", "ExportSettings", "export_object",
+           "TexturingError"]
