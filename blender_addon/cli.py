@@ -19,6 +19,7 @@ from typing import Callable
 from .io.atomic import write_atomically, write_json
 from .io.errors import ReconstructionError
 from .io.plan import ImportOptions
+from .texturing.errors import TexturingError
 
 COMMAND_ID = "colmap_bridge"
 
@@ -69,8 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(exit_.code or 0)
     try:
         return int(args.run(args))
-    except (ReconstructionError, UsageError) as error:
-        print(f"{COMMAND_ID}: error: {error}", file=sys.stderr)
+    except (ReconstructionError, UsageError, TexturingError) as error:
+        print(f"{COMMAND_ID}: error: {str(error).splitlines()[0]}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{COMMAND_ID}: interrupted", file=sys.stderr)
@@ -342,6 +343,239 @@ def run_smooth(args: argparse.Namespace) -> int:
 
     return _run_mesh_step(args, lambda objects: smooth_objects(objects, args.preset, args.method, args.iterations,
                                                                _console_progress))
+
+
+# --- texture: bake, export, process ----------------------------------------------------------
+
+def _configure_bake_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--resolution", type=_number(int, lambda v: 16 <= v <= 16384, "a whole number 16..16384"),
+                        default=4096, metavar="TEXELS", help="texture size (square, default %(default)s)")
+    parser.add_argument("--padding", type=_number(int, lambda v: v >= 0, "a whole number >= 0"), default=4,
+                        metavar="TEXELS", help="gutter between charts (default %(default)s)")
+    parser.add_argument("--atlas", choices=("smart", "xatlas"), default="smart",
+                        help="UV atlas: Blender's Smart UV Project (default, seconds) or xatlas (minutes)")
+    parser.add_argument("--no-quality", action="store_true", help="skip the PSNR re-rendering of the quality report")
+
+
+def _bake_settings(args: argparse.Namespace, texture_format: str = "png"):
+    from .blender.texture_steps import BakeSettings
+
+    return BakeSettings(resolution=args.resolution, padding=args.padding, atlas=args.atlas,
+                        texture_format=texture_format, quality=not args.no_quality)
+
+
+def _configure_export_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--formats", type=_formats, default=("obj", "ply", "glb", "gltf"), metavar="LIST",
+                        help="comma-separated: obj,ply,glb,gltf (default all)")
+    parser.add_argument("--units", choices=("m", "cm", "mm"), default="m", help="file units (default %(default)s)")
+    parser.add_argument("--up-axis", choices=("Y", "Z", "-Y", "-Z", "X", "-X"), default="Y",
+                        help="file axis the rig's up becomes in OBJ/PLY (default %(default)s; glTF is always +Y)")
+    parser.add_argument("--no-exr", action="store_true", help="PNG texture only")
+
+
+def _formats(text: str) -> tuple[str, ...]:
+    chosen = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
+    known = ("obj", "ply", "glb", "gltf")
+    if not chosen or any(f not in known for f in chosen):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a comma-separated list of {', '.join(known)}")
+    return chosen
+
+
+def _export_settings(args: argparse.Namespace):
+    from .blender.texture_steps import ExportSettings
+
+    return ExportSettings(formats=args.formats, units=args.units, up_axis=args.up_axis,
+                          textures=("png",) if args.no_exr else ("png", "exr"))
+
+
+def _deliverable_path(path: Path, sources: list[Path]) -> Path:
+    out = path.resolve()
+    if not out.parent.is_dir():
+        raise UsageError(f"{path}: -o: the folder {out.parent} does not exist")
+    if out.is_file():
+        raise UsageError(f"{path}: -o: is a file; expected a folder name for the deliverable")
+    for source in sources:
+        source = source.resolve()
+        if out == source or out in source.parents or source in out.parents:
+            raise UsageError(f"{path}: -o: overlaps the input {source}; inputs are never modified, choose a "
+                             "folder outside it")
+    return out
+
+
+def _blend_objects(args: argparse.Namespace, wanted) -> list:
+    """Open IN.blend and pick --object names, else every mesh that ``wanted(obj)`` accepts."""
+    import bpy
+
+    from .blender.mesh_steps import has_faces
+
+    open_blend(args.input, "input")
+    candidates = sorted(o.name for o in bpy.data.objects if has_faces(o) and wanted(o))
+    if args.object:
+        missing = [name for name in args.object if name not in candidates]
+        if missing:
+            raise UsageError(f"{args.input}: --object {missing[0]!r}: no suitable mesh of that name; expected one "
+                             f"of {candidates}")
+        candidates = list(dict.fromkeys(args.object))
+    if not candidates:
+        raise UsageError(f"{args.input}: input: no suitable mesh object in it")
+    return [bpy.data.objects[name] for name in candidates]
+
+
+def _configure_bake(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", type=Path, help=".blend with a mesh imported by colmap-bridge")
+    parser.add_argument("-o", "--output", type=Path, required=True, help="the .blend to write (baked)")
+    parser.add_argument("--object", action="append", metavar="NAME",
+                        help="mesh to bake (repeat for several; default: every imported mesh)")
+    _configure_bake_options(parser)
+    parser.add_argument("--texture-format", choices=("png", "exr"), default="png",
+                        help="how the texture is packed into the .blend (default %(default)s)")
+    parser.add_argument("--report", type=Path, metavar="REPORT.json", help="write the bake report here as JSON")
+
+
+def _imported(obj) -> bool:
+    from .blender.texture_steps import _imported_ancestors
+
+    return _imported_ancestors(obj)[0] is not None
+
+
+@subcommand("bake", "bake the texture cameras' photos onto imported meshes", _configure_bake)
+def run_bake(args: argparse.Namespace) -> int:
+    from .blender.texture_steps import bake_objects, store_bake_reports
+
+    if args.input.suffix.lower() != ".blend" or not args.input.is_file():
+        raise UsageError(f"{args.input}: input: expected an existing .blend file")
+    if args.output.resolve() == args.input.resolve():
+        raise UsageError(f"{args.output}: -o: is the input file; inputs are never overwritten, choose another name")
+    settings = _bake_settings(args, args.texture_format)
+    objects = _blend_objects(args, _imported)
+    run = bake_objects(objects, settings, _console_progress)
+    store_bake_reports(run)
+    saved = save_blend(args.output)
+    if args.report:
+        write_json(args.report, {"step": "bake", "input": str(args.input.resolve()), "output": str(saved),
+                                 "objects": run.objects})
+    for line in run.lines():
+        print(line)
+    print(f"bake: {len(run.objects)} object(s) -> {saved}")
+    return 0
+
+
+def _configure_export(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", type=Path, help=".blend with a baked mesh")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="DELIVERABLE_DIR",
+                        help="deliverable folder (models/ textures/ metadata/ logs/), replaced as a whole")
+    parser.add_argument("--object", action="append", metavar="NAME",
+                        help="baked mesh to export (default: every baked mesh; several go to one subfolder each)")
+    _configure_export_options(parser)
+
+
+def _baked(obj) -> bool:
+    from .blender.texture_steps import BAKE_PROPERTY
+
+    return BAKE_PROPERTY in obj
+
+
+@subcommand("export", "write the deliverable folder of baked meshes", _configure_export)
+def run_export(args: argparse.Namespace) -> int:
+    import bpy
+
+    from .blender.texture_steps import export_object
+    from .export.atomic import atomic_dir
+
+    if args.input.suffix.lower() != ".blend" or not args.input.is_file():
+        raise UsageError(f"{args.input}: input: expected an existing .blend file")
+    out = _deliverable_path(args.output, [args.input])
+    settings = _export_settings(args)
+    objects = _blend_objects(args, _baked)
+    if len(objects) == 1:
+        export_object(objects[0], out, settings)
+    else:
+        with atomic_dir(out) as tmp:
+            for obj in objects:
+                export_object(obj, tmp / bpy.path.clean_name(obj.name), settings)
+    print(f"export: {', '.join(o.name for o in objects)} -> {out}")
+    return 0
+
+
+def _configure_process(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("source", type=Path, help="output folder of `colmap-bridge reconstruct` (manifest.json)")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="DELIVERABLE_DIR",
+                        help="deliverable folder, replaced as a whole (one subfolder per frame when several)")
+    parser.add_argument("--frames", type=lambda t: [f.strip() for f in t.split(",") if f.strip()], metavar="LIST",
+                        help="comma-separated frame names (default: every frame with a mesh)")
+    parser.add_argument("--no-holes", action="store_true", help="skip cleaning and hole filling")
+    _configure_bake_options(parser)
+    _configure_export_options(parser)
+
+
+def _process_frames(plan, wanted: list[str] | None) -> list:
+    frames = plan.frames
+    names = [f.name for f in frames]
+    if wanted is not None:
+        unknown = [w for w in wanted if w not in names]
+        if unknown or not wanted:
+            raise UsageError(f"{plan.source}: --frames: no frame {unknown[0] if unknown else '(none)'!r}; "
+                             f"expected some of {names}")
+        frames = [f for f in frames if f.name in wanted]
+    for f in frames:
+        if f.mesh is None:
+            i = names.index(f.name)
+            raise UsageError(f"{plan.source}: frames[{i}].mesh: null for frame {f.name!r}; process needs a mesh "
+                             "to texture (choose other --frames)")
+    return frames
+
+
+@subcommand("process", "import -> clean + fill holes -> bake -> export, for each frame of a bridge output folder",
+            _configure_process)
+def run_process(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from .export.atomic import atomic_dir
+    from .io.plan import plan_import
+
+    options = ImportOptions(points=False, background_images=False)
+    plan = plan_import(args.source, options)
+    if plan.kind != "output":
+        raise UsageError(f"{args.source}: source: expected the bridge's output folder with manifest.json, "
+                         f"found a {plan.kind}")
+    frames = _process_frames(plan, args.frames)
+    out = _deliverable_path(args.output, [plan.source.parent])
+    bake, export = _bake_settings(args), _export_settings(args)
+    if len(frames) == 1:
+        _process_frame(replace(plan, frames=frames), options, args, bake, export, out)
+    else:
+        with atomic_dir(out) as tmp:
+            for frame in frames:
+                _process_frame(replace(plan, frames=[frame]), options, args, bake, export, tmp / f"frame_{frame.name}")
+    print(f"process: {len(frames)} frame(s) -> {out}")
+    return 0
+
+
+def _process_frame(plan, options, args, bake, export, out: Path) -> None:
+    import bpy
+
+    from .blender.mesh_steps import FillHolesJob, clean_objects
+    from .blender.scene import import_plan
+    from .blender.texture_steps import bake_objects, export_object
+    from .geometry import HoleOptions
+
+    frame = plan.frames[0].name
+    clear_scene()
+    log = [f"process {plan.source} frame {frame!r}"]
+    result = import_plan(bpy.context, plan, options)
+    obj = result.meshes[0]
+    log.append(f"import: {len(obj.data.vertices)} vertices, {len(obj.data.polygons)} faces, "
+               f"{len(result.cameras)} cameras")
+    steps = {}
+    if not args.no_holes:
+        for run in (clean_objects([obj]), FillHolesJob([obj], HoleOptions()).run(_console_progress).apply()):
+            steps[run.step] = run.objects[obj.name]
+            log.extend(f"{run.step}: {line}" for line in run.lines())
+    baked = bake_objects([obj], bake, _console_progress)
+    log.extend(f"bake: {line}" for line in baked.lines())
+    metadata = {"mesh_steps.json": {"frame": frame, "steps": steps}} if steps else {}
+    export_object(obj, out, export, name=f"frame_{frame}" if frame else "model", log=log, metadata=metadata)
+    print(f"frame {frame}: " + baked.lines()[0])
 
 
 def register() -> object:

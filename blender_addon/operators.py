@@ -393,9 +393,133 @@ class COLMAP_BRIDGE_OT_smooth(MeshStep, bpy.types.Operator):
         return _finish_step(self, run)
 
 
+# --- texture: bake, export ----------------------------------------------------------------------
+
+def _baked_target(cls, context, need_bake: bool) -> bool:
+    obj = context.active_object
+    if context.mode != 'OBJECT':
+        cls.poll_message_set("Switch to Object Mode")
+        return False
+    if obj is None or obj.type != 'MESH' or not len(obj.data.polygons):
+        cls.poll_message_set("Make an imported mesh with faces the active object")
+        return False
+    if need_bake:
+        from .blender.texture_steps import BAKE_PROPERTY
+
+        if BAKE_PROPERTY not in obj:
+            cls.poll_message_set("Bake Texture first")
+            return False
+    return True
+
+
+class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
+    """Bake the texture cameras' photos onto the active imported mesh: UV atlas, visibility,
+    colour levelling, blending, filling (Esc cancels)"""
+
+    bl_idname = "colmap_bridge.bake_texture"
+    bl_label = "Bake Texture"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    resolution: bpy.props.IntProperty(name="Resolution", default=4096, min=16, max=16384, soft_min=256,
+                                      description="Texels per side of the square texture")
+    padding: bpy.props.IntProperty(name="Padding", default=4, min=0, soft_max=32,
+                                   description="Texels of gutter between charts, filled by dilation")
+    atlas: bpy.props.EnumProperty(
+        name="UV atlas", default='smart',
+        items=(('smart', "Smart UV Project", "Blender's unwrapper: seconds for 200k triangles"),
+               ('xatlas', "xatlas", "Fewer, tighter charts; minutes for 200k triangles")))
+    texture_format: bpy.props.EnumProperty(
+        name="Texture", default='png',
+        items=(('png', "PNG", "8-bit sRGB, packed into the .blend"),
+               ('exr', "EXR", "Linear float, packed into the .blend")))
+    quality: bpy.props.BoolProperty(name="Quality report", default=True,
+                                    description="Re-render into each texture camera for the PSNR figures")
+
+    job_label = "Baking texture"
+
+    @classmethod
+    def poll(cls, context):
+        return _baked_target(cls, context, need_bake=False)
+
+    def _make_job(self, context):
+        from .blender.texture_steps import BakeJob, BakeSettings
+
+        try:
+            settings = BakeSettings(resolution=self.resolution, padding=self.padding, atlas=self.atlas,
+                                    texture_format=self.texture_format, quality=self.quality)
+            return BakeJob(context.active_object, settings)
+        except (ValueError, ReconstructionError) as error:
+            self.report({'ERROR'}, str(error))
+            return None
+
+    def _apply_job(self, context, job) -> set[str]:
+        from .blender.texture_steps import BakeRun, store_bake_reports
+
+        run = BakeRun({job.object_name: job.apply()})
+        text = store_bake_reports(run)
+        for line in run.lines():
+            self.report({'INFO'}, line)
+        self.report({'INFO'}, f"Report: Text Editor > {text.name}")
+        return {'FINISHED'}
+
+
+class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
+    """Export the baked active mesh as the deliverable folder: models/ (OBJ+MTL, PLY, GLB, glTF),
+    textures/, metadata/ (calibration, parameters, quality report), logs/"""
+
+    bl_idname = "colmap_bridge.export"
+    bl_label = "Export"
+    bl_options = {'REGISTER'}
+
+    directory: bpy.props.StringProperty(name="Folder", subtype='DIR_PATH',
+                                        description="The deliverable folder (replaced as a whole)")
+    obj_format: bpy.props.BoolProperty(name="OBJ + MTL", default=True)
+    ply_format: bpy.props.BoolProperty(name="PLY", default=True, description="Vertex colours and normals")
+    glb_format: bpy.props.BoolProperty(name="GLB", default=True, description="Binary glTF, texture embedded")
+    gltf_format: bpy.props.BoolProperty(name="glTF", default=True, description="glTF + .bin + texture file")
+    units: bpy.props.EnumProperty(name="Units", default='m',
+                                  items=(('m', "Metres", ""), ('cm', "Centimetres", ""), ('mm', "Millimetres", "")))
+    up_axis: bpy.props.EnumProperty(
+        name="Up axis", default='Y', description="File axis the rig's up becomes (OBJ, PLY; glTF is always +Y up)",
+        items=tuple((a, a, "") for a in ("Y", "Z", "-Y", "-Z", "X", "-X")))
+    exr: bpy.props.BoolProperty(name="EXR texture too", default=True, description="Linear float beside the PNG")
+    filter_folder: bpy.props.BoolProperty(default=True, options={'HIDDEN'})
+
+    @classmethod
+    def poll(cls, context):
+        return _baked_target(cls, context, need_bake=True)
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        from .blender.progress import Progress
+        from .blender.texture_steps import ExportSettings, export_object
+
+        if not self.directory:
+            self.report({'ERROR'}, "No folder chosen for the deliverable")
+            return {'CANCELLED'}
+        formats = tuple(f for f, on in (("obj", self.obj_format), ("ply", self.ply_format), ("glb", self.glb_format),
+                                        ("gltf", self.gltf_format)) if on)
+        out = Path(bpy.path.abspath(self.directory))
+        try:
+            settings = ExportSettings(formats=formats, units=self.units, up_axis=self.up_axis,
+                                      textures=("png", "exr") if self.exr else ("png",))
+            with Progress(context, 1, "Exporting") as progress:
+                written = export_object(context.active_object, out, settings)
+                progress.step("done")
+        except (ValueError, ReconstructionError, OSError) as error:
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        self.report({'INFO'}, f"Exported {', '.join(formats)} to {out} ({len(written)} files)")
+        return {'FINISHED'}
+
+
 def menu_import(self, context):
     self.layout.operator(COLMAP_BRIDGE_OT_import.bl_idname, text="COLMAP Reconstruction (colmap-bridge)")
 
 
 CLASSES = (COLMAP_BRIDGE_OT_import, COLMAP_BRIDGE_OT_use_camera, COLMAP_BRIDGE_OT_reconstruct,
-           COLMAP_BRIDGE_OT_clean_mesh, COLMAP_BRIDGE_OT_fill_holes, COLMAP_BRIDGE_OT_smooth)
+           COLMAP_BRIDGE_OT_clean_mesh, COLMAP_BRIDGE_OT_fill_holes, COLMAP_BRIDGE_OT_smooth,
+           COLMAP_BRIDGE_OT_bake_texture, COLMAP_BRIDGE_OT_export)
