@@ -42,7 +42,8 @@ FILE_UNITS_MM = {"m": 1000.0, "cm": 10.0, "mm": 1.0}  # millimetres per file uni
 
 @dataclass(frozen=True)
 class Capture:
-    """What a mesh was reconstructed from: the dense workspace with the texture photos, the frame,
+    """What a mesh was reconstructed from: the dense workspace with the texture photos, the frame
+    (a bridge output folder has one workspace per frame, so its images are not filtered by frame),
     camera roles (None: the workspace's own), the world up (workspace coordinates), millimetres per
     workspace unit, and the (4,4) matrix from the object's local coordinates to workspace coordinates."""
 
@@ -53,6 +54,7 @@ class Capture:
     up: tuple[float, float, float]
     mm_per_unit: float
     model_from_local: np.ndarray
+    camera_frame: str | None = None  # frame filter for the workspace's images (None: all of them)
 
 
 def _imported_ancestors(obj: bpy.types.Object) -> tuple[bpy.types.Object | None, bpy.types.Object | None]:
@@ -100,7 +102,8 @@ def capture_of(obj: bpy.types.Object) -> Capture:
     if up is None:  # the importer turned the rig's up onto +Z (or kept the axes: then +Z it is)
         up = tuple(root_matrix[:3, :3].T @ np.array([0.0, 0.0, 1.0]))
     return Capture(source=source, workspace=workspace, frame=frame, roles=roles, up=tuple(map(float, up)),
-                   mm_per_unit=mm_per_unit, model_from_local=model_from_local)
+                   mm_per_unit=mm_per_unit, model_from_local=model_from_local,
+                   camera_frame=None if source.name == "manifest.json" else frame)
 
 
 def _triangulate(mesh: bpy.types.Mesh) -> None:
@@ -149,7 +152,7 @@ class BakeSettings:
 
     def texture_options(self, capture: Capture) -> TextureOptions:
         return TextureOptions(atlas=AtlasOptions(resolution=self.resolution, padding=self.padding),
-                              bake=BakeOptions(padding=self.padding), frame=capture.frame, quality=self.quality)
+                              bake=BakeOptions(padding=self.padding), frame=capture.camera_frame, quality=self.quality)
 
 
 class BakeJob(BackgroundJob):
@@ -276,7 +279,7 @@ def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSe
     atlas, image = baked_texture(obj)
     capture = capture_of(obj)
     vertices, faces = model_arrays(obj, capture)
-    cameras = load_cameras(capture.workspace, role="texture", roles=capture.roles, frame=capture.frame)
+    cameras = load_cameras(capture.workspace, role="texture", roles=capture.roles, frame=capture.camera_frame)
     transform = settings.transform(capture)
     parameters = {**report["options"], "atlas_method": report["atlas_method"], "workspace": report["workspace"]}
     docs = metadata_documents(cameras, parameters, report["quality"], transform,

@@ -26,6 +26,7 @@ from .visibility import DepthMap, VisibilityOptions, project_points, render_dept
 
 Progress = Callable[[float, str], object]
 BACKGROUND_SKIP_LEVELS = 2  # the atlas background beyond the padding is filled at 1/4 resolution
+FIT_TEXELS = 2_000_000  # texels used by the levelling fits, the fill's data and the disagreement figures
 
 
 class BakeCancelled(Exception):
@@ -116,7 +117,11 @@ def sample_camera(camera: PinholeCamera, photo: np.ndarray, vertices: np.ndarray
         subject = np.isfinite(depth_map.depth)
         core = erode_distance(subject, options.silhouette_px) >= options.silhouette_px
         linear, _ = dilate(linear, core, options.silhouette_px + 1)
-    colour = bilinear(linear, uv)
+    grey = photo[..., :3].astype(np.float32).mean(axis=2) / (255.0 if photo.dtype == np.uint8 else 1.0)
+    sharpness = laplacian_energy(grey, options.sharpness_radius_px).astype(np.float32)
+    # colour and sharpness from one lookup of a 4-channel image: the gathers dominate
+    looked_up = bilinear(np.concatenate([linear, sharpness[..., None]], axis=2), uv)
+    colour, sharp = np.ascontiguousarray(looked_up[:, :3]), looked_up[:, 3].copy()
     floor = options.weight_floor
     w = np.power(np.clip(cos, 0.0, 1.0), options.angle_power).astype(np.float32)
     w *= np.float32(reference_distance) ** 2 / (z * z)
@@ -126,8 +131,6 @@ def sample_camera(camera: PinholeCamera, photo: np.ndarray, vertices: np.ndarray
     col = np.clip(uv[:, 0].astype(np.int64), 0, camera.width - 1)
     row = np.clip(uv[:, 1].astype(np.int64), 0, camera.height - 1)
     w *= np.maximum(_smoothstep(dist[row, col] / max(options.edge_px, 1)), floor)
-    grey = photo[..., :3].astype(np.float32).mean(axis=2) / (255.0 if photo.dtype == np.uint8 else 1.0)
-    sharp = bilinear(laplacian_energy(grey, options.sharpness_radius_px).astype(np.float32), uv)
     return CameraSamples(name=camera.name, texel=texel, weight=w.astype(np.float32), colour=colour,
                          levelled=colour.copy(), sharpness=sharp)
 
@@ -142,13 +145,23 @@ def _apply_sharpness(samples: list[CameraSamples], options: BakeOptions) -> None
         s.weight *= np.power(np.clip(s.sharpness / median, 0.25, 4.0), options.sharpness_power).astype(np.float32)
 
 
-def _blend(samples: list[CameraSamples], n_texels: int) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted mean colour (K,3) of the levelled samples and the total weight (K,)."""
+def fit_stride(n_texels: int) -> int:
+    """Levelling fits and the disagreement figures use every k-th texel beyond FIT_TEXELS texels:
+    the fitted fields are smooth over many texels, so more samples only cost time."""
+    return max(1, -(-n_texels // FIT_TEXELS))
+
+
+def _blend(samples: list[CameraSamples], n_texels: int,
+           take: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted mean colour (K,3) of the levelled samples and the total weight (K,); with ``take``
+    (one bool mask per camera's samples) only those samples count."""
     num = np.zeros((n_texels, 3), np.float32)
     den = np.zeros(n_texels, np.float32)
-    for s in samples:
-        num[s.texel] += s.levelled * s.weight[:, None]
-        den[s.texel] += s.weight
+    for k, s in enumerate(samples):
+        m = slice(None) if take is None else take[k]
+        w = s.weight[m]
+        num[s.texel[m]] += s.levelled[m] * w[:, None]
+        den[s.texel[m]] += w
     colour = np.divide(num, den[:, None], out=np.zeros_like(num), where=den[:, None] > 0)
     return colour, den
 
@@ -198,14 +211,19 @@ def level_local(samples: list[CameraSamples], surface: TexelSurface, faces: np.n
                 options: BakeOptions) -> list[float]:
     """Per camera, a smooth per-vertex additive correction towards the blend where others also see
     the surface (one solve for all cameras); returns each camera's mean absolute correction."""
-    consensus, total = _blend(samples, len(surface.pixel))
+    n_texels = len(surface.pixel)
+    fit = np.zeros(n_texels, bool)
+    fit[::fit_stride(n_texels)] = True
+    take = [fit[s.texel] for s in samples]
+    consensus, total = _blend(samples, n_texels, take)
     masses, targets = [], []
-    for s in samples:
-        overlap = np.minimum(s.weight, total[s.texel] - s.weight)
+    for s, m in zip(samples, take):
+        texel, weight = s.texel[m], s.weight[m]
+        overlap = np.minimum(weight, total[texel] - weight)
         use = overlap > 0
-        t = s.texel[use]
-        mass, mean = scatter_to_vertices(consensus[t] - s.levelled[use], overlap[use], faces, surface.triangle[t],
-                                         surface.bary[t], n_vertices)
+        t = texel[use]
+        mass, mean = scatter_to_vertices(consensus[t] - s.levelled[m][use], overlap[use], faces,
+                                         surface.triangle[t], surface.bary[t], n_vertices)
         if (mass > 0).any():
             mass = mass / mass[mass > 0].mean()
         masses.append(np.repeat(mass[:, None], 3, axis=1))
@@ -231,6 +249,18 @@ def texel_size(surface: TexelSurface, sample: int = 20000) -> float:
     if not ok.any():
         return 1.0
     return float(np.median(np.linalg.norm(surface.position[right[ok]] - surface.position[left[ok]], axis=1)))
+
+
+def _fill_unseen(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, colour: np.ndarray,
+                 seen: np.ndarray, options: BakeOptions) -> np.ndarray:
+    """Colours (u,3) of the unseen texels: a 3D push-pull from the seen ones (every k-th beyond
+    FIT_TEXELS: each fill cell averages hundreds of texels) read back at the mesh vertices and
+    interpolated over each triangle, which is continuous across UV seams as the texels are."""
+    known = np.flatnonzero(seen)[::fit_stride(int(seen.sum()))]
+    at_vertices = push_pull_points(surface.position[known], colour[known], vertices,
+                                   options.fill_cell_texels * texel_size(surface))
+    unseen = ~seen
+    return interpolate(at_vertices, faces, surface.triangle[unseen], surface.bary[unseen])
 
 
 def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras: list[PinholeCamera],
@@ -268,7 +298,8 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         samples.append(sample_camera(cam, np.asarray(photo), vertices, faces, surface, options, reference))
         stage(k + 1, f"sample {cam.name}")
     _apply_sharpness(samples, options)
-    pairs = overlaps(samples, n_texels)
+    stride = fit_stride(n_texels)
+    pairs = [(a, b, ia[::stride], ib[::stride]) for a, b, ia, ib in overlaps(samples, n_texels)]
     before = _disagreement(samples, pairs)
     gains = Gains(np.ones((len(samples), 3)), np.zeros((len(samples), 3)))
     if options.level_global and len(samples) > 1:
@@ -284,8 +315,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     seen = total > 0
     stage(len(cameras) + 3, "blend")
     if seen.any() and not seen.all():
-        colour[~seen] = push_pull_points(surface.position[seen], colour[seen], surface.position[~seen],
-                                         options.fill_cell_texels * texel_size(surface))
+        colour[~seen] = _fill_unseen(vertices, faces, surface, colour, seen, options)
     r = surface.resolution
     image = np.zeros((r * r, 3), np.float32)
     image[surface.pixel] = colour

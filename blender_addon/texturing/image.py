@@ -38,19 +38,22 @@ def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     Points outside the image take the nearest edge value; returns (k,) or (k,C) float32.
     """
     h, w = image.shape[:2]
+    flat = np.asarray(image).reshape(h * w, -1)
     x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
     y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
-    x0 = np.minimum(x.astype(np.int64), w - 2) if w > 1 else np.zeros(len(x), np.int64)
-    y0 = np.minimum(y.astype(np.int64), h - 2) if h > 1 else np.zeros(len(y), np.int64)
-    fx = (x - x0).astype(np.float32)
-    fy = (y - y0).astype(np.float32)
-    x1 = np.minimum(x0 + 1, w - 1)
-    y1 = np.minimum(y0 + 1, h - 1)
-    if image.ndim == 3:
-        fx, fy = fx[:, None], fy[:, None]
-    top = image[y0, x0] * (1 - fx) + image[y0, x1] * fx
-    bottom = image[y1, x0] * (1 - fx) + image[y1, x1] * fx
-    return (top * (1 - fy) + bottom * fy).astype(np.float32)
+    x0 = np.minimum(x.astype(np.int64), max(w - 2, 0))
+    y0 = np.minimum(y.astype(np.int64), max(h - 2, 0))
+    fx = (x - x0).astype(np.float32)[:, None]
+    fy = (y - y0).astype(np.float32)[:, None]
+    # Flat indices of the four neighbours: one gather each from the (H*W, C) view.
+    i00 = y0 * w + x0
+    right, down = int(w > 1), w * int(h > 1)
+    top = np.asarray(flat[i00], dtype=np.float32)
+    top += (flat[i00 + right] - top) * fx
+    bottom = np.asarray(flat[i00 + down], dtype=np.float32)
+    bottom += (flat[i00 + down + right] - bottom) * fx
+    top += (bottom - top) * fy
+    return top[:, 0] if image.ndim == 2 else top
 
 
 def box_mean(image: np.ndarray, radius: int) -> np.ndarray:

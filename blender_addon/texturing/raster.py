@@ -15,6 +15,7 @@ import numpy as np
 
 CHUNK = 1 << 22  # candidate pixels per batch: a few hundred MB at most
 EDGE_EPS = 1e-6  # texel centres exactly on a shared edge belong to both triangles
+SPAN_SLACK = 1e-3  # pixels added to each side of a row's computed span (rounding safety)
 
 
 @dataclass(frozen=True)
@@ -68,21 +69,40 @@ def fragments(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
     # Pixels per unit of each barycentric (its gradient's length): converts l_k to a distance.
     g1, g2 = np.hypot(a1, b1), np.hypot(a2, b2)
     g0 = np.hypot(a1 + a2, b1 + b2)
-    counts = nx * ny
+    # Per bounding-box row, the x-span where every barycentric is >= -margin (its distance
+    # bound with ``grow``): candidates then cover about the triangle's area instead of its box.
+    # The span is widened by SPAN_SLACK pixels; the exact test below decides.
+    row_tri = np.repeat(np.arange(len(tris)), ny)
+    row = row0[row_tri] + (np.arange(len(row_tri)) - np.repeat(np.cumsum(ny) - ny, ny))
+    y = row + 0.5
+    lo_x = np.full(len(row_tri), -np.inf)
+    hi_x = np.full(len(row_tri), np.inf)
+    for a_k, b_k, c_k, g_k in ((a1, b1, c1, g1), (a2, b2, c2, g2), (-(a1 + a2), -(b1 + b2), 1.0 - c1 - c2, g0)):
+        margin = (grow * g_k if grow > 0 else np.full(len(g_k), EDGE_EPS))[row_tri]
+        a_r = a_k[row_tri]
+        rest = b_k[row_tri] * y + c_k[row_tri] + margin  # l_k + margin = a_r x + rest >= 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bound = -rest / a_r
+        lo_x = np.where(a_r > 0, np.maximum(lo_x, bound), lo_x)
+        hi_x = np.where(a_r < 0, np.minimum(hi_x, bound), hi_x)
+        hi_x = np.where((a_r == 0) & (rest < 0), -np.inf, hi_x)
+    first = np.maximum(col0[row_tri], np.ceil(lo_x - 0.5 - SPAN_SLACK)).astype(np.int64)
+    last = np.minimum(col0[row_tri] + nx[row_tri] - 1, np.floor(np.clip(hi_x, -1e18, 1e18) - 0.5 + SPAN_SLACK))
+    counts = np.maximum(last.astype(np.int64) - first + 1, 0)
     ends = np.cumsum(counts)
+    if not len(ends) or ends[-1] == 0:
+        return
     starts = ends - counts
     cuts = np.searchsorted(ends, np.arange(chunk, int(ends[-1]), chunk), side="left")
-    bounds = np.unique(np.concatenate([[0], cuts + 1, [len(tris)]]))
+    bounds = np.unique(np.concatenate([[0], cuts + 1, [len(row_tri)]]))
     for a, b in zip(bounds[:-1], bounds[1:]):
         c = counts[a:b]
-        local_tri = np.repeat(np.arange(a, b), c)
-        local = np.arange(int(c.sum()), dtype=np.int64) - np.repeat(starts[a:b] - starts[a], c)
-        w = nx[local_tri]
-        col = col0[local_tri] + local % w
-        row = row0[local_tri] + local // w
-        x, y = col + 0.5, row + 0.5
-        l1 = a1[local_tri] * x + b1[local_tri] * y + c1[local_tri]
-        l2 = a2[local_tri] * x + b2[local_tri] * y + c2[local_tri]
+        local_row = np.repeat(np.arange(a, b), c)
+        col = first[local_row] + (np.arange(int(c.sum()), dtype=np.int64) - np.repeat(starts[a:b] - starts[a], c))
+        local_tri = row_tri[local_row]
+        x, yy = col + 0.5, y[local_row]
+        l1 = a1[local_tri] * x + b1[local_tri] * yy + c1[local_tri]
+        l2 = a2[local_tri] * x + b2[local_tri] * yy + c2[local_tri]
         l0 = 1.0 - l1 - l2
         outside = None
         if grow > 0:
@@ -97,8 +117,8 @@ def fragments(xy: np.ndarray, faces: np.ndarray, width: int, height: int, *,
             outside = outside[inside].astype(np.float32)
         else:
             np.clip(bary, 0.0, 1.0, out=bary)
-        yield Fragments(pixel=row[inside] * width + col[inside], triangle=tris[local_tri[inside]].astype(np.int32),
-                        bary=bary, outside=outside)
+        yield Fragments(pixel=row[local_row[inside]] * width + col[inside],
+                        triangle=tris[local_tri[inside]].astype(np.int32), bary=bary, outside=outside)
 
 
 def depth_buffer(xy: np.ndarray, depth: np.ndarray, faces: np.ndarray, width: int, height: int, *,

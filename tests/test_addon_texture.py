@@ -1,0 +1,142 @@
+"""Bake Texture and Export operators inside Blender (bpy module, this process) on the sample
+imported as an artist would: the bridge output folder with the ground-truth mesh as mesh.ply,
+under the importer's Z-up root at scale 0.001."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from blender_addon import cli, panels  # noqa: E402
+from blender_addon.blender import texture_steps  # noqa: E402
+from blender_addon.blender.scene import import_reconstruction  # noqa: E402
+from blender_addon.export.transform import ExportTransform  # noqa: E402
+from blender_addon.io.plan import ImportOptions  # noqa: E402
+from blender_addon.texturing import BakeCancelled, load_cameras, read_photo  # noqa: E402
+from blender_addon.texturing.image import erode_distance, linear_to_srgb  # noqa: E402
+from blender_addon.texturing.quality import psnr, render_atlas  # noqa: E402
+from colmap_bridge.meshio import read_mesh  # noqa: E402
+from tests import addon_support  # noqa: E402
+
+addon = pytest.fixture(scope="module", autouse=True, name="addon")(addon_support.registered_addon)
+
+
+@pytest.fixture(scope="module")
+def output():
+    return addon_support.sample_output()
+
+
+@pytest.fixture(scope="module")
+def truth(output):
+    return read_mesh(output / "frame_000" / "mesh.ply")
+
+
+def imported(output):
+    cli.clear_scene()
+    result = import_reconstruction(bpy.context, output, ImportOptions(points=False, background_images=False))
+    mesh = result.meshes[0]
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj is mesh)
+    bpy.context.view_layer.objects.active = mesh
+    return mesh
+
+
+@pytest.fixture(scope="module")
+def baked(output):
+    """The sample baked once by the operator at 512^2 (PNG packed)."""
+    mesh = imported(output)
+    assert bpy.ops.colmap_bridge.bake_texture(resolution=512, padding=2) == {'FINISHED'}
+    return mesh
+
+
+def test_the_bake_and_export_rows_become_buttons():
+    assert {"colmap_bridge.bake_texture", "colmap_bridge.export"} <= {i for i, _ in panels.LATER_STEPS}
+    assert panels.operator_available("colmap_bridge.bake_texture")
+    assert panels.operator_available("colmap_bridge.export")
+
+
+def test_the_capture_is_found_and_the_mesh_is_in_workspace_millimetres(output, truth):
+    mesh = imported(output)
+    capture = texture_steps.capture_of(mesh)
+    assert capture.workspace == output / "frame_000" / "workspace" and capture.frame == "000"
+    assert capture.roles["1C"] == "texture" and capture.up == pytest.approx((0.0, 1.0, 0.0))
+    vertices, faces = texture_steps.model_arrays(mesh, capture)
+    # through the importer's Z-up turn and 0.001 scale and back: the bridge's world mm
+    assert np.abs(vertices - truth[0]).max() < 1e-3 and np.array_equal(faces, truth[1])
+    assert not bpy.ops.colmap_bridge.export.poll()  # nothing baked yet
+
+
+def test_bake_operator_textures_the_mesh_as_the_photos_show_it(baked, output, truth):
+    report = json.loads(baked[texture_steps.BAKE_PROPERTY])
+    assert report["cameras"] == ["1C", "2C"] and report["atlas_method"] == "smart"
+    assert texture_steps.BAKE_PROPERTY + ".json" in bpy.data.texts
+    layer = baked.data.uv_layers.active
+    assert layer.name == texture_steps.UV_LAYER
+    image = next(n.image for n in baked.active_material.node_tree.nodes if n.type == 'TEX_IMAGE')
+    assert tuple(image.size) == (512, 512) and image.packed_file is not None
+    # independent check: the texture read back from Blender, re-projected into each camera
+    atlas, texture = texture_steps.baked_texture(baked)
+    v, f = truth
+    cams = load_cameras(output / "frame_000" / "workspace", role="texture")
+    for cam in cams:
+        render, covered = render_atlas(cam, v, f, atlas, texture)
+        mask = erode_distance(covered, 3) >= 3
+        value = psnr(linear_to_srgb(render), read_photo(cam) / 255.0, mask)
+        assert value >= 35.0, (cam.name, value)
+        assert report["quality"]["psnr_db"][cam.name] == pytest.approx(value, abs=1.0)
+    assert bpy.ops.colmap_bridge.export.poll()
+
+
+def test_export_operator_writes_the_deliverable_in_the_chosen_units_and_axes(baked, truth, tmp_path):
+    from plyfile import PlyData
+
+    out = tmp_path / "deliverable"
+    assert bpy.ops.colmap_bridge.export(directory=str(out), units='mm', up_axis='Z', exr=False,
+                                        gltf_format=False) == {'FINISHED'}
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    name = bpy.path.clean_name(baked.name)
+    for expected in (f"models/{name}.obj", f"models/{name}.mtl", f"models/{name}.ply", f"models/{name}.glb",
+                     f"textures/{name}_albedo.png", "metadata/quality.json", "metadata/calibration.json",
+                     "metadata/parameters.json", "logs/process.log"):
+        assert expected in files, files
+    assert not any(p.endswith(".exr") or p.endswith(".gltf") for p in files)
+    ply = PlyData.read(str(out / "models" / f"{name}.ply"))
+    xyz = np.stack([ply["vertex"][k] for k in "xyz"], axis=1)
+    expected = ExportTransform(scale=1.0, up=(0.0, 1.0, 0.0), up_axis="Z").points(truth[0])
+    assert len(xyz) == len(truth[0]) and np.abs(xyz - expected).max() < 1e-2
+    assert json.loads((out / "metadata" / "parameters.json").read_text())["export"]["up_axis"] == "Z"
+
+
+def test_exr_bake_keeps_float_texture_and_a_cancelled_bake_changes_nothing(output):
+    mesh = imported(output)
+    with pytest.raises(BakeCancelled):
+        texture_steps.BakeJob(mesh, texture_steps.BakeSettings(resolution=128, padding=1)).run(
+            lambda fraction, stage: not stage.startswith("sample"))
+    job = texture_steps.BakeJob(mesh, texture_steps.BakeSettings(resolution=128, padding=1))
+    job.cancel()
+    job.start()
+    while not job.finished():
+        pass
+    assert job.cancelled and job.result is None
+    assert texture_steps.BAKE_PROPERTY not in mesh and texture_steps.UV_LAYER not in mesh.data.uv_layers
+    assert bpy.ops.colmap_bridge.bake_texture(resolution=256, padding=2, texture_format='exr',
+                                              quality=False) == {'FINISHED'}
+    image = next(n.image for n in mesh.active_material.node_tree.nodes if n.type == 'TEX_IMAGE')
+    assert image.is_float and tuple(image.size) == (256, 256)
+    atlas, texture = texture_steps.baked_texture(mesh)
+    assert texture.dtype == np.float32 and 0.02 < float(texture.mean()) < 0.8
+
+
+def test_bake_on_a_mesh_that_was_not_imported_says_why(output):
+    from blender_addon.blender.mesh_arrays import mesh_from_arrays
+
+    cli.clear_scene()
+    obj = bpy.data.objects.new("loose", mesh_from_arrays("loose", np.eye(3), np.array([[0, 1, 2]])))
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    with pytest.raises(RuntimeError, match="not imported by colmap-bridge"):
+        bpy.ops.colmap_bridge.bake_texture(resolution=64)
+    assert texture_steps.BAKE_PROPERTY not in obj
