@@ -138,6 +138,10 @@ def scatter_to_vertices(values: np.ndarray, weight: np.ndarray, faces: np.ndarra
                         bary: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
     """Weighted per-vertex means of texel values (k,c): (sum of weights (n,), mean (n,c))."""
     corners = np.asarray(faces)[triangle]
+    # Texels just beyond a chart outline carry extrapolated (negative) barycentrics; as weights
+    # they could make a vertex's mass negative and the smoothing system indefinite.
+    bary = np.clip(bary, 0.0, None)
+    bary = bary / np.maximum(bary.sum(axis=1, keepdims=True), 1e-12)
     mass = np.zeros(n_vertices)
     acc = np.zeros((n_vertices, values.shape[1]))
     for k in range(3):
