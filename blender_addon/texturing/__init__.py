@@ -20,8 +20,8 @@ Atlas (:mod:`.atlas`)
 Bake (:mod:`.bake`)
     ``bake(vertices, faces, surface, cameras, photos, BakeOptions(), progress=None) -> BakeResult``:
     ``image`` (R,R,3) float32 linear (row 0 = top, uv v up), ``textured``/``chart`` masks, ``stats``
-    (coverage per camera, gains/offsets, camera disagreement before/after levelling, seconds per
-    stage). ``progress(fraction, stage)`` returning False raises ``BakeCancelled``.
+    (coverage per camera, gains/offsets, camera disagreement before/after levelling, wall and
+    CPU seconds per stage). ``progress(fraction, stage)`` returning False raises ``BakeCancelled``.
 Quality (:mod:`.quality`)
     ``render_atlas(camera, vertices, faces, atlas, image)`` (numpy re-projection), ``psnr``,
     ``seam_scores(atlas, image)``.

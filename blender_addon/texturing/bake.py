@@ -279,14 +279,15 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     timings: dict[str, float] = {}
-    clock = time.perf_counter()
+    cpu_timings: dict[str, float] = {}
+    clock, cpu_clock = time.perf_counter(), time.process_time()
     n_stages = len(cameras) + 4
 
     def stage(done: int, name: str) -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = round(now - clock, 3)
-        clock = now
+        nonlocal clock, cpu_clock
+        now, cpu_now = time.perf_counter(), time.process_time()
+        timings[name], cpu_timings[name] = round(now - clock, 3), round(cpu_now - cpu_clock, 3)
+        clock, cpu_clock = now, cpu_now
         if progress is not None and progress(done / n_stages, name) is False:
             raise BakeCancelled(name)
 
@@ -342,6 +343,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         "camera_disagreement": {"before": round(before, 6), "after_global": round(after_global, 6),
                                 "after_local": round(after_local, 6)},
         "seconds": timings,
+        "cpu_seconds": cpu_timings,  # process CPU time: wall time without waiting for shared cores
     }
     return BakeResult(image=image, textured=textured, chart=chart, stats=stats,
                       samples=samples if keep_samples else None)

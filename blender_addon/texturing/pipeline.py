@@ -67,16 +67,23 @@ def texture_mesh(workspace: str | Path, vertices: np.ndarray, faces: np.ndarray,
         raise TexturingError(f"no camera with role {options.role!r}", file=Path(workspace), field="roles")
     report(0.0, "read photos")
     photos = [read_photo(c) for c in cameras]
-    started = time.perf_counter()
+    clock = [(time.perf_counter(), time.process_time())]
+
+    def lap() -> tuple[float, float]:
+        clock.append((time.perf_counter(), time.process_time()))
+        return tuple(round(b - a, 3) for a, b in zip(clock[-2], clock[-1]))
+
     if atlas is None:
         report(0.05, "UV atlas (xatlas)")
         atlas = make_atlas(vertices, faces, options.atlas)
-    atlas_seconds = time.perf_counter() - started
+    atlas_times = lap()
     report(0.4, "atlas texels")
     surface = rasterize_atlas(atlas, vertices, faces)
+    texel_times = lap()
     result = bake(vertices, faces, surface, cameras, photos, options.bake,
                   progress=lambda f, s: progress(0.45 + 0.45 * f, s) if progress is not None else None)
-    result.stats["seconds"]["atlas"] = round(atlas_seconds, 3)
+    for key, index in (("seconds", 0), ("cpu_seconds", 1)):
+        result.stats[key] = {"atlas": atlas_times[index], "atlas texels": texel_times[index], **result.stats[key]}
     quality = {}
     if options.quality:
         report(0.9, "quality report")
