@@ -1,13 +1,11 @@
 """``make demo``: ``reconstruct`` on the committed sample capture, scored against its ground truth,
-then the Blender side when it exists.
-
-The Blender hook: once the add-on provides ``blender_addon.pipeline.run(manifest, out_dir)``
-(manifest.json in, textured export out), the demo calls it; until then it says it is not built.
+then the Blender side: the add-on's ``process`` (import -> clean and fill holes -> bake -> export)
+run headless with the bpy module, ending in the textured deliverable folder.
 """
 from __future__ import annotations
 
-import importlib
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -16,17 +14,17 @@ from . import atomic
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "samples" / "face_rig"
-BLENDER_HOOK = ("blender_addon.pipeline", "run")  # module, function(manifest_path, out_dir)
 
 
-def blender_side(manifest: Path, out: Path):
-    """Run the add-on's manifest -> textured export step if it exists; None if not built yet."""
-    module, function = BLENDER_HOOK
-    try:
-        run = getattr(importlib.import_module(module), function)
-    except (ImportError, AttributeError):
-        return None
-    return run(manifest, out)
+def blender_side(output: Path, deliverable: Path) -> Path:
+    """The add-on's headless ``process`` on a reconstruct output folder, in its own process (the
+    add-on never imports the bridge; the bridge only hands it the folder)."""
+    cmd = [sys.executable, "-m", "blender_addon", "process", str(output), "-o", str(deliverable)]
+    print("$ " + " ".join(cmd))
+    done = subprocess.run(cmd, cwd=REPO)
+    if done.returncode != 0:
+        raise SystemExit(f"the Blender side failed (exit code {done.returncode})")
+    return deliverable
 
 
 def run(out: Path) -> int:
@@ -58,9 +56,14 @@ def run(out: Path) -> int:
         for name, t in fr.timings["stages"].items():
             print(f"  {name:<11} {t['seconds']:6.1f} s{'' if t['ran'] else ' (unchanged, skipped)'}")
         print(f"  report: {fr.folder / 'report.html'}")
-    exported = blender_side(result.manifest, out / "deliverable")
-    summary["blender"] = str(exported) if exported is not None else "not built yet"
-    print(f"Blender side: {summary['blender']}")
+    t1 = time.perf_counter()
+    exported = blender_side(result.manifest.parent, out / "deliverable")
+    summary["blender"] = {"deliverable": str(exported), "seconds": round(time.perf_counter() - t1, 1),
+                          "models": sorted(p.name for p in (exported / "models").iterdir())}
+    quality = exported / "metadata" / "quality.json"
+    if quality.is_file():
+        summary["blender"]["quality"] = json.loads(quality.read_text())
+    print(f"textured model: {exported / 'models'} ({', '.join(summary['blender']['models'])})")
     atomic.write_text(out / "report.json", json.dumps(summary, indent=2) + "\n")
     print(f"manifest: {result.manifest}\ndemo summary: {out / 'report.json'}")
     return 0
