@@ -96,13 +96,12 @@ def main() -> None:
 
         mv, mf = read_mesh(frame.mesh)
         m1 = score_mesh(mv, mf, gv, gf, tolerance_mm=1.0, gt_visible_faces=visible)
-        m05 = score_mesh(mv, mf, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
         fused = read_fused(frame.fused)
         f05 = score_points(fused.xyz, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
         mesh_stats = (json.loads((frame.folder / "report.json").read_text())["mesh"])
         print(f"\n== quality over ground truth seen by >= 2 stereo cameras")
         print(f"  mesh: accuracy {m1.accuracy_mm:.4f} mm (mean), 90 % within {m1.accuracy90_mm:.4f} mm; completeness "
-              f"{m1.recall_pct:.2f} % within 1 mm, {m05.recall_pct:.2f} % within 0.5 mm; {len(mf)} faces, Poisson depth "
+              f"{m1.recall_pct:.2f} % within 1 mm; {len(mf)} faces, Poisson depth "
               f"{mesh_stats['poisson_depth']} ({mesh_stats['poisson_cell_mm']:.2f} mm cells), manifold "
               f"{mesh_stats['topology']['manifold']}, {mesh_stats['topology']['parts']} part(s)")
         print(f"  fused cloud ({len(fused)} points): F1 {f05.f1_pct:.2f} % at 0.5 mm (precision {f05.precision_pct:.2f}, "
@@ -124,7 +123,7 @@ def compare(ws: Path, gv, gf, views, max_image_size: int, matchers) -> None:
     print(f"\n== fused cloud by source (F1 at 0.5 mm, ground truth seen by >= 2 stereo cameras); {label}")
     base = FusionOptions(max_image_size=max_image_size)
     for combo in (("patchmatch",), ("seedgrow",), ("patchmatch", "seedgrow")):
-        for mnp in (2, 5):
+        for mnp in ((2, 5) if combo == ("patchmatch",) else (2,)):  # 5: COLMAP's default
             t0 = time.perf_counter()
             cloud, stats = fuse_and_clean(ws, combo, replace(base, min_num_pixels=mnp))
             sec = time.perf_counter() - t0
@@ -135,6 +134,24 @@ def compare(ws: Path, gv, gf, views, max_image_size: int, matchers) -> None:
             print(f"  {'+'.join(combo):<20} min_num_pixels {mnp}: F1 {s.f1_pct:6.2f} % (precision {s.precision_pct:6.2f}, "
                   f"recall {s.recall_pct:6.2f}), accuracy {s.accuracy_mm:.4f} mm, {len(cloud)} points, "
                   f"single-pair surface kept {recall_on(cloud.xyz, gv, gf, one_pair):6.2f} % ({sec:.1f} s)")
+            if len(combo) == 2:
+                mesh_of(cloud, ws, gv, gf, visible)
+
+
+def mesh_of(cloud, ws: Path, gv, gf, visible) -> None:
+    """Mesh a fused cloud as the pipeline does and score it."""
+    from colmap_bridge.fusion import write_fused
+    from colmap_bridge.fusion.views import workspace_views
+    from colmap_bridge.meshing import mesh_cloud
+
+    stereo = [v for v in workspace_views(ws) if "STEREO" in v.name]
+    with tempfile.TemporaryDirectory() as tmp:
+        write_fused(Path(tmp) / "fused.ply", cloud)
+        stats = mesh_cloud(Path(tmp) / "fused.ply", Path(tmp) / "mesh.ply", stereo)
+        mv, mf = read_mesh(Path(tmp) / "mesh.ply")
+    m = score_mesh(mv, mf, gv, gf, tolerance_mm=1.0, gt_visible_faces=visible)
+    print(f"    its mesh: accuracy {m.accuracy_mm:.4f} mm, completeness {m.recall_pct:.2f} % within 1 mm, {len(mf)} faces, "
+          f"manifold {stats['topology']['manifold']}")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from colmap_bridge.calibration.camera import CalibratedCamera
 from colmap_bridge.colmap_model.maps import map_path, read_map, write_map
 from colmap_bridge.colmap_model.workspace import read_stereo_config
 from colmap_bridge.evaluate.raster import rasterize
@@ -36,11 +35,6 @@ def map_size(workspace: Path, name: str) -> tuple[int, int]:
     return d.shape[1], d.shape[0]
 
 
-def _camera(view: View) -> CalibratedCamera:
-    return CalibratedCamera(name=view.name, width=view.width, height=view.height, fx=view.K[0, 0], fy=view.K[1, 1],
-                            cx=view.K[0, 2], cy=view.K[1, 2], rotation=view.R, translation=view.t)
-
-
 def mesh_truth(vertices: np.ndarray, faces: np.ndarray):
     """Truth from a mesh: view -> (depth (H, W), camera-frame normals (H, W, 3) facing the camera)."""
     tri = vertices[faces]
@@ -48,7 +42,7 @@ def mesh_truth(vertices: np.ndarray, faces: np.ndarray):
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-12)
 
     def truth(view: View):
-        depth, ids = rasterize(_camera(view), vertices, faces, pixel_offset=0.0)
+        depth, ids = rasterize(view.calibrated(), vertices, faces, pixel_offset=0.0)
         n = np.zeros(depth.shape + (3,))
         hit = ids >= 0
         n[hit] = fn[ids[hit]] @ view.R.T

@@ -30,6 +30,13 @@ class View:
             uv = cam[:, :2] / z[:, None] * np.diag(self.K)[:2] + self.K[:2, 2]
         return uv, z
 
+    def calibrated(self):
+        """As a distortion-free :class:`~colmap_bridge.calibration.camera.CalibratedCamera` (for the rasterizer)."""
+        from ..calibration.camera import CalibratedCamera
+
+        return CalibratedCamera(name=self.name, width=self.width, height=self.height, fx=self.K[0, 0], fy=self.K[1, 1],
+                                cx=self.K[0, 2], cy=self.K[1, 2], rotation=self.R, translation=self.t)
+
     def scaled(self, width: int, height: int) -> "View":
         """The same view at another image size (as the matchers' ``max_image_size`` makes it)."""
         K = self.K.copy()

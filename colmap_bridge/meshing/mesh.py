@@ -39,8 +39,10 @@ class MeshingOptions:
     min_depth: int = 6
     max_depth: int = 11
     point_weight: float = 1.0  # COLMAP's default: how strongly the surface is pulled through the points
-    # keep faces within this of a fused point; 0 = 4 point spacings or 2 cells, whichever is more (a
-    # Poisson surface bridges gaps narrower than that, which is completeness, not invention)
+    # keep faces within this of a fused point; 0 = 4 point spacings or 2 cells, whichever is more: the
+    # Poisson surface may bridge gaps up to about twice that. On the sample (PatchMatch only) 2 cells
+    # measured 0.026 mm mean error and 94.2 % completeness within 1 mm, 3 cells 0.037 mm and 96.7 %,
+    # but 3 also let border lips curl away from the surface (0.10 mm on tests/test_meshing.py's cloud)
     trim_distance_mm: float = 0.0
     trim_out_of_view: bool = True  # drop faces no stereo camera sees from the front
     min_part_share: float = 0.05  # parts smaller than this share of the largest are removed

@@ -18,7 +18,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import atomic
-from ..calibration.camera import CalibratedCamera
 from ..colmap_model.maps import map_path, read_map
 from ..evaluate.distance import sample_surface
 from ..evaluate.raster import rasterize
@@ -41,11 +40,6 @@ class ReportOptions:
         return asdict(self)
 
 
-def _calibrated(view: View) -> CalibratedCamera:
-    return CalibratedCamera(name=view.name, width=view.width, height=view.height, fx=view.K[0, 0], fy=view.K[1, 1],
-                            cx=view.K[0, 2], cy=view.K[1, 2], rotation=view.R, translation=view.t)
-
-
 def _depth_section(workspace: Path, stereo: list[View], matchers: tuple[str, ...]) -> tuple[dict, dict, dict]:
     maps = {(v.name, m): read_map(map_path(workspace, v.name, MAP_KIND[m])) for v in stereo for m in matchers}
     valid = np.concatenate([d[d > 0] for d in maps.values()] or [np.zeros(1)])
@@ -63,7 +57,7 @@ def _coverage(workspace: Path, stereo: list[View], maps: dict, matchers, vertice
         for m in matchers:
             matched |= maps[(view.name, m)] > 0
         h, w = matched.shape
-        cam = _calibrated(view.scaled(w, h))
+        cam = view.scaled(w, h).calibrated()
         _, ids = rasterize(cam, vertices, faces, pixel_offset=0.0)
         meshed = ids >= 0
         grey = cv2.imread(str(workspace / "images" / view.name), cv2.IMREAD_GRAYSCALE)
