@@ -335,7 +335,7 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
 
     t0 = time.perf_counter()
     workspace = Path(workspace)
-    views = WorkspaceViews(workspace)
+    views = WorkspaceViews(workspace, options.max_image_size)
     if not views.jobs():
         raise WorkspaceError("the workspace has no vertical stereo pair with images", file=workspace / "workspace.json",
                              field="pairs")

@@ -59,6 +59,7 @@ class SeedGrowOptions:
     polish_iterations: int = 2  # it starts from the growth fit, so fewer than lsm_iterations do
     median_max_diff: float = 2.0  # mm from the 5x5 median depth (0 = off), as PatchMatch's filter
     min_ncc_confirm: float = 0.8  # a fit in the other pair below this neither confirms nor refutes a point
+    max_image_size: int = -1  # match downscaled images (longest side, px; -1 = full size), as PatchMatch's option
     cross_check: bool = True
     chi2_check: bool = True
     occlusion_margin: float = 3.0  # mm: the other pair's surface this much nearer means it cannot see the point

@@ -26,10 +26,11 @@ class PairJob:
 class WorkspaceViews:
     """Reads the sparse model once and serves views by (frame, camera)."""
 
-    def __init__(self, workspace: str | Path):
+    def __init__(self, workspace: str | Path, max_image_size: int = -1):
         import pycolmap
 
         self.workspace = Path(workspace)
+        self.max_image_size = max_image_size
         meta_path = self.workspace / "workspace.json"
         try:
             self.meta = json.loads(meta_path.read_text())
@@ -69,6 +70,14 @@ class WorkspaceViews:
             cam = self.rec.cameras[image.camera_id]
             fx, fy, cx, cy = cam.params[:4]
             K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+            if 0 < self.max_image_size < max(grey.shape):
+                # as PatchMatch scales (so both matchers' maps share a size): K by the actual
+                # rounded size ratio per axis
+                h0, w0 = grey.shape
+                scale = self.max_image_size / max(grey.shape)
+                grey = cv2.resize(grey, (round(w0 * scale), round(h0 * scale)), interpolation=cv2.INTER_AREA)
+                K[0] *= grey.shape[1] / w0
+                K[1] *= grey.shape[0] / h0
             m = image.cam_from_world().matrix()
             self._cache[key] = View(name, camera, grey.astype(np.float32), K, m[:, :3].copy(), m[:, 3].copy())
         return self._cache[key]
