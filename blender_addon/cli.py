@@ -16,16 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from .errors import AddonError, UsageError
 from .io.atomic import write_atomically, write_json
-from .io.errors import ReconstructionError
 from .io.plan import ImportOptions
-from .texturing.errors import TexturingError
+from .progress import console
 
 COMMAND_ID = "colmap_bridge"
-
-
-class UsageError(Exception):
-    """Bad command-line input other than the reconstruction itself (exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -70,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(exit_.code or 0)
     try:
         return int(args.run(args))
-    except (ReconstructionError, UsageError, TexturingError) as error:
-        print(f"{COMMAND_ID}: error: {str(error).splitlines()[0]}", file=sys.stderr)
+    except AddonError as error:  # every bad input; the text names file and field on one line
+        print(f"{COMMAND_ID}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{COMMAND_ID}: interrupted", file=sys.stderr)
@@ -254,10 +250,7 @@ def _run_mesh_step(args: argparse.Namespace, work) -> int:
 
     _check_paths(args)
     objects = _load_targets(args)
-    try:
-        run = work(objects)
-    except ValueError as error:  # e.g. a non-uniform object scale
-        raise UsageError(f"{args.input}: {error}") from None
+    run = work(objects)  # SceneError for e.g. a non-uniform object scale
     store_reports(run)
     if args.output.suffix.lower() == ".ply":
         (name, entry), = run.objects.items()
@@ -270,11 +263,6 @@ def _run_mesh_step(args: argparse.Namespace, work) -> int:
         print(line)
     print(f"{args.command}: {len(run.objects)} object(s) -> {saved}")
     return 0
-
-
-def _console_progress(fraction: float, message: str) -> bool:
-    print(f"  {100 * fraction:5.1f} %  {message}", file=sys.stderr, flush=True)
-    return True
 
 
 def _configure_clean(parser: argparse.ArgumentParser) -> None:
@@ -295,7 +283,7 @@ def run_clean(args: argparse.Namespace) -> int:
     from .geometry import CleanupOptions
 
     options = CleanupOptions(merge_distance_mm=args.merge_distance, min_island_faces=args.min_island_faces)
-    return _run_mesh_step(args, lambda objects: clean_objects(objects, options, _console_progress))
+    return _run_mesh_step(args, lambda objects: clean_objects(objects, options, console))
 
 
 def _configure_fill_holes(parser: argparse.ArgumentParser) -> None:
@@ -323,7 +311,7 @@ def run_fill_holes(args: argparse.Namespace) -> int:
 
     options = HoleOptions(max_diameter_mm=args.max_diameter, max_edges=args.max_edges, maxedgelen=args.maxedgelen,
                           outer_border=args.outer_border, fairing_order=args.fairing_order)
-    return _run_mesh_step(args, lambda objects: FillHolesJob(objects, options).run(_console_progress).apply())
+    return _run_mesh_step(args, lambda objects: FillHolesJob(objects, options).run(console).apply())
 
 
 def _configure_smooth(parser: argparse.ArgumentParser) -> None:
@@ -342,7 +330,7 @@ def run_smooth(args: argparse.Namespace) -> int:
     from .blender.mesh_steps import smooth_objects
 
     return _run_mesh_step(args, lambda objects: smooth_objects(objects, args.preset, args.method, args.iterations,
-                                                               _console_progress))
+                                                               console))
 
 
 # --- texture: bake, export, process ----------------------------------------------------------
@@ -448,7 +436,7 @@ def run_bake(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.output}: -o: is the input file; inputs are never overwritten, choose another name")
     settings = _bake_settings(args, args.texture_format)
     objects = _blend_objects(args, _imported)
-    run = bake_objects(objects, settings, _console_progress)
+    run = bake_objects(objects, settings, console)
     store_bake_reports(run)
     saved = save_blend(args.output)
     if args.report:
@@ -568,10 +556,10 @@ def _process_frame(plan, options, args, bake, export, out: Path) -> None:
                f"{len(result.cameras)} cameras")
     steps = {}
     if not args.no_holes:
-        for run in (clean_objects([obj]), FillHolesJob([obj], HoleOptions()).run(_console_progress).apply()):
+        for run in (clean_objects([obj]), FillHolesJob([obj], HoleOptions()).run(console).apply()):
             steps[run.step] = run.objects[obj.name]
             log.extend(f"{run.step}: {line}" for line in run.lines())
-    baked = bake_objects([obj], bake, _console_progress)
+    baked = bake_objects([obj], bake, console)
     log.extend(f"bake: {line}" for line in baked.lines())
     metadata = {"mesh_steps.json": {"frame": frame, "steps": steps}} if steps else {}
     export_object(obj, out, export, name=f"frame_{frame}" if frame else "model", log=log, metadata=metadata)

@@ -7,7 +7,7 @@ from pathlib import Path
 import bpy
 
 from .io.bridge_process import BridgeProcess, bridge_command
-from .io.errors import ReconstructionError
+from .errors import AddonError, Cancelled
 from .io.plan import ImportOptions
 from .preferences import bridge_settings
 
@@ -24,7 +24,7 @@ def run_import(op, context, source: str) -> set[str]:
 
     try:
         result = import_reconstruction(context, source, _options(op))
-    except ReconstructionError as error:
+    except AddonError as error:
         op.report({'ERROR'}, str(error))
         return {'CANCELLED'}
     for warning in result.warnings:
@@ -217,30 +217,30 @@ class ThreadedStep:
     _progress = None
 
     def execute(self, context):
-        from .blender.progress import Progress
+        from .blender.progress import ProgressDisplay
 
         job = self._make_job(context)
         if job is None:
             return {'CANCELLED'}
         try:
-            with Progress(context, 1000, self.job_label) as progress:
-                job.run(progress.update)
-        except job.cancel_errors:
+            with ProgressDisplay(context, 1000, self.job_label) as progress:
+                job.run(progress)
+        except Cancelled:
             return {'CANCELLED'}
-        except ValueError as error:
+        except (AddonError, ValueError) as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
         return self._apply_job(context, job)
 
     def invoke(self, context, event):
-        from .blender.progress import Progress
+        from .blender.progress import ProgressDisplay
 
         if bpy.app.background or context.window is None:  # no event loop to drive a modal operator
             return self.execute(context)
         self._job = self._make_job(context)
         if self._job is None:
             return {'CANCELLED'}
-        self._progress = Progress(context, 1000, f"{self.job_label} (Esc cancels)").__enter__()
+        self._progress = ProgressDisplay(context, 1000, f"{self.job_label} (Esc cancels)").__enter__()
         self._job.start()
         self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
         context.window_manager.modal_handler_add(self)
@@ -257,7 +257,7 @@ class ThreadedStep:
             self._stop(context)
             self.report({'ERROR'}, f"{self.job_label} failed: {error}")
             return {'CANCELLED'}
-        self._progress.update(self._job.fraction, self._job.message)
+        self._progress(self._job.fraction, self._job.message)
         if not done:
             return {'RUNNING_MODAL'}
         self._stop(context)
@@ -304,15 +304,15 @@ class COLMAP_BRIDGE_OT_clean_mesh(MeshStep, bpy.types.Operator):
 
     def execute(self, context):
         from .blender.mesh_steps import clean_objects, mesh_targets
-        from .blender.progress import Progress
+        from .blender.progress import ProgressDisplay
         from .geometry import CleanupOptions
 
         targets = mesh_targets(context)
         options = CleanupOptions(merge_distance_mm=self.merge_distance, min_island_faces=self.min_island_faces)
         try:
-            with Progress(context, 1000, "Cleaning mesh") as progress:
-                run = clean_objects(targets, options, progress=progress.update)
-        except ValueError as error:
+            with ProgressDisplay(context, 1000, "Cleaning mesh") as progress:
+                run = clean_objects(targets, options, progress=progress)
+        except (AddonError, ValueError) as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
         return _finish_step(self, run)
@@ -350,7 +350,7 @@ class COLMAP_BRIDGE_OT_fill_holes(ThreadedStep, MeshStep, bpy.types.Operator):
                               outer_border=self.outer_border, fairing_order=int(self.fairing_order))
         try:
             return FillHolesJob(mesh_targets(context), options)
-        except ValueError as error:
+        except (AddonError, ValueError) as error:
             self.report({'ERROR'}, str(error))
             return None
 
@@ -380,14 +380,14 @@ class COLMAP_BRIDGE_OT_smooth(MeshStep, bpy.types.Operator):
 
     def execute(self, context):
         from .blender.mesh_steps import mesh_targets, smooth_objects
-        from .blender.progress import Progress
+        from .blender.progress import ProgressDisplay
 
         method = None if self.method == 'PRESET' else self.method
         try:
-            with Progress(context, 1000, "Smoothing") as progress:
+            with ProgressDisplay(context, 1000, "Smoothing") as progress:
                 run = smooth_objects(mesh_targets(context), int(self.preset), method, self.iterations or None,
-                                     progress=progress.update)
-        except ValueError as error:
+                                     progress=progress)
+        except (AddonError, ValueError) as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
         return _finish_step(self, run)
@@ -448,7 +448,7 @@ class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
             settings = BakeSettings(resolution=self.resolution, padding=self.padding, atlas=self.atlas,
                                     texture_format=self.texture_format, quality=self.quality)
             return BakeJob(context.active_object, settings)
-        except (ValueError, ReconstructionError) as error:
+        except (AddonError, ValueError) as error:
             self.report({'ERROR'}, str(error))
             return None
 
@@ -494,7 +494,7 @@ class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
         return {'RUNNING_MODAL'}
 
     def execute(self, context):
-        from .blender.progress import Progress
+        from .blender.progress import ProgressDisplay
         from .blender.texture_steps import ExportSettings, export_object
 
         if not self.directory:
@@ -506,10 +506,10 @@ class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
         try:
             settings = ExportSettings(formats=formats, units=self.units, up_axis=self.up_axis,
                                       textures=("png", "exr") if self.exr else ("png",))
-            with Progress(context, 1, "Exporting") as progress:
+            with ProgressDisplay(context, 1, "Exporting") as progress:
                 written = export_object(context.active_object, out, settings)
                 progress.step("done")
-        except (ValueError, ReconstructionError, OSError) as error:
+        except (AddonError, ValueError, OSError) as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
         self.report({'INFO'}, f"Exported {', '.join(formats)} to {out} ({len(written)} files)")

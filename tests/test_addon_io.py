@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from blender_addon.io import bridge_process, camera_math, colmap_files, ply
-from blender_addon.io.errors import ReconstructionError
+from blender_addon.errors import ReconstructionError
 from blender_addon.io.manifest import read_manifest
 from blender_addon.io.plan import detect, plan_import
 from tests import addon_support

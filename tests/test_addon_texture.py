@@ -15,7 +15,7 @@ from blender_addon.blender import texture_steps  # noqa: E402
 from blender_addon.blender.scene import import_reconstruction  # noqa: E402
 from blender_addon.export.transform import ExportTransform  # noqa: E402
 from blender_addon.io.plan import ImportOptions  # noqa: E402
-from blender_addon.texturing import BakeCancelled, load_cameras, read_photo  # noqa: E402
+from blender_addon.texturing import Cancelled, load_cameras, read_photo  # noqa: E402
 from blender_addon.texturing.image import erode_distance, linear_to_srgb  # noqa: E402
 from blender_addon.texturing.quality import psnr, render_atlas  # noqa: E402
 from colmap_bridge.meshio import read_mesh  # noqa: E402
@@ -112,7 +112,7 @@ def test_export_operator_writes_the_deliverable_in_the_chosen_units_and_axes(bak
 
 def test_exr_bake_keeps_float_texture_and_a_cancelled_bake_changes_nothing(output):
     mesh = imported(output)
-    with pytest.raises(BakeCancelled):
+    with pytest.raises(Cancelled):
         texture_steps.BakeJob(mesh, texture_steps.BakeSettings(resolution=128, padding=1)).run(
             lambda fraction, stage: not stage.startswith("sample"))
     job = texture_steps.BakeJob(mesh, texture_steps.BakeSettings(resolution=128, padding=1))

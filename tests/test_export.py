@@ -10,7 +10,7 @@ import pytest
 from blender_addon.export.deliverable import FOLDERS, open_deliverable, vertex_colours, write_json, write_textured_model
 from blender_addon.export.images import encode_png, write_exr, write_png, write_texture
 from blender_addon.export.transform import ExportTransform
-from blender_addon.texturing.errors import TexturingError
+from blender_addon.errors import TexturingError
 from blender_addon.texturing.image import srgb_to_uint8
 
 from .texture_fixtures import face_bake, face_mesh
@@ -36,7 +36,7 @@ def test_png_and_texture_errors(tmp_path):
         encode_png(np.zeros((2, 2), np.float32))
     with pytest.raises(TexturingError, match="expected"):
         encode_png(np.zeros((2, 2, 5), np.uint8))
-    with pytest.raises(TexturingError, match=r"x.jpg: suffix: unsupported"):
+    with pytest.raises(TexturingError, match=r"x.jpg: field .suffix.: unsupported"):
         write_texture(tmp_path / "x.jpg", np.zeros((2, 2, 3)))
 
 

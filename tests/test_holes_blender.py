@@ -5,6 +5,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from blender_addon.blender.mesh_arrays import arrays_from_mesh, mesh_from_arrays  # noqa: E402
+from blender_addon.errors import SceneError  # noqa: E402
 from blender_addon.blender.mesh_ops import clean_object, fill_holes_object, mm_per_unit_of, smooth_object  # noqa: E402
 from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, punch_holes, shapes, smooth  # noqa: E402
 
@@ -87,7 +88,7 @@ def test_units_follow_the_object_scale_like_the_importer(scene):
     scene.unit_settings.scale_length = 1.0
     metres.scale = (1.0, 2.0, 1.0)
     bpy.context.view_layer.update()
-    with pytest.raises(ValueError, match="non-uniform scale"):
+    with pytest.raises(SceneError, match="non-uniform scale"):
         fill_holes_object(metres, limit)
 
 

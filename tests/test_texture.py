@@ -11,7 +11,7 @@ from blender_addon.texturing import quality
 from blender_addon.texturing.atlas import AtlasOptions, atlas_from_corner_uv, make_atlas, rasterize_atlas
 from blender_addon.texturing.bake import BakeOptions, bake
 from blender_addon.texturing.cameras import load_cameras, parse_image_name, read_photo
-from blender_addon.texturing.errors import TexturingError
+from blender_addon.errors import TexturingError
 from blender_addon.texturing.fill import dilate, push_pull, push_pull_points
 from blender_addon.texturing.image import erode_distance, linear_to_srgb, photo_to_linear, srgb_to_linear
 from blender_addon.texturing.raster import coverage, depth_buffer, fragments
@@ -101,7 +101,7 @@ def test_camera_errors_name_file_and_field(tmp_path):
     import cv2
 
     cv2.imwrite(str(small), np.zeros((10, 12, 3), np.uint8))
-    with pytest.raises(TexturingError, match=r"small.png: size: image is 12x10"):
+    with pytest.raises(TexturingError, match=r"small.png: field .size.: image is 12x10"):
         read_photo(cam, small)
     (fake / "workspace.json").write_text("{not json")
     with pytest.raises(TexturingError, match="workspace.json"):
@@ -331,7 +331,7 @@ def test_srgb_round_trip():
 def test_texture_mesh_pipeline_reports_progress_quality_and_cancels():
     from dataclasses import replace
 
-    from blender_addon.texturing import BakeCancelled, TextureOptions, texture_mesh
+    from blender_addon.texturing import Cancelled, TextureOptions, texture_mesh
 
     from .texture_fixtures import face_atlas
 
@@ -346,7 +346,7 @@ def test_texture_mesh_pipeline_reports_progress_quality_and_cancels():
     assert set(result.quality["psnr_db"]) == {"1C", "2C"}
     assert min(result.quality["psnr_db"].values()) > 35  # a 256^2 atlas: coarser, still close
     json.dumps(result.quality)
-    with pytest.raises(BakeCancelled):
+    with pytest.raises(Cancelled):
         texture_mesh(face_workspace(), v, f, atlas=atlas, progress=lambda fraction, stage: not stage.startswith("sample"))
 
 

@@ -20,7 +20,7 @@ from ..export import atomic
 from ..export.deliverable import open_deliverable, write_json, write_textured_model
 from ..export.obj import mtl_text
 from ..export.transform import ExportTransform
-from ..texturing.errors import TexturingError
+from ..errors import TexturingError
 from .material import load_image, textured_object
 
 FORMATS = ("obj", "ply", "glb", "gltf")

@@ -4,21 +4,30 @@ progress and listens for Esc.
 A job reads everything it needs from Blender when it is made (main thread), does only numpy work
 in :meth:`BackgroundJob.run` (any thread), and writes back in its own ``apply`` (main thread).
 Cancelling before ``apply`` leaves the scene as it was.
+
+Work of several jobs with Blender steps between them (``process``) is a generator of
+:class:`Stage` s: it yields each job before it runs and goes on (main thread) once the job is
+done. :func:`run_stages` drives it in this thread; the operators' modal handler drives the same
+generator with each job in a thread.
 """
 from __future__ import annotations
 
 import threading
-from typing import Callable
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+from typing import TypeVar
 
-Progress = Callable[[float, str], object]
+from ..errors import Cancelled
+from ..progress import Progress, part
+
+T = TypeVar("T")
 
 
 class BackgroundJob:
     """Subclasses implement ``work(step)``, calling ``step(fraction, message)`` between stages; a
-    False return means "stop" and the work raises one of ``cancel_errors``."""
+    False return means "stop" and the work raises :class:`~..errors.Cancelled`."""
 
     name = "job"
-    cancel_errors: tuple[type[BaseException], ...] = ()
 
     def __init__(self):
         self.fraction, self.message = 0.0, "starting"
@@ -30,8 +39,8 @@ class BackgroundJob:
         raise NotImplementedError
 
     def run(self, progress: Progress | None = None) -> "BackgroundJob":
-        """The whole work, blocking; raises a cancel error when cancel() was called or
-        ``progress`` returned False."""
+        """The whole work, blocking; raises Cancelled when cancel() was called or ``progress``
+        returned False."""
         def step(fraction: float, message: str) -> bool:
             self.fraction, self.message = fraction, message
             if progress is not None and progress(fraction, message) is False:
@@ -58,12 +67,41 @@ class BackgroundJob:
 
     @property
     def cancelled(self) -> bool:
-        return self._cancel.is_set() or isinstance(self.error, self.cancel_errors)
+        return self._cancel.is_set() or isinstance(self.error, Cancelled)
 
     def finished(self) -> bool:
         """True once the thread is done; re-raises an error it met (other than cancelling)."""
         if self._thread is not None and self._thread.is_alive():
             return False
-        if self.error is not None and not isinstance(self.error, self.cancel_errors):
+        if self.error is not None and not isinstance(self.error, Cancelled):
             raise self.error
         return True
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A job of a longer run and the share ``start..stop`` of the run's progress it covers."""
+
+    job: BackgroundJob
+    start: float = 0.0
+    stop: float = 1.0
+
+    def overall(self, fraction: float) -> float:
+        return self.start + (self.stop - self.start) * fraction
+
+
+Stages = Generator[Stage, None, T]
+
+
+def run_stages(stages: Stages[T], progress: Progress | None = None) -> T:
+    """Run every job of ``stages`` in this thread; returns what the generator returns. On an
+    error or Cancelled the generator is closed, so its cleanup (``finally``, ``with``) runs."""
+    try:
+        stage = next(stages)
+        while True:
+            stage.job.run(part(progress, stage.start, stage.stop))
+            stage = stages.send(None)
+    except StopIteration as done:
+        return done.value
+    finally:
+        stages.close()

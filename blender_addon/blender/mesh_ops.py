@@ -15,6 +15,7 @@ import numpy as np
 
 from ..geometry import (CleanupOptions, CleanupReport, HoleOptions, HoleReport, SmoothReport, clean_mesh,
                         fill_holes, smooth)
+from ..errors import SceneError
 from ..geometry.fairing import harmonic_fill
 from .mesh_arrays import arrays_from_mesh, replace_geometry
 
@@ -25,13 +26,13 @@ _UNIFORM = 1e-5  # relative spread of the three axis scales still treated as one
 def mm_per_unit_of(obj: bpy.types.Object, scene: bpy.types.Scene | None = None) -> float:
     """Millimetres per local coordinate unit of `obj`: world scale x scene unit scale x 1000.
 
-    Raises ValueError for a non-uniform scale (mm thresholds then mean different things along
+    Raises SceneError for a non-uniform scale (mm thresholds then mean different things along
     different axes; apply the scale first)."""
     scene = scene or bpy.context.scene
     bpy.context.view_layer.update()  # matrix_world is stale right after a script sets a scale
     scale = np.abs(np.array(obj.matrix_world.to_scale()))
     if scale.min() <= 0 or scale.max() - scale.min() > _UNIFORM * scale.max():
-        raise ValueError(f"object {obj.name!r} has a non-uniform scale {tuple(np.round(scale, 6))}; apply its "
+        raise SceneError(f"object {obj.name!r} has a non-uniform scale {tuple(np.round(scale, 6))}; apply its "
                          "scale (Object > Apply > Scale) so lengths in mm mean the same along every axis")
     # object scales are float32: 0.001 is 0.0010000000475; keep the digits that carry meaning
     return float(f"{scale.mean() * scene.unit_settings.scale_length * MM_PER_METRE:.7g}")
@@ -39,9 +40,9 @@ def mm_per_unit_of(obj: bpy.types.Object, scene: bpy.types.Scene | None = None) 
 
 def _mesh_of(obj: bpy.types.Object) -> bpy.types.Mesh:
     if obj is None or obj.type != "MESH":
-        raise ValueError(f"object {getattr(obj, 'name', None)!r} is not a mesh object")
+        raise SceneError(f"object {getattr(obj, 'name', None)!r} is not a mesh object")
     if obj.mode == "EDIT":
-        raise ValueError(f"object {obj.name!r} is in Edit Mode; switch to Object Mode first")
+        raise SceneError(f"object {obj.name!r} is in Edit Mode; switch to Object Mode first")
     return obj.data
 
 

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from typing import Callable
 
 import bpy
 import numpy as np
 
-from ..geometry import Cancelled, CleanupOptions, HoleOptions, HoleReport, fill_holes
+from ..geometry import CleanupOptions, HoleOptions, HoleReport, fill_holes
+from ..progress import Progress, part
 from .jobs import BackgroundJob
 from .mesh_ops import apply_filled, clean_object, mm_arrays, mm_per_unit_of, smooth_object
 
@@ -64,9 +64,6 @@ def store_reports(run: StepRun) -> bpy.types.Text:
     return text
 
 
-Progress = Callable[[float, str], object]
-
-
 def _each(step: str, objects, work, progress: Progress | None) -> StepRun:
     """``work(obj, mm_per_unit)`` -> report for every object (each scale checked first, so a bad one
     stops the run before anything changed)."""
@@ -94,7 +91,6 @@ class FillHolesJob(BackgroundJob):
     the job is made, :meth:`apply` writes the results back."""
 
     name = "fill holes"
-    cancel_errors = (Cancelled,)
 
     def __init__(self, objects: list[bpy.types.Object], options: HoleOptions):
         super().__init__()
@@ -105,9 +101,7 @@ class FillHolesJob(BackgroundJob):
     def work(self, step) -> None:
         count = len(self.inputs)
         for i, (name, vertices, faces, scale) in enumerate(self.inputs):
-            def per_object(fraction: float, message: str, i=i, name=name) -> bool:
-                return step((i + fraction) / count, f"{name}: {message}")
-
+            per_object = part(step, i / count, (i + 1) / count, f"{name}: ")
             out_v, out_f, report = fill_holes(vertices, faces, self.options, progress=per_object)
             self.results.append((name, scale, len(faces), out_v, out_f, report))
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import bpy
 
 from . import materials
-from ..io.errors import ReconstructionError
+from ..errors import ReconstructionError
 
 
 def import_ply_mesh(context: bpy.types.Context, path: Path, name: str, scale: float,

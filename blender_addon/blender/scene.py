@@ -18,7 +18,7 @@ from mathutils import Matrix
 from ..io import ply
 from ..io.plan import ImportOptions, ImportPlan, plan_import
 from . import cameras, images, meshes, points
-from .progress import Progress
+from .progress import ProgressDisplay
 
 # ID collections an import may add to; anything new there is removed again if the import fails.
 _TRACKED = ("objects", "cameras", "meshes", "materials", "images", "node_groups", "collections")
@@ -90,7 +90,7 @@ def _build(context: bpy.types.Context, plan: ImportPlan, options: ImportOptions)
     several = len(plan.frames) > 1
     steps = len(views) + sum(bool(f.fused) + bool(f.mesh) for f in plan.frames)
 
-    with Progress(context, steps, "Importing reconstruction") as progress:
+    with ProgressDisplay(context, steps, "Importing reconstruction") as progress:
         for frame in plan.frames:
             frame_empty = _empty(f"{plan.name} frame {frame.name}" if frame.name else f"{plan.name} frame",
                                  root, collection, size)

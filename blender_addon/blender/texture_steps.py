@@ -22,10 +22,10 @@ import bpy
 import numpy as np
 
 from ..export.transform import ExportTransform
-from ..io.errors import ReconstructionError
+from ..progress import Progress, part
+from ..errors import ReconstructionError, SceneError
 from ..io.manifest import UNITS, read_manifest
-from ..texturing import (AtlasOptions, BakeCancelled, BakeOptions, TextureOptions, TexturingError, load_cameras,
-                         texture_mesh)
+from ..texturing import AtlasOptions, BakeOptions, TextureOptions, load_cameras, texture_mesh
 from ..texturing.atlas import Atlas, atlas_from_corner_uv
 from ..texturing.image import srgb_to_linear
 from .export import FORMATS, export_deliverable
@@ -70,10 +70,10 @@ def _imported_ancestors(obj: bpy.types.Object) -> tuple[bpy.types.Object | None,
 
 
 def capture_of(obj: bpy.types.Object) -> Capture:
-    """The capture an imported mesh came from; ValueError naming the object when there is none."""
+    """The capture an imported mesh came from; SceneError naming the object when there is none."""
     root, frame_empty = _imported_ancestors(obj)
     if root is None:
-        raise ValueError(f"object {obj.name!r} was not imported by colmap-bridge (no 'colmap_source' on it or a "
+        raise SceneError(f"object {obj.name!r} was not imported by colmap-bridge (no 'colmap_source' on it or a "
                          "parent): import the reconstruction with File > Import > COLMAP Reconstruction")
     source = Path(root["colmap_source"])
     frame = str(frame_empty["colmap_frame"]) if frame_empty is not None else None
@@ -124,9 +124,9 @@ def _triangulate(mesh: bpy.types.Mesh) -> None:
 def model_arrays(obj: bpy.types.Object, capture: Capture) -> tuple[np.ndarray, np.ndarray]:
     """(n,3) vertices in workspace coordinates and (m,3) triangles of a mesh object."""
     if obj.type != 'MESH' or not len(obj.data.polygons):
-        raise ValueError(f"object {obj.name!r} is not a mesh with faces")
+        raise SceneError(f"object {obj.name!r} is not a mesh with faces")
     if obj.mode == 'EDIT':
-        raise ValueError(f"object {obj.name!r} is in Edit Mode; switch to Object Mode first")
+        raise SceneError(f"object {obj.name!r} is in Edit Mode; switch to Object Mode first")
     local, faces = arrays_from_mesh(obj.data)
     m = capture.model_from_local
     return local @ m[:3, :3].T + m[:3, 3], faces
@@ -161,7 +161,6 @@ class BakeJob(BackgroundJob):
     :meth:`apply` puts UVs, texture and material on the object."""
 
     name = "bake"
-    cancel_errors = (BakeCancelled,)
 
     def __init__(self, obj: bpy.types.Object, settings: BakeSettings = BakeSettings()):
         super().__init__()
@@ -232,11 +231,11 @@ def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> bpy.types.Image:
 def baked_texture(obj: bpy.types.Object) -> tuple[Atlas, np.ndarray]:
     """(atlas from the bake's UV layer, linear (R,R,3) texture) of a baked object."""
     if BAKE_PROPERTY not in obj or obj.data.uv_layers.get(UV_LAYER) is None:
-        raise ValueError(f"object {obj.name!r} has no baked texture: run Bake Texture first")
+        raise SceneError(f"object {obj.name!r} has no baked texture: run Bake Texture first")
     image = next((n.image for m in obj.data.materials if m and m.node_tree
                   for n in m.node_tree.nodes if n.type == 'TEX_IMAGE' and n.image is not None), None)
     if image is None:
-        raise ValueError(f"object {obj.name!r}: its material has lost the baked texture image; bake again")
+        raise SceneError(f"object {obj.name!r}: its material has lost the baked texture image; bake again")
     w, h = image.size
     pixels = np.empty(w * h * 4, np.float32)
     image.pixels.foreach_get(pixels)
@@ -310,18 +309,14 @@ def store_bake_reports(run: BakeRun) -> bpy.types.Text:
     return text
 
 
-def bake_objects(objects, settings: BakeSettings, progress=None) -> BakeRun:
+def bake_objects(objects, settings: BakeSettings, progress: Progress | None = None) -> BakeRun:
     """Bake every object (blocking); the CLI's and scripts' entry point."""
     run = BakeRun()
     for i, obj in enumerate(objects):
-        def step(fraction, message, i=i, name=obj.name):
-            return progress((i + fraction) / len(objects), f"{name}: {message}") if progress else True
-
-        job = BakeJob(obj, settings).run(step)
+        job = BakeJob(obj, settings).run(part(progress, i / len(objects), (i + 1) / len(objects), f"{obj.name}: "))
         run.objects[obj.name] = job.apply()
     return run
 
 
 __all__ = ["BAKE_PROPERTY", "UV_LAYER", "Capture", "capture_of", "model_arrays", "BakeSettings", "BakeJob",
-           "bake_objects", "BakeRun", "store_bake_reports", "baked_texture", "ExportSettings", "export_object",
-           "TexturingError"]
+           "bake_objects", "BakeRun", "store_bake_reports", "baked_texture", "ExportSettings", "export_object"]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..texturing.errors import TexturingError
+from ..errors import TexturingError
 from ..texturing.image import srgb_to_uint8
 from . import atomic
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..texturing.errors import TexturingError
+from ..errors import TexturingError
 from . import atomic
 
 

@@ -23,7 +23,8 @@ modified, results are new arrays):
 """
 from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .cleanup import CleanupOptions, CleanupReport, clean_mesh
-from .holes import Cancelled, HoleOptions, HoleRecord, HoleReport, OuterBorder, fill_holes
+from ..errors import Cancelled
+from .holes import HoleOptions, HoleRecord, HoleReport, OuterBorder, fill_holes
 from .punch import punch_holes
 from .smoothing import PRESETS, SmoothOptions, SmoothReport, smooth
 from . import shapes, topology

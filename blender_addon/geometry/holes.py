@@ -13,6 +13,7 @@ from enum import Enum
 
 import numpy as np
 
+from ..progress import Progress, checked
 from . import topology
 from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .fairing import WEIGHTS, fair
@@ -188,28 +189,17 @@ class _MeshIndex:
         return exists
 
 
-class Cancelled(Exception):
-    """Raised when a progress callback asks to stop."""
-
-
-def _reporter(progress):
-    def step(fraction: float, message: str) -> None:
-        if progress is not None and progress(fraction, message) is False:
-            raise Cancelled(f"hole filling cancelled at: {message}")
-    return step
-
-
-def fill_holes(vertices, faces, options: HoleOptions | None = None, progress=None):
+def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Progress | None = None):
     """Fill the holes of a triangle mesh, leaving its outer border open.
 
     vertices : (n, 3) float, mm. faces : (m, 3) int triangles.
     progress : optional callable(fraction 0..1, message) called between stages; returning False
-        stops the work with :class:`Cancelled` (nothing is changed, inputs are never modified).
+        stops the work with :class:`~..errors.Cancelled` (nothing is changed, inputs are never modified).
     Returns (vertices (n + k, 3) float64 with new vertices appended, faces (m + j, 3) int64 with
     new triangles appended, HoleReport). Inputs are not modified.
     """
     options = options or HoleOptions()
-    step = _reporter(progress)
+    step = checked(progress, "hole filling")
     vertices, faces = topology.as_mesh(vertices, faces)
     n = len(vertices)
     report = HoleReport()

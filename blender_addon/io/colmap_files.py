@@ -19,7 +19,7 @@ import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import ReconstructionError
+from ..errors import ReconstructionError
 
 # Parameter counts of COLMAP's camera models, by id and by name (colmap/sensor/models.h).
 CAMERA_MODELS = {

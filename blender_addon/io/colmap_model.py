@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import colmap_files
-from .errors import ReconstructionError
+from ..errors import ReconstructionError
 
 PINHOLE_MODELS = {"SIMPLE_PINHOLE", "PINHOLE"}
 # Image names like "frame_000/STEREO_1A_000.png": role prefix, camera name, frame number.

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import ReconstructionError
+from ..errors import ReconstructionError
 
 FORMAT = "colmap-bridge-output"
 VERSIONS = {1}
@@ -46,7 +46,7 @@ def read_manifest(path: str | Path) -> Manifest:
 
     def fail(field_name: str, expected: str, got=None):
         shown = "" if got is None else f", got {got!r}"
-        raise ReconstructionError(path, f"field '{field_name}': expected {expected}{shown}")
+        raise ReconstructionError(path, f"expected {expected}{shown}", field=field_name)
 
     if data.get("format") != FORMAT:
         fail("format", f'"{FORMAT}"', data.get("format"))

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import camera_math, colmap_files, ply
 from .colmap_model import CameraView, missing_images, read_views
-from .errors import ReconstructionError
+from ..errors import ReconstructionError
 from .manifest import UNITS, read_manifest
 
 

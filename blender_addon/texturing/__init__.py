@@ -21,29 +21,30 @@ Bake (:mod:`.bake`)
     ``bake(vertices, faces, surface, cameras, photos, BakeOptions(), progress=None) -> BakeResult``:
     ``image`` (R,R,3) float32 linear (row 0 = top, uv v up), ``textured``/``chart`` masks, ``stats``
     (coverage per camera, gains/offsets, camera disagreement before/after levelling, wall and
-    CPU seconds per stage). ``progress(fraction, stage)`` returning False raises ``BakeCancelled``.
+    CPU seconds per stage). ``progress(fraction, stage)`` returning False raises ``Cancelled``.
 Quality (:mod:`.quality`)
     ``render_atlas(camera, vertices, faces, atlas, image)`` (numpy re-projection), ``psnr``,
     ``seam_scores(atlas, image)``.
 All in one (:mod:`.pipeline`)
     ``texture_mesh(workspace, vertices, faces, TextureOptions(), roles=None, atlas=None,
     progress=None) -> TextureResult(cameras, atlas, surface, bake, quality)``.
-Errors: ``TexturingError`` (a ValueError naming file and field) for bad input.
+Errors: ``TexturingError`` (an :class:`~..errors.AddonError` naming file and field) for bad input;
+``Cancelled`` when a progress callback returned False (both from :mod:`..errors`).
 
 Writing files lives in :mod:`blender_addon.export` (PNG/EXR, OBJ/MTL, PLY, the deliverable
 folder); Blender objects, materials and Blender's exporters in :mod:`blender_addon.blender`.
 """
 from .atlas import Atlas, AtlasOptions, TexelSurface, atlas_from_corner_uv, make_atlas, rasterize_atlas
-from .bake import BakeCancelled, BakeOptions, BakeResult, bake
+from ..errors import Cancelled, TexturingError
+from .bake import BakeOptions, BakeResult, bake
 from .cameras import PinholeCamera, load_cameras, read_photo
-from .errors import TexturingError
 from .pipeline import TextureOptions, TextureResult, quality_report, texture_mesh
 from .quality import psnr, render_atlas, seam_scores
 from .visibility import VisibilityOptions, project_points, render_depth
 
 __all__ = [
     "Atlas", "AtlasOptions", "TexelSurface", "atlas_from_corner_uv", "make_atlas", "rasterize_atlas",
-    "BakeCancelled", "BakeOptions", "BakeResult", "bake", "PinholeCamera", "load_cameras", "read_photo",
+    "Cancelled", "BakeOptions", "BakeResult", "bake", "PinholeCamera", "load_cameras", "read_photo",
     "TexturingError", "TextureOptions", "TextureResult", "quality_report", "texture_mesh", "psnr",
     "render_atlas", "seam_scores", "VisibilityOptions", "project_points", "render_depth",
 ]

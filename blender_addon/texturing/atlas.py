@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import TexturingError
+from ..errors import TexturingError
 from .raster import coverage
 from .surface import interpolate, vertex_normals
 

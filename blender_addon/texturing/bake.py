@@ -10,27 +10,22 @@ the gutter so bilinear and mip-mapped lookups at chart borders stay clean.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import Cancelled, TexturingError
+from ..progress import Progress
 from .atlas import TexelSurface
 from .cameras import PinholeCamera
-from .errors import TexturingError
 from .fill import dilate, push_pull, push_pull_points
 from .image import bilinear, erode_distance, laplacian_energy, photo_to_linear
 from .levelling import Gains, MeshLaplacian, fit_gains, scatter_to_vertices, smooth_field
 from .surface import interpolate
 from .visibility import DepthMap, VisibilityOptions, project_points, render_depth
 
-Progress = Callable[[float, str], object]
 BACKGROUND_SKIP_LEVELS = 2  # the atlas background beyond the padding is filled at 1/4 resolution
 FIT_TEXELS = 2_000_000  # texels used by the levelling fits, the fill's data and the disagreement figures
-
-
-class BakeCancelled(Exception):
-    """The progress callback returned False."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -270,7 +265,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
 
     vertices (n,3) and faces (m,3) are the mesh the ``surface`` was rasterised from (world units
     of the cameras). ``progress(fraction, stage)`` is called between stages; returning False
-    cancels (raises :class:`BakeCancelled`).
+    cancels (raises :class:`~..errors.Cancelled`).
     """
     if len(cameras) != len(photos):
         raise TexturingError(f"{len(cameras)} cameras but {len(photos)} photos", field="photos")
@@ -289,7 +284,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         timings[name], cpu_timings[name] = round(now - clock, 3), round(cpu_now - cpu_clock, 3)
         clock, cpu_clock = now, cpu_now
         if progress is not None and progress(done / n_stages, name) is False:
-            raise BakeCancelled(name)
+            raise Cancelled(name)
 
     n_texels = len(surface.pixel)
     centroid = vertices.mean(axis=0)

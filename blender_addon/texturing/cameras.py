@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TexturingError
+from ..errors import TexturingError
 
 # "frame_000/TEXTURE_1C_000.png": role prefix, camera name, frame number.
 IMAGE_NAME = re.compile(r"^(?:.*/)?(?P<role>[A-Za-z]+)_(?P<camera>.+)_(?P<frame>\d+)\.[A-Za-z0-9]+$")

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import TexturingError
+from ..progress import Progress, checked, part
 from .atlas import Atlas, AtlasOptions, TexelSurface, make_atlas, rasterize_atlas
-from .bake import BakeCancelled, BakeOptions, BakeResult, Progress, bake
+from .bake import BakeOptions, BakeResult, bake
 from .cameras import PinholeCamera, load_cameras, read_photo
-from .errors import TexturingError
 from .image import erode_distance, linear_to_srgb
 from .quality import psnr, render_atlas, seam_scores
 
@@ -56,11 +57,9 @@ def texture_mesh(workspace: str | Path, vertices: np.ndarray, faces: np.ndarray,
     """Bake the workspace's texture cameras onto the mesh (vertices (n,3) in the workspace's world
     units, faces (m,3)); an existing ``atlas`` (e.g. from Blender UVs) skips xatlas.
 
-    ``progress(fraction, stage)`` returning False cancels (raises BakeCancelled).
+    ``progress(fraction, stage)`` returning False cancels (raises :class:`~..errors.Cancelled`).
     """
-    def report(fraction: float, stage: str) -> None:
-        if progress is not None and progress(fraction, stage) is False:
-            raise BakeCancelled(stage)
+    report = checked(progress)
 
     cameras = load_cameras(workspace, role=options.role, roles=roles, frame=options.frame)
     if not cameras:
@@ -81,7 +80,7 @@ def texture_mesh(workspace: str | Path, vertices: np.ndarray, faces: np.ndarray,
     surface = rasterize_atlas(atlas, vertices, faces)
     texel_times = lap()
     result = bake(vertices, faces, surface, cameras, photos, options.bake,
-                  progress=lambda f, s: progress(0.45 + 0.45 * f, s) if progress is not None else None)
+                  progress=part(progress, 0.45, 0.9))
     for key, index in (("seconds", 0), ("cpu_seconds", 1)):
         result.stats[key] = {"atlas": atlas_times[index], "atlas texels": texel_times[index], **result.stats[key]}
     quality = {}
