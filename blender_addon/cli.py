@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Callable
 
 from .errors import AddonError, UsageError
-from .io.atomic import write_atomically, write_json
+from .export.atomic import atomic_dir, write_atomically, write_json
 from .io.plan import ImportOptions
 from .progress import console
 
@@ -468,7 +468,6 @@ def run_export(args: argparse.Namespace) -> int:
     import bpy
 
     from .blender.texture_steps import export_object
-    from .export.atomic import atomic_dir
 
     if args.input.suffix.lower() != ".blend" or not args.input.is_file():
         raise UsageError(f"{args.input}: input: expected an existing .blend file")
@@ -518,7 +517,6 @@ def _process_frames(plan, wanted: list[str] | None) -> list:
 def run_process(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from .export.atomic import atomic_dir
     from .io.plan import plan_import
 
     options = ImportOptions(points=False, background_images=False)

@@ -123,7 +123,8 @@ def test_blender_obj_and_ply_exporters_read_back(tmp_path):
     from plyfile import PlyData
 
     from blender_addon.blender.export import export_obj, export_ply
-    from blender_addon.blender.material import load_image, textured_object
+    from blender_addon.blender.images import load_image
+    from blender_addon.blender.meshes import textured_object
     from blender_addon.export.images import write_texture
 
     v, f = face_mesh()

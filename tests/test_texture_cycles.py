@@ -51,7 +51,8 @@ def test_cycles_render_of_the_baked_model_matches_each_photo(tmp_path):
     import cv2
     from colmap_bridge.evaluate.raster import rasterize
 
-    from blender_addon.blender.material import load_image, textured_object
+    from blender_addon.blender.images import load_image
+    from blender_addon.blender.meshes import textured_object
     from blender_addon.export.images import write_texture
     from blender_addon.texturing.quality import psnr
 

@@ -21,7 +21,8 @@ from ..export.deliverable import open_deliverable, write_json, write_textured_mo
 from ..export.obj import mtl_text
 from ..export.transform import ExportTransform
 from ..errors import TexturingError
-from .material import load_image, textured_object
+from .images import load_image
+from .meshes import textured_object
 
 FORMATS = ("obj", "ply", "glb", "gltf")
 

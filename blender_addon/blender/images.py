@@ -1,4 +1,5 @@
-"""Undistorted photos as camera backgrounds and, optionally, as planes in front of the cameras."""
+"""Images in Blender: texture files as image datablocks, undistorted photos as camera
+backgrounds and, optionally, as planes in front of the cameras."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,9 +13,13 @@ from . import materials
 from .mesh_arrays import mesh_from_arrays
 
 
-def load_image(path: Path) -> bpy.types.Image:
-    image = bpy.data.images.load(str(path), check_existing=True)
-    image.colorspace_settings.name = "sRGB"
+def load_image(path: str | Path, *, linear: bool | None = None, reuse: bool = False) -> bpy.types.Image:
+    """Load an image file; EXR (or ``linear=True``) is tagged linear, anything else sRGB. ``reuse``:
+    the datablock of the same file if one is loaded already (photos shared by cameras)."""
+    path = Path(path)
+    image = bpy.data.images.load(str(path), check_existing=reuse)
+    is_linear = path.suffix.lower() == ".exr" if linear is None else linear
+    image.colorspace_settings.name = "Linear Rec.709" if is_linear else "sRGB"
     return image
 
 

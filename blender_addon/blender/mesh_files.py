@@ -8,7 +8,7 @@ from pathlib import Path
 import bpy
 from mathutils import Matrix
 
-from ..io.atomic import write_atomically
+from ..export.atomic import write_atomically
 from . import meshes
 
 DEFAULT_SCALE = 0.001  # the importer's default: the file's mm shown as metres

@@ -1,12 +1,15 @@
-"""Meshes through Blender's native PLY importer (fast, keeps vertex colours as a colour attribute)."""
+"""Mesh objects: PLY files through Blender's native importer (fast, keeps vertex colours as a colour
+attribute), and textured meshes from arrays."""
 from __future__ import annotations
 
 from pathlib import Path
 
 import bpy
+import numpy as np
 
-from . import materials
 from ..errors import ReconstructionError
+from . import materials
+from .mesh_arrays import mesh_from_arrays
 
 
 def import_ply_mesh(context: bpy.types.Context, path: Path, name: str, scale: float,
@@ -30,4 +33,19 @@ def import_ply_mesh(context: bpy.types.Context, path: Path, name: str, scale: fl
     colours = obj.data.color_attributes
     if len(colours):
         obj.data.materials.append(materials.attribute_colour_material(f"{name} colour", colours[0].name))
+    return obj
+
+
+def textured_object(name: str, vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray,
+                    image: bpy.types.Image, *, collection: bpy.types.Collection | None = None,
+                    matrix_world=None) -> bpy.types.Object:
+    """A new mesh object (vertices (n,3), faces (m,3), corner_uv (m*3,2)) with the unlit material,
+    smooth-shaded, linked to ``collection`` (default: the scene's)."""
+    mesh = mesh_from_arrays(name, vertices, faces, corner_uv=corner_uv)
+    mesh.polygons.foreach_set("use_smooth", np.ones(len(mesh.polygons), dtype=bool))
+    mesh.materials.append(materials.unlit_material(f"{name}_unlit", image))
+    obj = bpy.data.objects.new(name, mesh)
+    (collection or bpy.context.scene.collection).objects.link(obj)
+    if matrix_world is not None:
+        obj.matrix_world = matrix_world
     return obj

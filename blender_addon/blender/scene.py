@@ -139,7 +139,7 @@ def _add_photo(camera, view, plan, options, collection) -> None:
         return
     if not (options.background_images or options.image_planes):
         return
-    image = images.load_image(view.image_path)
+    image = images.load_image(view.image_path, reuse=True)
     if options.background_images:
         images.add_background(camera, image)
     if options.image_planes:

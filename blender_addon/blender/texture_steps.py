@@ -30,7 +30,8 @@ from ..texturing.atlas import Atlas, atlas_from_corner_uv
 from ..texturing.image import srgb_to_linear
 from .export import FORMATS, export_deliverable
 from .jobs import BackgroundJob
-from .material import load_image, unlit_material
+from .images import load_image
+from .materials import unlit_material
 from .mesh_arrays import arrays_from_mesh, corner_uv_from_mesh, set_corner_uv
 
 BAKE_PROPERTY = "colmap_bridge_bake"

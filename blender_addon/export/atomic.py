@@ -1,15 +1,18 @@
-"""Atomic outputs for the add-on: write beside the target, rename over it when complete.
+"""Atomic outputs, the add-on's one writer: write beside the target, rename over it when complete,
+so an interrupted run never leaves a half-written file that looks whole.
 
 (The bridge has its own; the add-on may not import it.)
 """
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Callable
 
 
 @contextlib.contextmanager
@@ -45,6 +48,23 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
 
 def write_text(path: str | Path, text: str) -> Path:
     return write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | Path, data) -> Path:
+    return write_text(path, json.dumps(data, indent=1) + "\n")
+
+
+def write_atomically(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """``write(temporary_path)`` for writers that open the file themselves (Blender's .blend and
+    PLY writers); the temporary path keeps the suffix, as they pick the format from it. Returns
+    the resolved ``path``."""
+    path = Path(path).resolve()
+    with temp_file(path, suffix=path.suffix) as tmp:
+        tmp.unlink()  # the writer creates it, so a writer that writes nothing is caught below
+        write(tmp)
+        if not tmp.is_file():
+            raise OSError(f"{path}: the writer produced no file")
+    return path
 
 
 @contextlib.contextmanager
