@@ -25,7 +25,7 @@ SCRIPTS = Path(__file__).resolve().parent / "addon_scripts"
 def _digest(*roots: Path) -> str:
     h = hashlib.sha256()
     for root in roots:
-        for p in sorted(root.rglob("*")):
+        for p in [root] if root.is_file() else sorted(root.rglob("*")):
             if p.is_file() and "__pycache__" not in p.parts:
                 h.update(str(p.relative_to(REPO)).encode())
                 h.update(p.read_bytes())
@@ -79,8 +79,9 @@ def ground_truth_mesh() -> Path:
 
 
 def sample_output() -> Path:
-    """A bridge output folder built from the sample: workspace, the true mesh as mesh.ply and a fused
-    cloud made of the true mesh's vertices coloured from the texture camera 1C."""
+    """A bridge output folder built from the sample: workspace (import_rig), the true mesh as mesh.ply,
+    a fused cloud made of the true mesh's vertices coloured from the texture camera 1C, and the
+    manifest.json the bridge's writer makes of them."""
     workspace, mesh = sample_workspace(), ground_truth_mesh()
 
     def make(tmp: Path):
@@ -108,17 +109,17 @@ def sample_output() -> Path:
         props = {"nx": normals[:, 0].astype("f4"), "ny": normals[:, 1].astype("f4"), "nz": normals[:, 2].astype("f4"),
                  "red": rgb[:, 0].copy(), "green": rgb[:, 1].copy(), "blue": rgb[:, 2].copy()}
         write_ply(frame / "fused.ply", vertices.astype("f4"), vertex_props=props)
-        info = json.loads((workspace / "workspace.json").read_text())
-        manifest = {
-            "format": "colmap-bridge-output", "version": 1, "units": "mm", "up": [0.0, 1.0, 0.0],
-            "cameras": {name: {"role": role} for name, role in info["roles"].items()},
-            "pairs": info["pairs"],
-            "frames": [{"name": "000", "workspace": "frame_000/workspace", "fused": "frame_000/fused.ply",
-                        "mesh": "frame_000/mesh.ply", "report": None}],
-        }
-        (tmp / "out" / "manifest.json").write_text(json.dumps(manifest, indent=1))
+        # the manifest as the bridge writes it (its writer, not a copy of the format)
+        from colmap_bridge.pipeline.frame import FrameResult
+        from colmap_bridge.rig.capture import load_capture
+        from colmap_bridge.pipeline.run import write_manifest
 
-    return _cached("face_rig_out", make, SAMPLE, REPO / "colmap_bridge") / "out"
+        out = tmp / "out"
+        result = FrameResult(key="000", folder=frame, workspace=frame / "workspace", fused=frame / "fused.ply",
+                             mesh=frame / "mesh.ply", report=frame / "report.json")
+        write_manifest(out, load_capture(SAMPLE), [result], matchers=("patchmatch",))
+
+    return _cached("face_rig_out", make, SAMPLE, REPO / "colmap_bridge", Path(__file__)) / "out"
 
 
 def synthetic_model(root: Path) -> dict[str, Path]:

@@ -2,6 +2,7 @@
 points, mesh, broken inputs, the CLI and the reconstruct operator."""
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -88,8 +89,10 @@ def test_hierarchy_names_units_and_z_up(output, workspace):
     assert sorted(c.name for c in rig.children) == ["1A", "1B", "1C", "2A", "2B", "2C"]
     assert {o.parent for o in result.points + result.meshes} == {frame}
     assert {c["colmap_role"] for c in result.cameras} == {"stereo", "texture"}
-    # Manifest up (+y in the model) becomes +Z; cameras keep unit scale, meshes carry the mm -> m scale.
-    np.testing.assert_allclose(np.array(root.matrix_world)[:3, :3] @ [0, 1, 0], [0, 0, 1], atol=1e-6)
+    # Manifest up (the rig's, close to +y in the model) becomes +Z; cameras keep unit scale, meshes carry
+    # the mm -> m scale.
+    up = np.array(json.loads((output / "manifest.json").read_text())["up"])
+    np.testing.assert_allclose(np.array(root.matrix_world)[:3, :3] @ (up / np.linalg.norm(up)), [0, 0, 1], atol=1e-6)
     for camera in result.cameras:
         np.testing.assert_allclose(np.array(camera.matrix_world.to_scale()), 1.0, atol=1e-6)
         assert camera.matrix_world.col[1].z > 0.9  # image up points up

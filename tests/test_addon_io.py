@@ -11,10 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from blender_addon.io import bridge_process, camera_math, colmap_files, ply
 from blender_addon.errors import ReconstructionError
+from blender_addon.io import bridge_process, camera_math, colmap_files, ply
+from blender_addon.io.colmap_model import read_views
+from blender_addon.io.image_names import ImageName, parse_image_name
 from blender_addon.io.manifest import read_manifest
-from blender_addon.io.plan import detect, plan_import
+from blender_addon.io.plan import detect, photo_source, plan_import
+from blender_addon.io.workspace import read_workspace_info
 from tests import addon_support
 
 
@@ -165,6 +168,77 @@ def test_ply_points_binary_and_ascii(tmp_path):
     (tmp_path / "x.ply").write_text("hello")
     with pytest.raises(ReconstructionError, match="x.ply: not a PLY file"):
         ply.check_points(tmp_path / "x.ply")
+
+
+# Image names -> (camera, frame, role), as the bridge reads a capture (colmap_bridge/rig/capture.py):
+# ROLE_CAMERA_FRAME gives all three; otherwise the stem is the camera and the folder the frame.
+IMAGE_NAMES = [
+    ("frame_000/STEREO_1A_000.png", "1A", "000", "stereo"),
+    ("frame_000/TEXTURE_1C_000.png", "1C", "000", "texture"),
+    ("TEXTURE_2C_017.bmp", "2C", "017", "texture"),  # frames by number at the capture's top
+    ("take_2/stereo_cam3_0004.jpg", "cam3", "0004", "stereo"),  # any case; the name's frame wins
+    ("frame_000/cam01.png", "cam01", "frame_000", None),  # <camera>.<ext> in a frame folder
+    ("left.png", "left", "", None),  # a stereo pair listed by a K/R/t file: frame unknown
+    ("dinoSR0001.png", "dinoSR0001", "", None),  # a turntable image named by its K/R/t file
+    ("MARKERS_1A_000.png", "MARKERS_1A_000", "", None),  # not a role: a plain name
+    ("frame_000/STEREO_1A.png", "STEREO_1A", "frame_000", None),  # no frame number: a plain name
+    ("frame_000/STEREO_1_A_000.png", "STEREO_1_A_000", "frame_000", None),  # camera names are [A-Za-z0-9]+
+]
+
+
+@pytest.mark.parametrize("name, camera, frame, role", IMAGE_NAMES)
+def test_image_names_follow_the_bridge_grammar(name, camera, frame, role):
+    assert parse_image_name(name) == ImageName(camera=camera, frame=frame, role=role)
+
+
+def test_workspace_json_as_the_bridge_writes_it_names_every_view():
+    ws = addon_support.sample_workspace()  # written by colmap_bridge.import_rig
+    info = read_workspace_info(ws)
+    assert info.units == "mm" and info.mm_per_unit == 1.0 and list(info.frames) == ["000"]
+    assert info.roles == {"1A": "stereo", "1B": "stereo", "1C": "texture", "2A": "stereo", "2B": "stereo",
+                          "2C": "texture"}
+    assert sorted(info.pairs) == [("1A", "1B"), ("2A", "2B")]
+    views = read_views(ws / "sparse", ws / "images", info).views
+    assert sorted((v.frame, v.camera_name, v.role) for v in views) == sorted(
+        (frame, camera, info.roles[camera]) for frame, cameras in info.frames.items() for camera in cameras)
+    assert all(v.image_path.is_file() for v in views)
+    # the names the bridge gave these images parse to the same cameras, frames and roles
+    for v in views:
+        assert parse_image_name(v.image_name) == ImageName(camera=v.camera_name, frame=v.frame, role=v.role)
+
+
+def test_workspace_json_faults_name_the_field(tmp_path):
+    assert read_workspace_info(tmp_path) is None  # a COLMAP workspace the bridge did not write
+    for doc, message in [("{", "not readable as JSON"), ("[]", "JSON object"),
+                         ('{"units": "inch"}', "field 'units'"), ('{"frames": {"000": ["a.png"]}}', "field 'frames'"),
+                         ('{"roles": {"1A": 3}}', "field 'roles'"), ('{"format": "other"}', "field 'format'")]:
+        (tmp_path / "workspace.json").write_text(doc)
+        with pytest.raises(ReconstructionError, match=message) as raised:
+            read_workspace_info(tmp_path)
+        assert str(raised.value).startswith(str(tmp_path / "workspace.json"))
+
+
+def test_manifest_as_the_bridge_writes_it(tmp_path):
+    out = addon_support.sample_output()  # manifest.json from colmap_bridge.pipeline.run.write_manifest
+    manifest = read_manifest(out / "manifest.json")
+    written = json.loads((out / "manifest.json").read_text())
+    assert manifest.units == "mm" and manifest.up == pytest.approx(tuple(written["up"]))
+    assert manifest.roles["1C"] == "texture" and ("1A", "1B") in manifest.pairs
+    (frame,) = manifest.frames
+    assert (frame.name, frame.workspace, frame.mesh) == ("000", out / "frame_000" / "workspace",
+                                                         out / "frame_000" / "mesh.ply")
+    # where the bake finds the photos of what was imported from it
+    photos = photo_source(out, "000")
+    assert photos.workspace == frame.workspace and photos.camera_frame is None and photos.roles == manifest.roles
+    ws = addon_support.sample_workspace()
+    assert photo_source(ws, "000").camera_frame == "000" and photo_source(ws / "sparse").workspace == ws
+    two = tmp_path / "out"
+    two.mkdir()
+    (two / "frame_000").symlink_to(out / "frame_000")
+    written["frames"].append({**written["frames"][0], "name": "001"})
+    (two / "manifest.json").write_text(json.dumps(written))
+    with pytest.raises(ReconstructionError, match="field 'frames': no frame named '007'"):
+        photo_source(two, "007")
 
 
 def test_detect_input_kinds(models, tmp_path):

@@ -62,7 +62,8 @@ def test_the_capture_is_found_and_the_mesh_is_in_workspace_millimetres(output, t
     mesh = imported(output)
     capture = texture_steps.capture_of(mesh)
     assert capture.workspace == output / "frame_000" / "workspace" and capture.frame == "000"
-    assert capture.roles["1C"] == "texture" and capture.up == pytest.approx((0.0, 1.0, 0.0))
+    up = json.loads((output / "manifest.json").read_text())["up"]  # the bridge's rig up, close to +y
+    assert capture.roles["1C"] == "texture" and capture.up == pytest.approx(tuple(up))
     vertices, faces = texture_steps.model_arrays(mesh, capture)
     # through the importer's Z-up turn and 0.001 scale and back: the bridge's world mm
     assert np.abs(vertices - truth[0]).max() < 1e-3 and np.array_equal(faces, truth[1])
@@ -90,7 +91,7 @@ def test_bake_operator_textures_the_mesh_as_the_photos_show_it(baked, output, tr
     assert bpy.ops.colmap_bridge.export.poll()
 
 
-def test_export_operator_writes_the_deliverable_in_the_chosen_units_and_axes(baked, truth, tmp_path):
+def test_export_operator_writes_the_deliverable_in_the_chosen_units_and_axes(baked, output, truth, tmp_path):
     from plyfile import PlyData
 
     out = tmp_path / "deliverable"
@@ -105,7 +106,8 @@ def test_export_operator_writes_the_deliverable_in_the_chosen_units_and_axes(bak
     assert not any(p.endswith(".exr") or p.endswith(".gltf") for p in files)
     ply = PlyData.read(str(out / "models" / f"{name}.ply"))
     xyz = np.stack([ply["vertex"][k] for k in "xyz"], axis=1)
-    expected = ExportTransform(scale=1.0, up=(0.0, 1.0, 0.0), up_axis="Z").points(truth[0])
+    up = tuple(json.loads((output / "manifest.json").read_text())["up"])  # the rig's up becomes +Z
+    expected = ExportTransform(scale=1.0, up=up, up_axis="Z").points(truth[0])
     assert len(xyz) == len(truth[0]) and np.abs(xyz - expected).max() < 1e-2
     assert json.loads((out / "metadata" / "parameters.json").read_text())["export"]["up_axis"] == "Z"
 

@@ -10,8 +10,8 @@ import pytest
 from blender_addon.texturing import quality
 from blender_addon.texturing.atlas import AtlasOptions, atlas_from_corner_uv, make_atlas, rasterize_atlas
 from blender_addon.texturing.bake import BakeOptions, bake
-from blender_addon.texturing.cameras import load_cameras, parse_image_name, read_photo
-from blender_addon.errors import TexturingError
+from blender_addon.texturing.cameras import load_cameras, read_photo
+from blender_addon.errors import ReconstructionError, TexturingError
 from blender_addon.texturing.fill import dilate, push_pull, push_pull_points
 from blender_addon.texturing.image import erode_distance, linear_to_srgb, photo_to_linear, srgb_to_linear
 from blender_addon.texturing.raster import coverage, depth_buffer, fragments
@@ -91,11 +91,8 @@ def test_camera_errors_name_file_and_field(tmp_path):
     shutil.copytree(ws / "distorted" / "sparse", fake / "sparse")
     with pytest.raises(TexturingError, match=r"sparse.*model.*OPENCV.*PINHOLE"):
         load_cameras(fake)
-    with pytest.raises(TexturingError, match="cameras.bin"):
+    with pytest.raises(ReconstructionError, match="cameras.bin"):
         load_cameras(tmp_path / "nothing")
-    with pytest.raises(TexturingError, match="image name"):
-        parse_image_name("frame_000/photo.png")
-    assert parse_image_name("frame_000/TEXTURE_1C_000.png") == ("TEXTURE", "1C", "000")
     cam = load_cameras(ws)[0]
     small = tmp_path / "small.png"
     import cv2
@@ -104,7 +101,7 @@ def test_camera_errors_name_file_and_field(tmp_path):
     with pytest.raises(TexturingError, match=r"small.png: field .size.: image is 12x10"):
         read_photo(cam, small)
     (fake / "workspace.json").write_text("{not json")
-    with pytest.raises(TexturingError, match="workspace.json"):
+    with pytest.raises(ReconstructionError, match="workspace.json"):
         load_cameras(fake)
 
 

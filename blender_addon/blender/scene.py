@@ -106,7 +106,7 @@ def _build(context: bpy.types.Context, plan: ImportPlan, options: ImportOptions)
                 if options.cameras:
                     camera = cameras.make_camera(view, name, plan.scale, clip, collection)
                     camera.parent = rig_empties[view.rig]
-                    camera["colmap_role"] = plan.roles.get(view.camera_name, "")
+                    camera["colmap_role"] = plan.roles.get(view.camera_name, view.role)
                     _add_photo(camera, view, plan, options, collection)
                     result.cameras.append(camera)
                 progress.step(f"camera {name}")

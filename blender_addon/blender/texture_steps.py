@@ -2,7 +2,7 @@
 
 Where the photos are: the importer records the source on the root empty (``colmap_source``,
 ``colmap_scale``) and the frame on the frame empty (``colmap_frame``); :func:`capture_of` walks up
-from a mesh to find them and the texture cameras' workspace. The bake works in the workspace's
+from a mesh to find them, and :func:`..io.plan.photo_source` finds the texture cameras' workspace. The bake works in the workspace's
 world units (the mesh's local coordinates taken through the object's transform relative to the
 root), so a mesh moved or re-parented in Blender still lines up with the photos.
 
@@ -23,8 +23,8 @@ import numpy as np
 
 from ..export.transform import ExportTransform
 from ..progress import Progress, part
-from ..errors import ReconstructionError, SceneError
-from ..io.manifest import UNITS, read_manifest
+from ..errors import SceneError
+from ..io.plan import photo_source
 from ..texturing import AtlasOptions, BakeOptions, TextureOptions, load_cameras, texture_mesh
 from ..texturing.atlas import Atlas, atlas_from_corner_uv
 from ..texturing.image import srgb_to_linear
@@ -76,35 +76,17 @@ def capture_of(obj: bpy.types.Object) -> Capture:
     if root is None:
         raise SceneError(f"object {obj.name!r} was not imported by colmap-bridge (no 'colmap_source' on it or a "
                          "parent): import the reconstruction with File > Import > COLMAP Reconstruction")
-    source = Path(root["colmap_source"])
     frame = str(frame_empty["colmap_frame"]) if frame_empty is not None else None
-    roles, up, mm_per_unit = None, None, 1.0
-    if source.name == "manifest.json":
-        manifest = read_manifest(source)
-        entry = next((f for f in manifest.frames if f.name == frame), None)
-        if entry is None:
-            entry = manifest.frames[0] if len(manifest.frames) == 1 else None
-        if entry is None:
-            raise ReconstructionError(source, f"field 'frames': no frame named {frame!r} (object {obj.name!r})")
-        workspace, roles, up, mm_per_unit = entry.workspace, dict(manifest.roles), manifest.up, UNITS[manifest.units]
-        frame = entry.name if frame else None
-    elif (source / "sparse").is_dir():
-        workspace = source
-    elif source.name == "sparse" and (source.parent / "images").is_dir():
-        workspace = source.parent
-    else:
-        raise ReconstructionError(source, "a bare sparse model has no undistorted photos to bake from: import the "
-                                          "dense workspace or the bridge's output folder")
-    if not (workspace / "images").is_dir():
-        raise ReconstructionError(workspace, "no images/ folder: the texture photos are missing")
+    photos = photo_source(root["colmap_source"], frame)
     scale = float(root.get("colmap_scale", 1.0))
     root_matrix = np.array(root.matrix_world, dtype=np.float64)
     model_from_local = np.diag([1 / scale] * 3 + [1.0]) @ np.linalg.inv(root_matrix) @ np.array(obj.matrix_world)
+    up = photos.up
     if up is None:  # the importer turned the rig's up onto +Z (or kept the axes: then +Z it is)
         up = tuple(root_matrix[:3, :3].T @ np.array([0.0, 0.0, 1.0]))
-    return Capture(source=source, workspace=workspace, frame=frame, roles=roles, up=tuple(map(float, up)),
-                   mm_per_unit=mm_per_unit, model_from_local=model_from_local,
-                   camera_frame=None if source.name == "manifest.json" else frame)
+    return Capture(source=photos.source, workspace=photos.workspace, frame=photos.frame, roles=photos.roles,
+                   up=tuple(map(float, up)), mm_per_unit=photos.mm_per_unit, model_from_local=model_from_local,
+                   camera_frame=photos.camera_frame)
 
 
 def _triangulate(mesh: bpy.types.Mesh) -> None:

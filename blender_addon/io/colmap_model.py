@@ -1,7 +1,6 @@
 """A COLMAP model (pycolmap 4 binary or COLMAP 3.x/4.x text) as plain camera views, checked first."""
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,11 +8,10 @@ import numpy as np
 
 from . import colmap_files
 from ..errors import ReconstructionError
+from .image_names import parse_image_name
+from .workspace import WorkspaceInfo
 
 PINHOLE_MODELS = {"SIMPLE_PINHOLE", "PINHOLE"}
-# Image names like "frame_000/STEREO_1A_000.png": role prefix, camera name, frame number.
-_RIG_NAME = re.compile(r"^(?:(?:STEREO|TEXTURE)_)(?P<camera>.+?)(?:_(?P<frame>\d+))?$")
-_FRAME_FOLDER = re.compile(r"^frame_(?P<frame>.+)$")
 
 
 @dataclass(frozen=True)
@@ -35,6 +33,7 @@ class CameraView:
     rig: str  # grouping key, "" when the model has no multi-camera rig
     frame: str  # grouping key, "" when nothing says which instant an image belongs to
     image_path: Path | None
+    role: str = ""  # "stereo" | "texture" from workspace.json or the image name, "" when neither says
 
     @property
     def is_pinhole(self) -> bool:
@@ -49,12 +48,15 @@ class ModelViews:
 
 
 def read_views(model_dir: str | Path, image_dir: str | Path | None = None,
-               names: dict[str, tuple[str, str]] | None = None) -> ModelViews:
+               workspace: WorkspaceInfo | None = None) -> ModelViews:
     """Check and read the model in `model_dir`.
 
-    image_dir: where the images live (None: not looked up). names: image name -> (frame, camera)
-    from the bridge's workspace.json; other images are named from their file names.
+    image_dir: where the images live (None: not looked up). workspace: the bridge's workspace.json,
+    which says each image's frame, camera and role; images it does not list are named by
+    :func:`.image_names.parse_image_name`.
     """
+    names = workspace.image_names() if workspace is not None else {}
+    roles = workspace.roles if workspace is not None else {}
     model_dir = Path(model_dir)
     summary = colmap_files.check_model(model_dir)
     import pycolmap
@@ -74,7 +76,8 @@ def read_views(model_dir: str | Path, image_dir: str | Path | None = None,
             continue
         camera = reconstruction.cameras[image.camera_id]
         pose = image.cam_from_world()
-        frame, camera_name = _names(image.name, names)
+        parsed = parse_image_name(image.name)
+        frame, camera_name = names.get(image.name, (parsed.frame, parsed.camera))
         rig = ""
         if image.frame_id in reconstruction.frames:
             rig_id = reconstruction.frames[image.frame_id].rig_id
@@ -90,7 +93,7 @@ def read_views(model_dir: str | Path, image_dir: str | Path | None = None,
             fx=float(camera.focal_length_x), fy=float(camera.focal_length_y),
             cx=float(camera.principal_point_x), cy=float(camera.principal_point_y),
             rotation=np.array(pose.rotation.matrix(), np.float64), translation=np.array(pose.translation, np.float64),
-            rig=rig, frame=frame, image_path=path))
+            rig=rig, frame=frame, image_path=path, role=roles.get(camera_name) or parsed.role or ""))
     if unposed:
         warnings.append(f"{model_dir}: {len(unposed)} image(s) without a pose skipped ({', '.join(unposed[:5])})")
     if not views:
@@ -101,21 +104,6 @@ def read_views(model_dir: str | Path, image_dir: str | Path | None = None,
         warnings.append(f"{model_dir}: cameras {', '.join(distorted)} have lens distortion, which Blender cameras "
                         "cannot show; import the undistorted dense workspace for exact overlays")
     return ModelViews(model_dir, views, warnings)
-
-
-def _names(image_name: str, names: dict[str, tuple[str, str]] | None) -> tuple[str, str]:
-    """(frame key, camera name) of an image."""
-    if names and image_name in names:
-        return names[image_name]
-    path = Path(image_name)
-    frame = ""
-    folder = _FRAME_FOLDER.match(path.parent.name) if path.parent.name else None
-    if folder:
-        frame = folder["frame"]
-    match = _RIG_NAME.match(path.stem)
-    if match:
-        return frame or (match["frame"] or ""), match["camera"]
-    return frame, path.stem
 
 
 def missing_images(views: list[CameraView]) -> list[Path]:

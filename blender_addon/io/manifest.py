@@ -1,16 +1,15 @@
 """The bridge's output folder description (manifest.json, format "colmap-bridge-output", version 1)."""
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import ReconstructionError
+from .json_doc import field_error, read_json_object
 
 FORMAT = "colmap-bridge-output"
 VERSIONS = {1}
-UNITS = {"mm": 1.0, "m": 1000.0}  # millimetres per unit
+UNITS = {"mm": 1.0, "m": 1000.0}  # millimetres per unit (the workspace.json units too)
 
 
 @dataclass(frozen=True)
@@ -35,18 +34,10 @@ class Manifest:
 def read_manifest(path: str | Path) -> Manifest:
     """Read and check manifest.json; every referenced path must exist. Raises ReconstructionError."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ReconstructionError(path, "missing: expected the bridge's manifest.json") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ReconstructionError(path, f"not readable as JSON: {error}") from None
-    if not isinstance(data, dict):
-        raise ReconstructionError(path, "expected a JSON object at the top level")
+    data = read_json_object(path, "the bridge's manifest.json")
 
     def fail(field_name: str, expected: str, got=None):
-        shown = "" if got is None else f", got {got!r}"
-        raise ReconstructionError(path, f"expected {expected}{shown}", field=field_name)
+        raise field_error(path, field_name, expected, got)
 
     if data.get("format") != FORMAT:
         fail("format", f'"{FORMAT}"', data.get("format"))

@@ -5,8 +5,7 @@ sparse/), or a bare sparse model folder (cameras/images/points3D, .bin or .txt).
 """
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,7 @@ from . import camera_math, colmap_files, ply
 from .colmap_model import CameraView, missing_images, read_views
 from ..errors import ReconstructionError
 from .manifest import UNITS, read_manifest
+from .workspace import WorkspaceInfo, read_workspace_info
 
 
 @dataclass(kw_only=True)
@@ -106,10 +106,10 @@ def plan_import(path: str | Path, options: ImportOptions | None = None) -> Impor
                 ply.check_mesh(frames[-1].mesh)
         name = path.parent.name
     elif kind == "workspace":
-        frames = _group(_workspace_views(path, warnings))
-        info = _workspace_info(path)
-        roles = dict(info.get("roles", {}))
-        unit_mm = UNITS.get(info.get("units", "mm"), 1.0)
+        info = read_workspace_info(path)
+        frames = _group(_workspace_views(path, warnings, info=info))
+        if info is not None:
+            roles, unit_mm = dict(info.roles), info.mm_per_unit
         name = path.name
     else:
         image_dir = next((p / "images" for p in (path.parent, path.parent.parent) if (p / "images").is_dir()), None)
@@ -134,38 +134,64 @@ def plan_import(path: str | Path, options: ImportOptions | None = None) -> Impor
                       scale=options.scale * unit_mm, roles=roles, warnings=warnings)
 
 
-def _workspace_info(workspace: Path) -> dict:
-    path = workspace / "workspace.json"
-    if not path.is_file():
-        return {}
-    try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ReconstructionError(path, f"not readable as JSON: {error}") from None
-    return info if isinstance(info, dict) else {}
+@dataclass(frozen=True)
+class PhotoSource:
+    """Where the undistorted photos of an imported reconstruction are (for the bake and the export).
+
+    workspace: the dense workspace (a PINHOLE model in sparse/, the photos in images/). A bridge
+    output folder has one workspace per frame, so ``camera_frame`` (the frame filter for the
+    workspace's images) is None there and the import's frame elsewhere. roles and up come from
+    the manifest (None: not recorded; the workspace's roles then apply)."""
+
+    source: Path
+    workspace: Path
+    frame: str | None
+    camera_frame: str | None
+    roles: dict[str, str] | None
+    up: tuple[float, float, float] | None
+    mm_per_unit: float
 
 
-def _workspace_views(workspace: Path, warnings: list[str], frame: str | None = None) -> list[CameraView]:
-    """Views of a dense workspace (sparse/ + images/), named from workspace.json when present."""
-    sparse = workspace / "sparse"
-    names = {}
-    frames = _workspace_info(workspace).get("frames", {})
-    if isinstance(frames, dict):
-        for key, cameras in frames.items():
-            if isinstance(cameras, dict):
-                names.update({str(image): (str(key), str(camera)) for camera, image in cameras.items()})
-    model = read_views(sparse, workspace / "images", names)
+def photo_source(source: str | Path, frame: str | None = None) -> PhotoSource:
+    """The photos of the reconstruction an import read from ``source`` (what :func:`detect` accepts),
+    for its ``frame`` (the frame key the import recorded, None for none). Raises ReconstructionError
+    when there are none to bake from."""
+    kind, path = detect(source)
+    if kind == "output":
+        manifest = read_manifest(path)
+        entry = next((f for f in manifest.frames if f.name == frame), None)
+        if entry is None and len(manifest.frames) == 1:
+            entry = manifest.frames[0]
+        if entry is None:
+            raise ReconstructionError(path, f"no frame named {frame!r}", field="frames")
+        photos = PhotoSource(source=path, workspace=entry.workspace, frame=entry.name if frame else None,
+                             camera_frame=None, roles=dict(manifest.roles), up=manifest.up,
+                             mm_per_unit=UNITS[manifest.units])
+    else:
+        if kind == "workspace":
+            workspace = path
+        elif path.name == "sparse" and (path.parent / "images").is_dir():
+            workspace = path.parent
+        else:
+            raise ReconstructionError(path, "a bare sparse model has no undistorted photos to bake from: import the "
+                                            "dense workspace or the bridge's output folder")
+        info = read_workspace_info(workspace)
+        photos = PhotoSource(source=path, workspace=workspace, frame=frame, camera_frame=frame, roles=None, up=None,
+                             mm_per_unit=info.mm_per_unit if info is not None else 1.0)
+    if not (photos.workspace / "images").is_dir():
+        raise ReconstructionError(photos.workspace, "no images/ folder: the texture photos are missing")
+    return photos
+
+
+def _workspace_views(workspace: Path, warnings: list[str], frame: str | None = None, *,
+                     info: WorkspaceInfo | None = None) -> list[CameraView]:
+    """Views of a dense workspace (sparse/ + images/), named from workspace.json (``info``, read
+    here when not given) when present."""
+    model = read_views(workspace / "sparse", workspace / "images", info or read_workspace_info(workspace))
     warnings += model.warnings
-    views = model.views
-    if frame is not None:
-        views = [_with_frame(v, frame) for v in views]
-    return views
-
-
-def _with_frame(view: CameraView, frame: str) -> CameraView:
-    from dataclasses import replace
-
-    return replace(view, frame=frame)
+    if frame is None:
+        return model.views
+    return [replace(v, frame=frame) for v in model.views]
 
 
 def _group(views: list[CameraView]) -> list[FramePlan]:

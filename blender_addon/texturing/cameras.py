@@ -5,18 +5,14 @@ Pixel convention (COLMAP's): x right, y down, z forward; the centre of the top-l
 """
 from __future__ import annotations
 
-import json
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import TexturingError
-
-# "frame_000/TEXTURE_1C_000.png": role prefix, camera name, frame number.
-IMAGE_NAME = re.compile(r"^(?:.*/)?(?P<role>[A-Za-z]+)_(?P<camera>.+)_(?P<frame>\d+)\.[A-Za-z0-9]+$")
-WORKSPACE_FILE = "workspace.json"
+from ..io.colmap_model import read_views
+from ..io.workspace import read_workspace_info
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -60,62 +56,32 @@ class PinholeCamera:
                 "image": str(self.image_path) if self.image_path is not None else None}
 
 
-def parse_image_name(name: str) -> tuple[str, str, str]:
-    """"frame_000/TEXTURE_1C_000.png" -> ("TEXTURE", "1C", "000")."""
-    m = IMAGE_NAME.match(name)
-    if m is None:
-        raise TexturingError(f"image name {name!r} is not ROLE_CAMERA_FRAME.ext", field="image name")
-    return m["role"], m["camera"], m["frame"]
-
-
-def workspace_roles(workspace: str | Path) -> dict[str, str]:
-    """Camera name -> role from the workspace's workspace.json (empty if the file is absent)."""
-    path = Path(workspace) / WORKSPACE_FILE
-    if not path.is_file():
-        return {}
-    try:
-        roles = json.loads(path.read_text(encoding="utf-8")).get("roles", {})
-    except (OSError, ValueError) as e:
-        raise TexturingError(f"not readable JSON ({e})", file=path) from None
-    if not isinstance(roles, dict):
-        raise TexturingError("expected an object camera -> role", file=path, field="roles")
-    return {str(k): str(v) for k, v in roles.items()}
-
-
 def load_cameras(workspace: str | Path, *, role: str | None = "texture", roles: dict[str, str] | None = None,
                  frame: str | None = None) -> list[PinholeCamera]:
     """The PINHOLE cameras of an undistorted workspace (``workspace/sparse``, images in ``workspace/images``).
 
-    ``roles`` (camera -> role, e.g. from the manifest) defaults to workspace.json's, falling back
-    to the image name's prefix; only cameras whose role equals ``role`` are returned (all if
-    None), for one ``frame`` ("000") or all frames, sorted by camera name.
+    Cameras, frames and roles are the import's (:func:`..io.colmap_model.read_views`: workspace.json,
+    else the image names); ``roles`` (camera -> role, e.g. the manifest's) overrides the roles.
+    Only cameras whose role equals ``role`` are returned (all if None), for one ``frame`` ("000")
+    or all frames, sorted by camera name. Raises ReconstructionError for an unreadable model,
+    TexturingError for a distorted one.
     """
-    import pycolmap
-
     workspace = Path(workspace)
     sparse = workspace / "sparse"
-    if not (sparse / "cameras.bin").is_file() and not (sparse / "cameras.txt").is_file():
-        raise TexturingError("no COLMAP model (cameras.bin) in the workspace's sparse/ folder", file=sparse)
-    try:
-        rec = pycolmap.Reconstruction(str(sparse))
-    except Exception as e:  # pycolmap raises plain RuntimeError/ValueError on bad models
-        raise TexturingError(f"not a readable COLMAP model ({e})", file=sparse) from None
-    roles = roles if roles is not None else workspace_roles(workspace)
+    model = read_views(sparse, workspace / "images", read_workspace_info(workspace))
     cameras = []
-    for image in rec.images.values():
-        prefix, name, image_frame = parse_image_name(image.name)
-        if frame is not None and image_frame != frame:
+    for view in model.views:
+        if frame is not None and view.frame != frame:
             continue
-        if role is not None and roles.get(name, prefix.lower()) != role:
+        if role is not None and (roles.get(view.camera_name, view.role) if roles is not None else view.role) != role:
             continue
-        cam = rec.cameras[image.camera_id]
-        if cam.model.name not in ("PINHOLE", "SIMPLE_PINHOLE"):
-            raise TexturingError(f"camera {image.camera_id} of {image.name} is {cam.model.name}, expected PINHOLE "
+        if not view.is_pinhole:
+            raise TexturingError(f"camera {view.camera_id} of {view.image_name} is {view.model}, expected PINHOLE "
                                  "(use the undistorted dense workspace)", file=sparse, field="model")
-        m = np.asarray(image.cam_from_world().matrix(), dtype=np.float64)
-        cameras.append(PinholeCamera(name=name, K=np.asarray(cam.calibration_matrix(), dtype=np.float64),
-                                     R=m[:, :3].copy(), t=m[:, 3].copy(), width=int(cam.width),
-                                     height=int(cam.height), image_path=workspace / "images" / image.name))
+        K = np.array([[view.fx, 0.0, view.cx], [0.0, view.fy, view.cy], [0.0, 0.0, 1.0]])
+        cameras.append(PinholeCamera(name=view.camera_name, K=K, R=np.ascontiguousarray(view.rotation),
+                                     t=np.ascontiguousarray(view.translation),
+                                     width=view.width, height=view.height, image_path=view.image_path))
     return sorted(cameras, key=lambda c: (c.name, str(c.image_path)))
 
 
