@@ -315,11 +315,13 @@ def run_fill_holes(args: argparse.Namespace) -> int:
 
 
 def _configure_smooth(parser: argparse.ArgumentParser) -> None:
+    from .geometry import PRESETS
     from .geometry.smoothing import Method
+    from .options import SmoothSettings
 
     _configure_mesh_step(parser)
-    parser.add_argument("--preset", type=int, choices=(0, 2), default=0,
-                        help="legacy ftype: 0 light (Taubin), 2 aggressive (bilateral + Taubin); default 0")
+    parser.add_argument("--preset", type=int, choices=sorted(PRESETS), default=SmoothSettings().preset,
+                        help="legacy ftype: 0 light (Taubin), 2 aggressive (bilateral + Taubin); default %(default)s")
     parser.add_argument("--method", choices=[m.value for m in Method], help="override the preset's method")
     parser.add_argument("--iterations", type=_number(int, lambda v: v >= 1, "a whole number >= 1"), metavar="N",
                         help="override the preset's iteration count")
@@ -328,52 +330,62 @@ def _configure_smooth(parser: argparse.ArgumentParser) -> None:
 @subcommand("smooth", "smooth a mesh (legacy ftype presets 0 light, 2 aggressive)", _configure_smooth)
 def run_smooth(args: argparse.Namespace) -> int:
     from .blender.mesh_steps import smooth_objects
+    from .options import SmoothSettings
 
-    return _run_mesh_step(args, lambda objects: smooth_objects(objects, args.preset, args.method, args.iterations,
-                                                               console))
+    settings = SmoothSettings(preset=args.preset, method=args.method, iterations=args.iterations)
+    return _run_mesh_step(args, lambda objects: smooth_objects(objects, settings, console))
 
 
 # --- texture: bake, export, process ----------------------------------------------------------
 
 def _configure_bake_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--resolution", type=_number(int, lambda v: 16 <= v <= 16384, "a whole number 16..16384"),
-                        default=4096, metavar="TEXELS", help="texture size (square, default %(default)s)")
-    parser.add_argument("--padding", type=_number(int, lambda v: v >= 0, "a whole number >= 0"), default=4,
+    from .options import ATLAS_METHODS, RESOLUTIONS, BakeSettings
+
+    defaults, (low, high) = BakeSettings(), RESOLUTIONS
+    parser.add_argument("--resolution", type=_number(int, lambda v: low <= v <= high, f"a whole number {low}..{high}"),
+                        default=defaults.resolution, metavar="TEXELS", help="texture size (square, default %(default)s)")
+    parser.add_argument("--padding", type=_number(int, lambda v: v >= 0, "a whole number >= 0"), default=defaults.padding,
                         metavar="TEXELS", help="gutter between charts (default %(default)s)")
-    parser.add_argument("--atlas", choices=("smart", "xatlas"), default="smart",
-                        help="UV atlas: Blender's Smart UV Project (default, seconds) or xatlas (minutes)")
+    parser.add_argument("--atlas", choices=ATLAS_METHODS, default=defaults.atlas,
+                        help="UV atlas: Blender's Smart UV Project (smart, seconds) or xatlas (minutes); "
+                             "default %(default)s")
     parser.add_argument("--no-quality", action="store_true", help="skip the PSNR re-rendering of the quality report")
 
 
-def _bake_settings(args: argparse.Namespace, texture_format: str = "png"):
-    from .blender.texture_steps import BakeSettings
+def _bake_settings(args: argparse.Namespace, texture_format: str | None = None):
+    from .options import BakeSettings
 
     return BakeSettings(resolution=args.resolution, padding=args.padding, atlas=args.atlas,
-                        texture_format=texture_format, quality=not args.no_quality)
+                        texture_format=texture_format or BakeSettings().texture_format, quality=not args.no_quality)
 
 
 def _configure_export_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--formats", type=_formats, default=("obj", "ply", "glb", "gltf"), metavar="LIST",
-                        help="comma-separated: obj,ply,glb,gltf (default all)")
-    parser.add_argument("--units", choices=("m", "cm", "mm"), default="m", help="file units (default %(default)s)")
-    parser.add_argument("--up-axis", choices=("Y", "Z", "-Y", "-Z", "X", "-X"), default="Y",
+    from .options import FILE_UNITS_MM, FORMATS, UP_AXES, ExportSettings
+
+    defaults = ExportSettings()
+    parser.add_argument("--formats", type=_formats, default=defaults.formats, metavar="LIST",
+                        help=f"comma-separated: {','.join(FORMATS)} (default {','.join(defaults.formats)})")
+    parser.add_argument("--units", choices=tuple(FILE_UNITS_MM), default=defaults.units,
+                        help="file units (default %(default)s)")
+    parser.add_argument("--up-axis", choices=UP_AXES, default=defaults.up_axis,
                         help="file axis the rig's up becomes in OBJ/PLY (default %(default)s; glTF is always +Y)")
     parser.add_argument("--no-exr", action="store_true", help="PNG texture only")
 
 
 def _formats(text: str) -> tuple[str, ...]:
+    from .options import FORMATS as known
+
     chosen = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
-    known = ("obj", "ply", "glb", "gltf")
     if not chosen or any(f not in known for f in chosen):
         raise argparse.ArgumentTypeError(f"{text!r}: expected a comma-separated list of {', '.join(known)}")
     return chosen
 
 
 def _export_settings(args: argparse.Namespace):
-    from .blender.texture_steps import ExportSettings
+    from .options import TEXTURE_FILES, ExportSettings
 
     return ExportSettings(formats=args.formats, units=args.units, up_axis=args.up_axis,
-                          textures=("png",) if args.no_exr else ("png", "exr"))
+                          textures=("png",) if args.no_exr else TEXTURE_FILES)
 
 
 def _deliverable_path(path: Path, sources: list[Path]) -> Path:
@@ -415,7 +427,9 @@ def _configure_bake(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--object", action="append", metavar="NAME",
                         help="mesh to bake (repeat for several; default: every imported mesh)")
     _configure_bake_options(parser)
-    parser.add_argument("--texture-format", choices=("png", "exr"), default="png",
+    from .options import TEXTURE_FORMATS, BakeSettings
+
+    parser.add_argument("--texture-format", choices=TEXTURE_FORMATS, default=BakeSettings().texture_format,
                         help="how the texture is packed into the .blend (default %(default)s)")
     parser.add_argument("--report", type=Path, metavar="REPORT.json", help="write the bake report here as JSON")
 

@@ -6,10 +6,17 @@ from pathlib import Path
 
 import bpy
 
-from .io.bridge_process import BridgeProcess, bridge_command
 from .errors import AddonError, Cancelled
+from .geometry import CleanupOptions, HoleOptions, OuterBorder
+from .io.bridge_process import BridgeProcess, bridge_command
 from .io.plan import ImportOptions
+from .options import (ATLAS_METHODS, FILE_UNITS_MM, RESOLUTIONS, TEXTURE_FILES, TEXTURE_FORMATS, UP_AXES,
+                      BakeSettings, ExportSettings, SmoothSettings)
 from .preferences import bridge_settings
+
+# Property defaults come from the options dataclasses the CLI reads too (one place for each default).
+_IMPORT, _CLEANUP, _HOLES, _SMOOTH = ImportOptions(), CleanupOptions(), HoleOptions(), SmoothSettings()
+_BAKE, _EXPORT = BakeSettings(), ExportSettings()
 
 
 def _options(op) -> ImportOptions:
@@ -38,18 +45,18 @@ class ImportSettings:
     """Import options shared by the import operator and the reconstruct operator's import."""
 
     scale: bpy.props.FloatProperty(
-        name="Scale", default=0.001, min=1e-9, soft_max=1.0, precision=4,
+        name="Scale", default=_IMPORT.scale, min=1e-9, soft_max=1.0, precision=4,
         description="Scene units per model unit: 0.001 turns the bridge's millimetres into metres")
     z_up: bpy.props.BoolProperty(
-        name="Z up", default=True,
+        name="Z up", default=_IMPORT.z_up,
         description="Turn the rig's up (manifest 'up', else the cameras' mean image up) to +Z")
-    background_images: bpy.props.BoolProperty(name="Camera backgrounds", default=True,
+    background_images: bpy.props.BoolProperty(name="Camera backgrounds", default=_IMPORT.background_images,
                                                description="Show each undistorted photo behind its camera view")
-    image_planes: bpy.props.BoolProperty(name="Image planes", default=False,
+    image_planes: bpy.props.BoolProperty(name="Image planes", default=_IMPORT.image_planes,
                                          description="Add a textured plane filling each camera's view")
-    points: bpy.props.BoolProperty(name="Point cloud", default=True, description="Import fused.ply as points")
-    mesh: bpy.props.BoolProperty(name="Mesh", default=True, description="Import mesh.ply")
-    point_radius: bpy.props.FloatProperty(name="Point radius (mm)", default=0.5, min=0.0,
+    points: bpy.props.BoolProperty(name="Point cloud", default=_IMPORT.points, description="Import fused.ply as points")
+    mesh: bpy.props.BoolProperty(name="Mesh", default=_IMPORT.mesh, description="Import mesh.ply")
+    point_radius: bpy.props.FloatProperty(name="Point radius (mm)", default=_IMPORT.point_radius, min=0.0,
                                           description="Radius of the rendered points, in model units")
 
 
@@ -297,10 +304,11 @@ class COLMAP_BRIDGE_OT_clean_mesh(MeshStep, bpy.types.Operator):
     bl_label = "Clean Mesh"
 
     merge_distance: bpy.props.FloatProperty(
-        name="Merge distance (mm)", default=1e-4, min=0.0, precision=5,
+        name="Merge distance (mm)", default=_CLEANUP.merge_distance_mm, min=0.0, precision=5,
         description="Vertices closer than this (same grid cell) are merged; 0 merges exact duplicates only")
     min_island_faces: bpy.props.IntProperty(
-        name="Min island faces", default=20, min=0, description="Pieces with fewer faces are removed")
+        name="Min island faces", default=_CLEANUP.min_island_faces, min=0,
+        description="Pieces with fewer faces are removed")
 
     def execute(self, context):
         from .blender.mesh_steps import clean_objects, mesh_targets
@@ -325,17 +333,18 @@ class COLMAP_BRIDGE_OT_fill_holes(ThreadedStep, MeshStep, bpy.types.Operator):
     bl_label = "Fill Holes"
 
     max_diameter: bpy.props.FloatProperty(
-        name="Max hole diameter (mm)", default=40.0, min=0.0, soft_max=200.0,
+        name="Max hole diameter (mm)", default=_HOLES.max_diameter_mm, min=0.0, soft_max=200.0,
         description="Holes wider than this are left open (and listed as skipped in the report)")
-    max_edges: bpy.props.IntProperty(name="Max edges", default=600, min=3,
+    max_edges: bpy.props.IntProperty(name="Max edges", default=_HOLES.max_edges, min=3,
                                      description="Holes with more boundary edges are left open")
     outer_border: bpy.props.EnumProperty(
-        name="Outer border", default='largest',
-        items=(('largest', "Largest loop", "The longest boundary loop of the mesh is the scan's border: kept open"),
-               ('per_island', "Largest per piece", "Each connected piece keeps its longest loop open"),
-               ('none', "None", "Every loop is a hole (closed objects)")))
+        name="Outer border", default=OuterBorder(_HOLES.outer_border).value,
+        items=((OuterBorder.LARGEST.value, "Largest loop",
+                "The longest boundary loop of the mesh is the scan's border: kept open"),
+               (OuterBorder.PER_ISLAND.value, "Largest per piece", "Each connected piece keeps its longest loop open"),
+               (OuterBorder.NONE.value, "None", "Every loop is a hole (closed objects)")))
     fairing_order: bpy.props.EnumProperty(
-        name="Fairing", default='2',
+        name="Fairing", default=str(_HOLES.fairing_order),
         items=(('2', "Curvature (C1)", "Bi-Laplacian: the patch continues the surrounding tangent planes"),
                ('1', "Membrane (C0)", "Laplacian: the patch meets the surroundings, tangents may kink"),
                ('0', "None", "Refined triangulation only")))
@@ -366,7 +375,7 @@ class COLMAP_BRIDGE_OT_smooth(MeshStep, bpy.types.Operator):
     bl_label = "Smooth"
 
     preset: bpy.props.EnumProperty(
-        name="Preset", default='0',
+        name="Preset", default=str(_SMOOTH.preset),
         items=(('0', "Light", "Legacy ftype 0: 5 Taubin iterations"),
                ('2', "Aggressive", "Legacy ftype 2: bilateral normal filtering, then 10 Taubin iterations")))
     method: bpy.props.EnumProperty(
@@ -382,11 +391,11 @@ class COLMAP_BRIDGE_OT_smooth(MeshStep, bpy.types.Operator):
         from .blender.mesh_steps import mesh_targets, smooth_objects
         from .blender.progress import ProgressDisplay
 
-        method = None if self.method == 'PRESET' else self.method
         try:
+            settings = SmoothSettings(preset=int(self.preset), method=None if self.method == 'PRESET' else self.method,
+                                      iterations=self.iterations or None)
             with ProgressDisplay(context, 1000, "Smoothing") as progress:
-                run = smooth_objects(mesh_targets(context), int(self.preset), method, self.iterations or None,
-                                     progress=progress)
+                run = smooth_objects(mesh_targets(context), settings, progress=progress)
         except (AddonError, ValueError) as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
@@ -420,19 +429,21 @@ class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
     bl_label = "Bake Texture"
     bl_options = {'REGISTER', 'UNDO'}
 
-    resolution: bpy.props.IntProperty(name="Resolution", default=4096, min=16, max=16384, soft_min=256,
+    resolution: bpy.props.IntProperty(name="Resolution", default=_BAKE.resolution, min=RESOLUTIONS[0],
+                                      max=RESOLUTIONS[1], soft_min=256,
                                       description="Texels per side of the square texture")
-    padding: bpy.props.IntProperty(name="Padding", default=4, min=0, soft_max=32,
+    padding: bpy.props.IntProperty(name="Padding", default=_BAKE.padding, min=0, soft_max=32,
                                    description="Texels of gutter between charts, filled by dilation")
     atlas: bpy.props.EnumProperty(
-        name="UV atlas", default='smart',
-        items=(('smart', "Smart UV Project", "Blender's unwrapper: seconds for 200k triangles"),
-               ('xatlas', "xatlas", "Fewer, tighter charts; minutes for 200k triangles")))
+        name="UV atlas", default=_BAKE.atlas,
+        items=tuple((method, label, text) for method, (label, text) in zip(ATLAS_METHODS, (
+            ("Smart UV Project", "Blender's unwrapper: seconds for 200k triangles"),
+            ("xatlas", "Fewer, tighter charts; minutes for 200k triangles")))))
     texture_format: bpy.props.EnumProperty(
-        name="Texture", default='png',
-        items=(('png', "PNG", "8-bit sRGB, packed into the .blend"),
-               ('exr', "EXR", "Linear float, packed into the .blend")))
-    quality: bpy.props.BoolProperty(name="Quality report", default=True,
+        name="Texture", default=_BAKE.texture_format,
+        items=tuple((fmt, fmt.upper(), text) for fmt, text in zip(TEXTURE_FORMATS, (
+            "8-bit sRGB, packed into the .blend", "Linear float, packed into the .blend"))))
+    quality: bpy.props.BoolProperty(name="Quality report", default=_BAKE.quality,
                                     description="Re-render into each texture camera for the PSNR figures")
 
     job_label = "Baking texture"
@@ -442,7 +453,7 @@ class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
         return _baked_target(cls, context, need_bake=False)
 
     def _make_job(self, context):
-        from .blender.texture_steps import BakeJob, BakeSettings
+        from .blender.texture_steps import BakeJob
 
         try:
             settings = BakeSettings(resolution=self.resolution, padding=self.padding, atlas=self.atlas,
@@ -473,16 +484,22 @@ class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
 
     directory: bpy.props.StringProperty(name="Folder", subtype='DIR_PATH',
                                         description="The deliverable folder (replaced as a whole)")
-    obj_format: bpy.props.BoolProperty(name="OBJ + MTL", default=True)
-    ply_format: bpy.props.BoolProperty(name="PLY", default=True, description="Vertex colours and normals")
-    glb_format: bpy.props.BoolProperty(name="GLB", default=True, description="Binary glTF, texture embedded")
-    gltf_format: bpy.props.BoolProperty(name="glTF", default=True, description="glTF + .bin + texture file")
-    units: bpy.props.EnumProperty(name="Units", default='m',
-                                  items=(('m', "Metres", ""), ('cm', "Centimetres", ""), ('mm', "Millimetres", "")))
+    obj_format: bpy.props.BoolProperty(name="OBJ + MTL", default="obj" in _EXPORT.formats)
+    ply_format: bpy.props.BoolProperty(name="PLY", default="ply" in _EXPORT.formats,
+                                       description="Vertex colours and normals")
+    glb_format: bpy.props.BoolProperty(name="GLB", default="glb" in _EXPORT.formats,
+                                       description="Binary glTF, texture embedded")
+    gltf_format: bpy.props.BoolProperty(name="glTF", default="gltf" in _EXPORT.formats,
+                                        description="glTF + .bin + texture file")
+    units: bpy.props.EnumProperty(name="Units", default=_EXPORT.units,
+                                  items=tuple((u, label, "") for u, label in zip(FILE_UNITS_MM, (
+                                      "Metres", "Centimetres", "Millimetres"))))
     up_axis: bpy.props.EnumProperty(
-        name="Up axis", default='Y', description="File axis the rig's up becomes (OBJ, PLY; glTF is always +Y up)",
-        items=tuple((a, a, "") for a in ("Y", "Z", "-Y", "-Z", "X", "-X")))
-    exr: bpy.props.BoolProperty(name="EXR texture too", default=True, description="Linear float beside the PNG")
+        name="Up axis", default=_EXPORT.up_axis,
+        description="File axis the rig's up becomes (OBJ, PLY; glTF is always +Y up)",
+        items=tuple((a, a, "") for a in UP_AXES))
+    exr: bpy.props.BoolProperty(name="EXR texture too", default="exr" in _EXPORT.textures,
+                                description="Linear float beside the PNG")
     filter_folder: bpy.props.BoolProperty(default=True, options={'HIDDEN'})
 
     @classmethod
@@ -495,7 +512,7 @@ class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
 
     def execute(self, context):
         from .blender.progress import ProgressDisplay
-        from .blender.texture_steps import ExportSettings, export_object
+        from .blender.texture_steps import export_object
 
         if not self.directory:
             self.report({'ERROR'}, "No folder chosen for the deliverable")
@@ -505,7 +522,7 @@ class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
         out = Path(bpy.path.abspath(self.directory))
         try:
             settings = ExportSettings(formats=formats, units=self.units, up_axis=self.up_axis,
-                                      textures=("png", "exr") if self.exr else ("png",))
+                                      textures=TEXTURE_FILES if self.exr else ("png",))
             with ProgressDisplay(context, 1, "Exporting") as progress:
                 written = export_object(context.active_object, out, settings)
                 progress.step("done")

@@ -303,3 +303,34 @@ def test_reconstruct_operator_runs_the_bridge_and_imports(tmp_path, output):
     with pytest.raises(RuntimeError, match="exited with 2.*bad capture"):
         bpy.ops.colmap_bridge.reconstruct(capture=str(capture), output=str(tmp_path / "o"),
                                           bridge_executable=f"{sys.executable} {failing}")
+
+
+def test_operator_defaults_are_the_options_dataclasses_defaults():
+    """The operators read their defaults from the dataclasses the CLI reads (no restated literals)."""
+    from blender_addon.geometry import CleanupOptions, HoleOptions
+    from blender_addon.options import BakeSettings, ExportSettings, SmoothSettings
+
+    def defaults(idname):
+        group, name = idname.split(".")
+        props = getattr(getattr(bpy.ops, group), name).get_rna_type().properties
+        return {p.identifier: p.default for p in props if hasattr(p, "default") and not getattr(p, "is_array", False)}
+
+    imported, options = defaults("colmap_bridge.import_reconstruction"), ImportOptions()
+    assert imported["scale"] == pytest.approx(options.scale)
+    assert imported["point_radius"] == pytest.approx(options.point_radius)
+    assert (imported["z_up"], imported["points"], imported["image_planes"]) == (options.z_up, options.points,
+                                                                                options.image_planes)
+    clean, cleanup = defaults("colmap_bridge.clean_mesh"), CleanupOptions()
+    assert clean["merge_distance"] == pytest.approx(cleanup.merge_distance_mm)
+    assert clean["min_island_faces"] == cleanup.min_island_faces
+    fill, holes = defaults("colmap_bridge.fill_holes"), HoleOptions()
+    assert fill["max_diameter"] == pytest.approx(holes.max_diameter_mm) and fill["max_edges"] == holes.max_edges
+    assert (fill["outer_border"], int(fill["fairing_order"])) == (holes.outer_border, holes.fairing_order)
+    assert int(defaults("colmap_bridge.smooth")["preset"]) == SmoothSettings().preset
+    bake, settings = defaults("colmap_bridge.bake_texture"), BakeSettings()
+    assert {k: bake[k] for k in ("resolution", "padding", "atlas", "texture_format", "quality")} == {
+        "resolution": settings.resolution, "padding": settings.padding, "atlas": settings.atlas,
+        "texture_format": settings.texture_format, "quality": settings.quality}
+    export, chosen = defaults("colmap_bridge.export"), ExportSettings()
+    assert {f for f in ("obj", "ply", "glb", "gltf") if export[f"{f}_format"]} == set(chosen.formats)
+    assert (export["units"], export["up_axis"], export["exr"]) == (chosen.units, chosen.up_axis, "exr" in chosen.textures)

@@ -20,12 +20,10 @@ from ..export import atomic
 from ..export.deliverable import open_deliverable, write_json, write_textured_model
 from ..export.obj import mtl_text
 from ..export.transform import ExportTransform
+from ..options import FORMATS, TEXTURE_FILES
 from ..errors import TexturingError
 from .images import load_image
 from .meshes import textured_object
-
-FORMATS = ("obj", "ply", "glb", "gltf")
-
 
 @contextlib.contextmanager
 def _only_selected(obj: bpy.types.Object) -> Iterator[None]:
@@ -141,7 +139,7 @@ def export_ply(obj: bpy.types.Object, path: str | Path, *, scale: float = 1.0, f
 
 def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, image, *,
                        transform: ExportTransform = ExportTransform(), formats: tuple[str, ...] = FORMATS,
-                       textures: tuple[str, ...] = ("png", "exr"), metadata: dict[str, dict] | None = None,
+                       textures: tuple[str, ...] = TEXTURE_FILES, metadata: dict[str, dict] | None = None,
                        log: list[str] | None = None) -> dict[str, Path]:
     """Write the whole deliverable folder (see :mod:`..export.deliverable`) for a baked mesh.
 

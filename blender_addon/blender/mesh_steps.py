@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 
 from ..geometry import CleanupOptions, HoleOptions, HoleReport, fill_holes
+from ..options import SmoothSettings
 from ..progress import Progress, part
 from .jobs import BackgroundJob
 from .mesh_ops import apply_filled, clean_object, mm_arrays, mm_per_unit_of, smooth_object
@@ -80,10 +81,9 @@ def clean_objects(objects, options: CleanupOptions | None = None, progress: Prog
     return _each("clean", objects, lambda obj, scale: clean_object(obj, options, scale), progress)
 
 
-def smooth_objects(objects, preset: int | None = None, method: str | None = None, iterations: int | None = None,
-                   progress: Progress | None = None) -> StepRun:
-    return _each("smooth", objects, lambda obj, scale: smooth_object(obj, preset, method, iterations, scale),
-                 progress)
+def smooth_objects(objects, settings: SmoothSettings = SmoothSettings(), progress: Progress | None = None) -> StepRun:
+    return _each("smooth", objects, lambda obj, scale: smooth_object(obj, settings.preset, settings.method,
+                                                                     settings.iterations, scale), progress)
 
 
 class FillHolesJob(BackgroundJob):

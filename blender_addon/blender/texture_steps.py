@@ -2,9 +2,10 @@
 
 Where the photos are: the importer records the source on the root empty (``colmap_source``,
 ``colmap_scale``) and the frame on the frame empty (``colmap_frame``); :func:`capture_of` walks up
-from a mesh to find them, and :func:`..io.plan.photo_source` finds the texture cameras' workspace. The bake works in the workspace's
-world units (the mesh's local coordinates taken through the object's transform relative to the
-root), so a mesh moved or re-parented in Blender still lines up with the photos.
+from a mesh to find them, and :func:`..io.plan.photo_source` finds the texture cameras'
+workspace. The bake works in the workspace's world units (the mesh's local coordinates taken
+through the object's transform relative to the root), so a mesh moved or re-parented in Blender
+still lines up with the photos. Bake and export take ``options.BakeSettings`` / ``ExportSettings``.
 
 A baked object carries: the UV layer ``colmap_bridge_bake``, an unlit material with the texture
 (packed into the .blend, PNG 8-bit sRGB or EXR float), and the custom property
@@ -21,14 +22,14 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..export.transform import ExportTransform
-from ..progress import Progress, part
 from ..errors import SceneError
 from ..io.plan import photo_source
-from ..texturing import AtlasOptions, BakeOptions, TextureOptions, load_cameras, texture_mesh
+from ..options import BakeSettings, ExportSettings
+from ..progress import Progress, part
+from ..texturing import load_cameras, texture_mesh
 from ..texturing.atlas import Atlas, atlas_from_corner_uv
 from ..texturing.image import srgb_to_linear
-from .export import FORMATS, export_deliverable
+from .export import export_deliverable
 from .jobs import BackgroundJob
 from .images import load_image
 from .materials import unlit_material
@@ -36,9 +37,6 @@ from .mesh_arrays import arrays_from_mesh, corner_uv_from_mesh, set_corner_uv
 
 BAKE_PROPERTY = "colmap_bridge_bake"
 UV_LAYER = "colmap_bridge_bake"
-ATLAS_METHODS = ("smart", "xatlas")
-TEXTURE_FORMATS = ("png", "exr")
-FILE_UNITS_MM = {"m": 1000.0, "cm": 10.0, "mm": 1.0}  # millimetres per file unit
 
 
 @dataclass(frozen=True)
@@ -113,29 +111,6 @@ def model_arrays(obj: bpy.types.Object, capture: Capture) -> tuple[np.ndarray, n
     local, faces = arrays_from_mesh(obj.data)
     m = capture.model_from_local
     return local @ m[:3, :3].T + m[:3, 3], faces
-
-
-@dataclass(frozen=True, kw_only=True)
-class BakeSettings:
-    resolution: int = 4096
-    padding: int = 4
-    atlas: str = "smart"  # "smart": Blender's Smart UV Project (seconds); "xatlas": tighter charts, minutes
-    texture_format: str = "png"  # how the texture is packed into the .blend: png (8-bit sRGB) | exr (float)
-    quality: bool = True  # re-render into each camera for the PSNR figures
-
-    def __post_init__(self):
-        if self.atlas not in ATLAS_METHODS:
-            raise ValueError(f"atlas {self.atlas!r}: expected one of {', '.join(ATLAS_METHODS)}")
-        if self.texture_format not in TEXTURE_FORMATS:
-            raise ValueError(f"texture format {self.texture_format!r}: expected png or exr")
-        if not 16 <= self.resolution <= 16384:
-            raise ValueError(f"resolution {self.resolution}: expected 16..16384 texels")
-        if self.padding < 0:
-            raise ValueError(f"padding {self.padding}: expected >= 0 texels")
-
-    def texture_options(self, capture: Capture) -> TextureOptions:
-        return TextureOptions(atlas=AtlasOptions(resolution=self.resolution, padding=self.padding),
-                              bake=BakeOptions(padding=self.padding), frame=capture.camera_frame, quality=self.quality)
 
 
 class BakeJob(BackgroundJob):
@@ -227,27 +202,6 @@ def baked_texture(obj: bpy.types.Object) -> tuple[Atlas, np.ndarray]:
     faces = arrays_from_mesh(obj.data)[1]
     atlas = atlas_from_corner_uv(faces, corner_uv_from_mesh(obj.data, UV_LAYER), w)
     return atlas, np.ascontiguousarray(linear, dtype=np.float32)
-
-
-@dataclass(frozen=True, kw_only=True)
-class ExportSettings:
-    formats: tuple[str, ...] = FORMATS
-    units: str = "m"  # file units: m, cm or mm
-    up_axis: str = "Y"  # the file axis the world's up becomes (OBJ, PLY); glTF is always +Y up
-    textures: tuple[str, ...] = ("png", "exr")
-
-    def __post_init__(self):
-        unknown = set(self.formats) - set(FORMATS)
-        if unknown or not self.formats:
-            raise ValueError(f"formats {sorted(unknown) or '(none)'}: expected some of {', '.join(FORMATS)}")
-        if self.units not in FILE_UNITS_MM:
-            raise ValueError(f"units {self.units!r}: expected one of {', '.join(FILE_UNITS_MM)}")
-        if self.up_axis not in ("X", "Y", "Z", "-X", "-Y", "-Z"):
-            raise ValueError(f"up axis {self.up_axis!r}: expected X, Y, Z, -X, -Y or -Z")
-
-    def transform(self, capture: Capture) -> ExportTransform:
-        return ExportTransform(scale=capture.mm_per_unit / FILE_UNITS_MM[self.units], up=capture.up,
-                               up_axis=self.up_axis)
 
 
 def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSettings = ExportSettings(), *,
