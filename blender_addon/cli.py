@@ -5,7 +5,10 @@ Both call `main(argv)`. Subcommands live in one registry: a later step adds itse
     @subcommand("fill-holes", "fill the mesh's holes", configure=lambda p: p.add_argument("blend"))
     def run_fill_holes(args) -> int: ...
 
-Exit codes: 0 done, 2 bad input (one line naming the file, no traceback), 130 interrupted.
+Each subcommand is argparse over library calls: the options dataclasses (``options``,
+``io.plan.ImportOptions``, ``geometry``) give the defaults, ``blender.*`` does the work
+(``blender.process.process`` for ``process``). Exit codes: 0 done, 2 bad input (one line naming the
+file and field: every :class:`~.errors.AddonError`, no traceback), 130 interrupted.
 Blender requires the command id to be a Python identifier, hence `colmap_bridge`, not `colmap-bridge`.
 """
 from __future__ import annotations
@@ -17,7 +20,7 @@ from pathlib import Path
 from typing import Callable
 
 from .errors import AddonError, UsageError
-from .export.atomic import atomic_dir, write_atomically, write_json
+from .export.atomic import atomic_dir, write_json
 from .io.plan import ImportOptions
 from .progress import console
 
@@ -74,48 +77,6 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-# --- blend files ------------------------------------------------------------------------------
-
-def clear_scene() -> None:
-    """Start from nothing (no default cube, camera, light) without reloading files or add-ons."""
-    import bpy
-
-    for name in ("objects", "meshes", "cameras", "lights", "materials", "images", "node_groups"):
-        blocks = list(getattr(bpy.data, name))
-        if blocks:
-            bpy.data.batch_remove(blocks)
-    scene = bpy.context.scene
-    for child in list(scene.collection.children):
-        scene.collection.children.unlink(child)
-        if child.users == 0:
-            bpy.data.collections.remove(child)
-
-
-def open_blend(path: Path, field: str = "--into") -> None:
-    import bpy
-
-    if not path.is_file():
-        raise UsageError(f"{path}: {field}: expected an existing .blend file")
-    try:
-        bpy.ops.wm.open_mainfile(filepath=str(path), load_ui=False)
-    except RuntimeError as error:
-        reason = str(error).strip().splitlines()[-1] if str(error).strip() else "unreadable"
-        raise UsageError(f"{path}: {field}: not a readable .blend file ({reason})") from None
-
-
-def save_blend(path: Path) -> Path:
-    """Save atomically: a temporary .blend in the same folder, then renamed over `path`."""
-    import bpy
-
-    path = Path(path).resolve()
-    if path.suffix != ".blend":
-        raise UsageError(f"{path}: -o: expected a .blend file name")
-    if not path.parent.is_dir():
-        raise UsageError(f"{path}: -o: the folder {path.parent} does not exist")
-    return write_atomically(path, lambda temporary: bpy.ops.wm.save_as_mainfile(
-        filepath=str(temporary), copy=True, check_existing=False, compress=False))
-
-
 # --- import -----------------------------------------------------------------------------------
 
 def _configure_import(parser: argparse.ArgumentParser) -> None:
@@ -139,11 +100,12 @@ def _configure_import(parser: argparse.ArgumentParser) -> None:
 def run_import(args: argparse.Namespace) -> int:
     import bpy
 
+    from .blender.blend_files import clear_scene, open_blend, save_blend
     from .blender.scene import import_plan
     from .io.plan import plan_import
 
     if not args.scale > 0:
-        raise UsageError(f"--scale {args.scale}: expected a positive number")
+        raise UsageError(f"{args.scale}: expected a positive number", field="--scale")
     options = ImportOptions(scale=args.scale, z_up=not args.no_z_up, background_images=not args.no_backgrounds,
                             image_planes=args.image_planes, points=not args.no_points, mesh=not args.no_mesh,
                             point_radius=args.point_radius)
@@ -195,16 +157,17 @@ def _configure_mesh_step(parser: argparse.ArgumentParser) -> None:
 def _check_paths(args: argparse.Namespace) -> None:
     source, output = args.input.resolve(), args.output.resolve()
     if source.suffix.lower() not in MESH_SUFFIXES:
-        raise UsageError(f"{args.input}: input: expected a .blend or .ply file")
+        raise UsageError("expected a .blend or .ply file", file=args.input, field="input")
     if not source.is_file():
-        raise UsageError(f"{args.input}: input: missing, expected an existing {source.suffix} file")
+        raise UsageError(f"missing, expected an existing {source.suffix} file", file=args.input, field="input")
     if output.suffix.lower() not in MESH_SUFFIXES:
-        raise UsageError(f"{args.output}: -o: expected a .blend or .ply file name")
+        raise UsageError("expected a .blend or .ply file name", file=args.output, field="-o")
     for field, path in (("-o", output), ("--report", args.report and args.report.resolve())):
         if path is not None and not path.parent.is_dir():
-            raise UsageError(f"{path}: {field}: the folder {path.parent} does not exist")
+            raise UsageError(f"the folder {path.parent} does not exist", file=path, field=field)
     if output == source or (args.report and args.report.resolve() == source):
-        raise UsageError(f"{args.output}: -o: is the input file; inputs are never overwritten, choose another name")
+        raise UsageError("is the input file; inputs are never overwritten, choose another name", file=args.output,
+                         field="-o")
     if source.suffix.lower() == ".ply":
         from .io import ply
 
@@ -215,6 +178,7 @@ def _load_targets(args: argparse.Namespace) -> list:
     """Open the input and pick the objects: --object names, else every mesh object with faces."""
     import bpy
 
+    from .blender.blend_files import clear_scene, open_blend
     from .blender.mesh_files import load_ply_scene
     from .blender.mesh_steps import has_faces
 
@@ -228,16 +192,16 @@ def _load_targets(args: argparse.Namespace) -> list:
     if args.object:
         missing = [name for name in args.object if name not in meshes]
         if missing:
-            raise UsageError(f"{source}: --object {missing[0]!r}: no mesh object with faces of that name; "
-                             f"expected one of {meshes}")
+            raise UsageError(f"no mesh object with faces named {missing[0]!r}; expected one of {meshes}",
+                             file=source, field="--object")
         names = list(dict.fromkeys(args.object))
     else:
         names = meshes
     if not names:
-        raise UsageError(f"{source}: input: no mesh object with faces in it")
+        raise UsageError("no mesh object with faces in it", file=source, field="input")
     if args.output.suffix.lower() == ".ply" and len(names) != 1:
-        raise UsageError(f"{args.output}: -o: a .ply holds one mesh, but {len(names)} were chosen ({names}); "
-                         "pick one with --object or write a .blend")
+        raise UsageError(f"a .ply holds one mesh, but {len(names)} were chosen ({names}); pick one with --object or "
+                         "write a .blend", file=args.output, field="-o")
     return [bpy.data.objects[name] for name in names]
 
 
@@ -245,6 +209,7 @@ def _run_mesh_step(args: argparse.Namespace, work) -> int:
     """Check everything, load, ``work(objects) -> StepRun``, then write the output and the report."""
     import bpy
 
+    from .blender.blend_files import save_blend
     from .blender.mesh_files import export_ply
     from .blender.mesh_steps import store_reports
 
@@ -388,24 +353,11 @@ def _export_settings(args: argparse.Namespace):
                           textures=("png",) if args.no_exr else TEXTURE_FILES)
 
 
-def _deliverable_path(path: Path, sources: list[Path]) -> Path:
-    out = path.resolve()
-    if not out.parent.is_dir():
-        raise UsageError(f"{path}: -o: the folder {out.parent} does not exist")
-    if out.is_file():
-        raise UsageError(f"{path}: -o: is a file; expected a folder name for the deliverable")
-    for source in sources:
-        source = source.resolve()
-        if out == source or out in source.parents or source in out.parents:
-            raise UsageError(f"{path}: -o: overlaps the input {source}; inputs are never modified, choose a "
-                             "folder outside it")
-    return out
-
-
 def _blend_objects(args: argparse.Namespace, wanted) -> list:
     """Open IN.blend and pick --object names, else every mesh that ``wanted(obj)`` accepts."""
     import bpy
 
+    from .blender.blend_files import open_blend
     from .blender.mesh_steps import has_faces
 
     open_blend(args.input, "input")
@@ -413,11 +365,11 @@ def _blend_objects(args: argparse.Namespace, wanted) -> list:
     if args.object:
         missing = [name for name in args.object if name not in candidates]
         if missing:
-            raise UsageError(f"{args.input}: --object {missing[0]!r}: no suitable mesh of that name; expected one "
-                             f"of {candidates}")
+            raise UsageError(f"no suitable mesh named {missing[0]!r}; expected one of {candidates}",
+                             file=args.input, field="--object")
         candidates = list(dict.fromkeys(args.object))
     if not candidates:
-        raise UsageError(f"{args.input}: input: no suitable mesh object in it")
+        raise UsageError("no suitable mesh object in it", file=args.input, field="input")
     return [bpy.data.objects[name] for name in candidates]
 
 
@@ -426,12 +378,17 @@ def _configure_bake(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, required=True, help="the .blend to write (baked)")
     parser.add_argument("--object", action="append", metavar="NAME",
                         help="mesh to bake (repeat for several; default: every imported mesh)")
-    _configure_bake_options(parser)
     from .options import TEXTURE_FORMATS, BakeSettings
 
+    _configure_bake_options(parser)
     parser.add_argument("--texture-format", choices=TEXTURE_FORMATS, default=BakeSettings().texture_format,
                         help="how the texture is packed into the .blend (default %(default)s)")
     parser.add_argument("--report", type=Path, metavar="REPORT.json", help="write the bake report here as JSON")
+
+
+def _check_blend_input(args: argparse.Namespace) -> None:
+    if args.input.suffix.lower() != ".blend" or not args.input.is_file():
+        raise UsageError("expected an existing .blend file", file=args.input, field="input")
 
 
 def _imported(obj) -> bool:
@@ -442,12 +399,13 @@ def _imported(obj) -> bool:
 
 @subcommand("bake", "bake the texture cameras' photos onto imported meshes", _configure_bake)
 def run_bake(args: argparse.Namespace) -> int:
+    from .blender.blend_files import save_blend
     from .blender.texture_steps import bake_objects, store_bake_reports
 
-    if args.input.suffix.lower() != ".blend" or not args.input.is_file():
-        raise UsageError(f"{args.input}: input: expected an existing .blend file")
+    _check_blend_input(args)
     if args.output.resolve() == args.input.resolve():
-        raise UsageError(f"{args.output}: -o: is the input file; inputs are never overwritten, choose another name")
+        raise UsageError("is the input file; inputs are never overwritten, choose another name", file=args.output,
+                         field="-o")
     settings = _bake_settings(args, args.texture_format)
     objects = _blend_objects(args, _imported)
     run = bake_objects(objects, settings, console)
@@ -482,10 +440,10 @@ def run_export(args: argparse.Namespace) -> int:
     import bpy
 
     from .blender.texture_steps import export_object
+    from .export.deliverable import check_deliverable_path
 
-    if args.input.suffix.lower() != ".blend" or not args.input.is_file():
-        raise UsageError(f"{args.input}: input: expected an existing .blend file")
-    out = _deliverable_path(args.output, [args.input])
+    _check_blend_input(args)
+    out = check_deliverable_path(args.output, [args.input], "-o")
     settings = _export_settings(args)
     objects = _blend_objects(args, _baked)
     if len(objects) == 1:
@@ -509,73 +467,24 @@ def _configure_process(parser: argparse.ArgumentParser) -> None:
     _configure_export_options(parser)
 
 
-def _process_frames(plan, wanted: list[str] | None) -> list:
-    frames = plan.frames
-    names = [f.name for f in frames]
-    if wanted is not None:
-        unknown = [w for w in wanted if w not in names]
-        if unknown or not wanted:
-            raise UsageError(f"{plan.source}: --frames: no frame {unknown[0] if unknown else '(none)'!r}; "
-                             f"expected some of {names}")
-        frames = [f for f in frames if f.name in wanted]
-    for f in frames:
-        if f.mesh is None:
-            i = names.index(f.name)
-            raise UsageError(f"{plan.source}: frames[{i}].mesh: null for frame {f.name!r}; process needs a mesh "
-                             "to texture (choose other --frames)")
-    return frames
-
-
 @subcommand("process", "import -> clean + fill holes -> bake -> export, for each frame of a bridge output folder",
             _configure_process)
 def run_process(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
-    from .io.plan import plan_import
-
-    options = ImportOptions(points=False, background_images=False)
-    plan = plan_import(args.source, options)
-    if plan.kind != "output":
-        raise UsageError(f"{args.source}: source: expected the bridge's output folder with manifest.json, "
-                         f"found a {plan.kind}")
-    frames = _process_frames(plan, args.frames)
-    out = _deliverable_path(args.output, [plan.source.parent])
-    bake, export = _bake_settings(args), _export_settings(args)
-    if len(frames) == 1:
-        _process_frame(replace(plan, frames=frames), options, args, bake, export, out)
-    else:
-        with atomic_dir(out) as tmp:
-            for frame in frames:
-                _process_frame(replace(plan, frames=[frame]), options, args, bake, export, tmp / f"frame_{frame.name}")
-    print(f"process: {len(frames)} frame(s) -> {out}")
-    return 0
-
-
-def _process_frame(plan, options, args, bake, export, out: Path) -> None:
     import bpy
 
-    from .blender.mesh_steps import FillHolesJob, clean_objects
-    from .blender.scene import import_plan
-    from .blender.texture_steps import bake_objects, export_object
-    from .geometry import HoleOptions
+    from .blender.blend_files import clear_scene
+    from .blender.process import process
+    from .options import ProcessOptions
 
-    frame = plan.frames[0].name
-    clear_scene()
-    log = [f"process {plan.source} frame {frame!r}"]
-    result = import_plan(bpy.context, plan, options)
-    obj = result.meshes[0]
-    log.append(f"import: {len(obj.data.vertices)} vertices, {len(obj.data.polygons)} faces, "
-               f"{len(result.cameras)} cameras")
-    steps = {}
-    if not args.no_holes:
-        for run in (clean_objects([obj]), FillHolesJob([obj], HoleOptions()).run(console).apply()):
-            steps[run.step] = run.objects[obj.name]
-            log.extend(f"{run.step}: {line}" for line in run.lines())
-    baked = bake_objects([obj], bake, console)
-    log.extend(f"bake: {line}" for line in baked.lines())
-    metadata = {"mesh_steps.json": {"frame": frame, "steps": steps}} if steps else {}
-    export_object(obj, out, export, name=f"frame_{frame}" if frame else "model", log=log, metadata=metadata)
-    print(f"frame {frame}: " + baked.lines()[0])
+    options = ProcessOptions(frames=None if args.frames is None else tuple(args.frames), holes=not args.no_holes,
+                             bake=_bake_settings(args), export=_export_settings(args))
+    clear_scene()  # the first frame starts from nothing, as each later one does (process removes what it made)
+    result = process(bpy.context, args.source, args.output, options, progress=console,
+                     fields={"frames": "--frames", "out": "-o"})
+    for line in result.lines:
+        print(line)
+    print(f"process: {len(result.deliverables)} frame(s) -> {result.out}")
+    return 0
 
 
 def register() -> object:

@@ -6,17 +6,17 @@ from pathlib import Path
 
 import bpy
 
-from .errors import AddonError, Cancelled
+from .errors import AddonError, Cancelled, UsageError
 from .geometry import CleanupOptions, HoleOptions, OuterBorder
 from .io.bridge_process import BridgeProcess, bridge_command
 from .io.plan import ImportOptions
-from .options import (ATLAS_METHODS, FILE_UNITS_MM, RESOLUTIONS, TEXTURE_FILES, TEXTURE_FORMATS, UP_AXES,
-                      BakeSettings, ExportSettings, SmoothSettings)
+from .options import (ATLAS_METHODS, FILE_UNITS_MM, FORMATS, RESOLUTIONS, TEXTURE_FILES, TEXTURE_FORMATS, UP_AXES,
+                      BakeSettings, ExportSettings, ProcessOptions, SmoothSettings)
 from .preferences import bridge_settings
 
 # Property defaults come from the options dataclasses the CLI reads too (one place for each default).
 _IMPORT, _CLEANUP, _HOLES, _SMOOTH = ImportOptions(), CleanupOptions(), HoleOptions(), SmoothSettings()
-_BAKE, _EXPORT = BakeSettings(), ExportSettings()
+_BAKE, _EXPORT, _PROCESS = BakeSettings(), ExportSettings(), ProcessOptions()
 
 
 def _options(op) -> ImportOptions:
@@ -212,70 +212,98 @@ def _finish_step(op, run) -> set[str]:
 
 
 class ThreadedStep:
-    """An operator over a :class:`.blender.jobs.BackgroundJob`: ``execute`` runs it blocking (scripts,
-    background mode, Redo panel); ``invoke`` with a window runs it in a thread while the modal
-    handler shows progress and takes Esc. Other events are swallowed so the data cannot change
-    under the job. Subclasses give ``job_label``, ``_make_job(context)`` (None after reporting an
-    error) and ``_apply_job(context, job)``."""
+    """An operator over background jobs (:mod:`.blender.jobs`): ``_stages(context, progress)`` is a
+    generator of :class:`~.blender.jobs.Stage` s that returns the operator's result set. ``execute``
+    runs it blocking (scripts, background mode, Redo panel); ``invoke`` with a window runs each job
+    in a thread while the modal handler shows progress and takes Esc, and the generator's Blender
+    work between jobs in the main thread. Other events are swallowed so the data cannot change
+    under a job. Bad input (AddonError) is reported and cancels; so does Esc, changing nothing."""
 
     job_label = "Working"
-    _job = None
+    _stages = None
+    _stage = None
     _timer = None
     _progress = None
 
+    def _stages_of(self, context, progress):
+        raise NotImplementedError
+
     def execute(self, context):
+        from .blender.jobs import run_stages
         from .blender.progress import ProgressDisplay
 
-        job = self._make_job(context)
-        if job is None:
-            return {'CANCELLED'}
         try:
             with ProgressDisplay(context, 1000, self.job_label) as progress:
-                job.run(progress)
+                return run_stages(self._stages_of(context, progress), progress)
         except Cancelled:
-            return {'CANCELLED'}
-        except (AddonError, ValueError) as error:
+            self.report({'WARNING'}, f"{self.job_label} cancelled: nothing changed")
+        except AddonError as error:
             self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        return self._apply_job(context, job)
+        return {'CANCELLED'}
 
     def invoke(self, context, event):
         from .blender.progress import ProgressDisplay
 
         if bpy.app.background or context.window is None:  # no event loop to drive a modal operator
             return self.execute(context)
-        self._job = self._make_job(context)
-        if self._job is None:
-            return {'CANCELLED'}
+        self._stage = None
         self._progress = ProgressDisplay(context, 1000, f"{self.job_label} (Esc cancels)").__enter__()
-        self._job.start()
-        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
-        context.window_manager.modal_handler_add(self)
+        self._stages = self._stages_of(context, self._progress)
+        return self._next_stage(context)
+
+    def _next_stage(self, context):
+        """Main thread: the generator applies the finished job and goes on to the next one (or ends)."""
+        try:
+            self._stage = next(self._stages) if self._stage is None else self._stages.send(None)
+        except StopIteration as done:
+            self._stop(context)
+            return done.value
+        except Cancelled:
+            self._stop(context)
+            self.report({'WARNING'}, f"{self.job_label} cancelled: nothing changed")
+            return {'CANCELLED'}
+        except AddonError as error:
+            self._stop(context)
+            self.report({'ERROR'}, str(error))
+            return {'CANCELLED'}
+        self._stage.job.start()
+        if self._timer is None:
+            self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
+            context.window_manager.modal_handler_add(self)
         return {'RUNNING_MODAL'}
 
     def modal(self, context, event):
+        job = self._stage.job
         if event.type == 'ESC':
-            self._job.cancel()
+            job.cancel()
         if event.type != 'TIMER':
             return {'RUNNING_MODAL'}
         try:
-            done = self._job.finished()
+            done = job.finished()
         except Exception as error:  # the worker's error, raised here in the main thread
             self._stop(context)
             self.report({'ERROR'}, f"{self.job_label} failed: {error}")
             return {'CANCELLED'}
-        self._progress(self._job.fraction, self._job.message)
+        progress = self._stage.progress(self._progress)
+        progress(job.fraction, job.message)
         if not done:
             return {'RUNNING_MODAL'}
-        self._stop(context)
-        if self._job.cancelled:
+        if job.cancelled:
+            self._stop(context)
             self.report({'WARNING'}, f"{self.job_label} cancelled: nothing changed")
             return {'CANCELLED'}
-        return self._apply_job(context, self._job)
+        return self._next_stage(context)
 
     def _stop(self, context):
-        context.window_manager.event_timer_remove(self._timer)
-        self._progress.__exit__(None, None, None)
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        if self._stages is not None:
+            self._stages.close()  # the generator's cleanup (temporary folders, scratch data) runs now
+            self._stages = None
+        if self._progress is not None:
+            self._progress.__exit__(None, None, None)
+            self._progress = None
 
 
 class MeshStep:
@@ -313,14 +341,13 @@ class COLMAP_BRIDGE_OT_clean_mesh(MeshStep, bpy.types.Operator):
     def execute(self, context):
         from .blender.mesh_steps import clean_objects, mesh_targets
         from .blender.progress import ProgressDisplay
-        from .geometry import CleanupOptions
 
         targets = mesh_targets(context)
         options = CleanupOptions(merge_distance_mm=self.merge_distance, min_island_faces=self.min_island_faces)
         try:
             with ProgressDisplay(context, 1000, "Cleaning mesh") as progress:
                 run = clean_objects(targets, options, progress=progress)
-        except (AddonError, ValueError) as error:
+        except AddonError as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
         return _finish_step(self, run)
@@ -351,19 +378,14 @@ class COLMAP_BRIDGE_OT_fill_holes(ThreadedStep, MeshStep, bpy.types.Operator):
 
     job_label = "Filling holes"
 
-    def _make_job(self, context):
+    def _stages_of(self, context, progress):
+        from .blender.jobs import Stage
         from .blender.mesh_steps import FillHolesJob, mesh_targets
-        from .geometry import HoleOptions
 
         options = HoleOptions(max_diameter_mm=self.max_diameter, max_edges=self.max_edges,
                               outer_border=self.outer_border, fairing_order=int(self.fairing_order))
-        try:
-            return FillHolesJob(mesh_targets(context), options)
-        except (AddonError, ValueError) as error:
-            self.report({'ERROR'}, str(error))
-            return None
-
-    def _apply_job(self, context, job) -> set[str]:
+        job = FillHolesJob(mesh_targets(context), options)
+        yield Stage(job)
         return _finish_step(self, job.apply())
 
 
@@ -396,13 +418,13 @@ class COLMAP_BRIDGE_OT_smooth(MeshStep, bpy.types.Operator):
                                       iterations=self.iterations or None)
             with ProgressDisplay(context, 1000, "Smoothing") as progress:
                 run = smooth_objects(mesh_targets(context), settings, progress=progress)
-        except (AddonError, ValueError) as error:
+        except AddonError as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
         return _finish_step(self, run)
 
 
-# --- texture: bake, export ----------------------------------------------------------------------
+# --- texture: bake, export, process ----------------------------------------------------------------------
 
 def _baked_target(cls, context, need_bake: bool) -> bool:
     obj = context.active_object
@@ -421,13 +443,8 @@ def _baked_target(cls, context, need_bake: bool) -> bool:
     return True
 
 
-class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
-    """Bake the texture cameras' photos onto the active imported mesh: UV atlas, visibility,
-    colour levelling, blending, filling (Esc cancels)"""
-
-    bl_idname = "colmap_bridge.bake_texture"
-    bl_label = "Bake Texture"
-    bl_options = {'REGISTER', 'UNDO'}
+class BakeProperties:
+    """Bake settings shared by Bake Texture and Process; defaults from :class:`.options.BakeSettings`."""
 
     resolution: bpy.props.IntProperty(name="Resolution", default=_BAKE.resolution, min=RESOLUTIONS[0],
                                       max=RESOLUTIONS[1], soft_min=256,
@@ -439,12 +456,26 @@ class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
         items=tuple((method, label, text) for method, (label, text) in zip(ATLAS_METHODS, (
             ("Smart UV Project", "Blender's unwrapper: seconds for 200k triangles"),
             ("xatlas", "Fewer, tighter charts; minutes for 200k triangles")))))
+    quality: bpy.props.BoolProperty(name="Quality report", default=_BAKE.quality,
+                                    description="Re-render into each texture camera for the PSNR figures")
+
+    def bake_settings(self, texture_format: str = _BAKE.texture_format) -> BakeSettings:
+        return BakeSettings(resolution=self.resolution, padding=self.padding, atlas=self.atlas,
+                            texture_format=texture_format, quality=self.quality)
+
+
+class COLMAP_BRIDGE_OT_bake_texture(BakeProperties, ThreadedStep, bpy.types.Operator):
+    """Bake the texture cameras' photos onto the active imported mesh: UV atlas, visibility,
+    colour levelling, blending, filling (Esc cancels)"""
+
+    bl_idname = "colmap_bridge.bake_texture"
+    bl_label = "Bake Texture"
+    bl_options = {'REGISTER', 'UNDO'}
+
     texture_format: bpy.props.EnumProperty(
         name="Texture", default=_BAKE.texture_format,
         items=tuple((fmt, fmt.upper(), text) for fmt, text in zip(TEXTURE_FORMATS, (
             "8-bit sRGB, packed into the .blend", "Linear float, packed into the .blend"))))
-    quality: bpy.props.BoolProperty(name="Quality report", default=_BAKE.quality,
-                                    description="Re-render into each texture camera for the PSNR figures")
 
     job_label = "Baking texture"
 
@@ -452,20 +483,12 @@ class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
     def poll(cls, context):
         return _baked_target(cls, context, need_bake=False)
 
-    def _make_job(self, context):
-        from .blender.texture_steps import BakeJob
+    def _stages_of(self, context, progress):
+        from .blender.jobs import Stage
+        from .blender.texture_steps import BakeJob, BakeRun, store_bake_reports
 
-        try:
-            settings = BakeSettings(resolution=self.resolution, padding=self.padding, atlas=self.atlas,
-                                    texture_format=self.texture_format, quality=self.quality)
-            return BakeJob(context.active_object, settings)
-        except (AddonError, ValueError) as error:
-            self.report({'ERROR'}, str(error))
-            return None
-
-    def _apply_job(self, context, job) -> set[str]:
-        from .blender.texture_steps import BakeRun, store_bake_reports
-
+        job = BakeJob(context.active_object, self.bake_settings(self.texture_format))
+        yield Stage(job)
         run = BakeRun({job.object_name: job.apply()})
         text = store_bake_reports(run)
         for line in run.lines():
@@ -474,16 +497,9 @@ class COLMAP_BRIDGE_OT_bake_texture(ThreadedStep, bpy.types.Operator):
         return {'FINISHED'}
 
 
-class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
-    """Export the baked active mesh as the deliverable folder: models/ (OBJ+MTL, PLY, GLB, glTF),
-    textures/, metadata/ (calibration, parameters, quality report), logs/"""
+class ExportProperties:
+    """Deliverable settings shared by Export and Process; defaults from :class:`.options.ExportSettings`."""
 
-    bl_idname = "colmap_bridge.export"
-    bl_label = "Export"
-    bl_options = {'REGISTER'}
-
-    directory: bpy.props.StringProperty(name="Folder", subtype='DIR_PATH',
-                                        description="The deliverable folder (replaced as a whole)")
     obj_format: bpy.props.BoolProperty(name="OBJ + MTL", default="obj" in _EXPORT.formats)
     ply_format: bpy.props.BoolProperty(name="PLY", default="ply" in _EXPORT.formats,
                                        description="Vertex colours and normals")
@@ -500,6 +516,24 @@ class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
         items=tuple((a, a, "") for a in UP_AXES))
     exr: bpy.props.BoolProperty(name="EXR texture too", default="exr" in _EXPORT.textures,
                                 description="Linear float beside the PNG")
+
+    def export_settings(self) -> ExportSettings:
+        """UsageError (field 'formats') when no format is ticked."""
+        formats = tuple(f for f in FORMATS if getattr(self, f"{f}_format"))
+        return ExportSettings(formats=formats, units=self.units, up_axis=self.up_axis,
+                              textures=TEXTURE_FILES if self.exr else ("png",))
+
+
+class COLMAP_BRIDGE_OT_export(ExportProperties, bpy.types.Operator):
+    """Export the baked active mesh as the deliverable folder: models/ (OBJ+MTL, PLY, GLB, glTF),
+    textures/, metadata/ (calibration, parameters, quality report), logs/"""
+
+    bl_idname = "colmap_bridge.export"
+    bl_label = "Export"
+    bl_options = {'REGISTER'}
+
+    directory: bpy.props.StringProperty(name="Folder", subtype='DIR_PATH',
+                                        description="The deliverable folder (replaced as a whole)")
     filter_folder: bpy.props.BoolProperty(default=True, options={'HIDDEN'})
 
     @classmethod
@@ -517,19 +551,56 @@ class COLMAP_BRIDGE_OT_export(bpy.types.Operator):
         if not self.directory:
             self.report({'ERROR'}, "No folder chosen for the deliverable")
             return {'CANCELLED'}
-        formats = tuple(f for f, on in (("obj", self.obj_format), ("ply", self.ply_format), ("glb", self.glb_format),
-                                        ("gltf", self.gltf_format)) if on)
         out = Path(bpy.path.abspath(self.directory))
         try:
-            settings = ExportSettings(formats=formats, units=self.units, up_axis=self.up_axis,
-                                      textures=TEXTURE_FILES if self.exr else ("png",))
+            settings = self.export_settings()
             with ProgressDisplay(context, 1, "Exporting") as progress:
                 written = export_object(context.active_object, out, settings)
                 progress.step("done")
-        except (AddonError, ValueError, OSError) as error:
+        except (AddonError, OSError) as error:
             self.report({'ERROR'}, str(error))
             return {'CANCELLED'}
-        self.report({'INFO'}, f"Exported {', '.join(formats)} to {out} ({len(written)} files)")
+        self.report({'INFO'}, f"Exported {', '.join(settings.formats)} to {out} ({len(written)} files)")
+        return {'FINISHED'}
+
+
+class COLMAP_BRIDGE_OT_process(BakeProperties, ExportProperties, ThreadedStep, bpy.types.Operator):
+    """Process a bridge output folder frame by frame: import, clean, fill holes, bake, export one
+    deliverable per frame (the batch path; the scene is left as it was). Esc cancels"""
+
+    bl_idname = "colmap_bridge.process"
+    bl_label = "Process Output Folder"
+    bl_options = {'REGISTER'}
+
+    # Empty: the panel's folders (scene settings).
+    source: bpy.props.StringProperty(name="Output folder", subtype='DIR_PATH',
+                                     description="The bridge's output folder (manifest.json)")
+    directory: bpy.props.StringProperty(name="Deliverable", subtype='DIR_PATH',
+                                        description="The deliverable folder, replaced as a whole (one subfolder "
+                                                    "per frame when several)")
+    frames: bpy.props.StringProperty(name="Frames", description="Comma-separated frame names; empty: every frame")
+    holes: bpy.props.BoolProperty(name="Clean and fill holes", default=_PROCESS.holes)
+
+    job_label = "Processing"
+
+    def _stages_of(self, context, progress):
+        from .blender.process import plan_process, process_stages
+
+        settings = context.scene.colmap_bridge
+        source = self.source or bpy.path.abspath(settings.output_dir)
+        out = self.directory or bpy.path.abspath(settings.deliverable_dir)
+        if not source or not out:
+            raise UsageError("choose the bridge's output folder and the deliverable folder",
+                             field="Output folder" if not source else "Deliverable")
+        frames = tuple(f.strip() for f in self.frames.split(",") if f.strip()) or None
+        options = ProcessOptions(frames=frames, holes=self.holes, bake=self.bake_settings(),
+                                 export=self.export_settings())
+        run = plan_process(source, out, options, fields={"source": "Output folder", "frames": "Frames",
+                                                         "out": "Deliverable"})
+        result = yield from process_stages(context, run, progress)
+        for line in result.lines:
+            self.report({'INFO'}, line)
+        self.report({'INFO'}, f"Processed {len(result.deliverables)} frame(s) -> {result.out}")
         return {'FINISHED'}
 
 
@@ -539,4 +610,4 @@ def menu_import(self, context):
 
 CLASSES = (COLMAP_BRIDGE_OT_import, COLMAP_BRIDGE_OT_use_camera, COLMAP_BRIDGE_OT_reconstruct,
            COLMAP_BRIDGE_OT_clean_mesh, COLMAP_BRIDGE_OT_fill_holes, COLMAP_BRIDGE_OT_smooth,
-           COLMAP_BRIDGE_OT_bake_texture, COLMAP_BRIDGE_OT_export)
+           COLMAP_BRIDGE_OT_bake_texture, COLMAP_BRIDGE_OT_export, COLMAP_BRIDGE_OT_process)

@@ -66,5 +66,12 @@ class VIEW3D_PT_colmap_bridge(bpy.types.Panel):
                 row.enabled = False
                 row.label(text=f"{label} (not available yet)")
 
+        box = layout.box()
+        box.label(text="4. Batch", icon='FILE_FOLDER')
+        box.prop(settings, "deliverable_dir")
+        row = box.row()
+        row.enabled = bool(settings.output_dir and settings.deliverable_dir)
+        row.operator("colmap_bridge.process", icon='PLAY')
+
 
 CLASSES = (VIEW3D_PT_colmap_bridge,)

@@ -43,6 +43,9 @@ class COLMAPBridgeSceneSettings(bpy.types.PropertyGroup):
     output_dir: bpy.props.StringProperty(name="Output", subtype='DIR_PATH',
                                          description="Bridge output folder (manifest.json), or any COLMAP workspace "
                                                      "or sparse model to import")
+    deliverable_dir: bpy.props.StringProperty(name="Deliverable", subtype='DIR_PATH',
+                                              description="Where Process writes the deliverable (models, textures, "
+                                                          "metadata, logs)")
     running: bpy.props.BoolProperty(options={'SKIP_SAVE'})
     progress: bpy.props.FloatProperty(min=0.0, max=1.0, subtype='FACTOR', options={'SKIP_SAVE'})
     status: bpy.props.StringProperty(options={'SKIP_SAVE'})

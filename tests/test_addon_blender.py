@@ -13,6 +13,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from blender_addon import cli  # noqa: E402
+from blender_addon.blender import blend_files  # noqa: E402
 from blender_addon.blender import cameras as bl_cameras  # noqa: E402
 from blender_addon.blender.mesh_arrays import arrays_from_mesh  # noqa: E402
 from blender_addon.blender.scene import import_reconstruction  # noqa: E402
@@ -28,7 +29,7 @@ addon = pytest.fixture(scope="module", autouse=True, name="addon")(addon_support
 
 @pytest.fixture(autouse=True)
 def empty_scene():
-    cli.clear_scene()
+    blend_files.clear_scene()
     yield
 
 
@@ -73,7 +74,7 @@ def test_awkward_cameras_project_like_pycolmap(models, kind):
 def test_binary_and_text_models_give_the_same_cameras(models):
     matrices = {}
     for kind in ("bin", "txt"):
-        cli.clear_scene()
+        blend_files.clear_scene()
         result = import_reconstruction(bpy.context, models[kind])
         matrices[kind] = {c.name: np.array(c.matrix_world) for c in result.cameras}
     for name, matrix in matrices["bin"].items():
@@ -102,12 +103,12 @@ def test_hierarchy_names_units_and_z_up(output, workspace):
     assert 0.7 < np.median(distances) < 0.9
 
     # A bare workspace has no manifest 'up': it is derived from the cameras and lands within 1 degree.
-    cli.clear_scene()
+    blend_files.clear_scene()
     derived = import_reconstruction(bpy.context, workspace)
     up = np.array(derived.root.matrix_world)[:3, :3].T @ [0, 0, 1]
     assert np.degrees(np.arccos(np.clip(up @ [0, 1, 0], -1, 1))) < 1.0
 
-    cli.clear_scene()
+    blend_files.clear_scene()
     flat = import_reconstruction(bpy.context, output, ImportOptions(scale=1.0, z_up=False, points=False,
                                                                     mesh=False))
     np.testing.assert_allclose(np.array(flat.root.matrix_world), np.eye(4))

@@ -10,7 +10,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender_addon import cli, panels  # noqa: E402
+from blender_addon import panels  # noqa: E402
+from blender_addon.blender import blend_files  # noqa: E402
 from blender_addon.blender.mesh_arrays import arrays_from_mesh  # noqa: E402
 from blender_addon.blender.mesh_steps import FillHolesJob, mesh_targets  # noqa: E402
 from blender_addon.geometry import Cancelled, HoleOptions, find_boundary_loops, loop_stats  # noqa: E402
@@ -29,7 +30,7 @@ def scan():
 
 @pytest.fixture()
 def objects(scan):
-    cli.clear_scene()
+    blend_files.clear_scene()
     for text in list(bpy.data.texts):
         bpy.data.texts.remove(text)
     built = addon_support.add_scan_scene(scan[2], scan[3])

@@ -12,6 +12,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from blender_addon import cli  # noqa: E402
+from blender_addon.blender import blend_files  # noqa: E402
 from blender_addon.geometry import find_boundary_loops  # noqa: E402
 from colmap_bridge.meshio import read_mesh, read_ply, write_ply  # noqa: E402
 from tests import addon_support  # noqa: E402
@@ -43,7 +44,7 @@ def scan_blend(scan, tmp_path_factory):
     """A .blend laid out like an import: the scan (mm at scale 0.001), a point cloud and a camera."""
     bpy.ops.wm.read_factory_settings(use_empty=True)
     addon_support.add_scan_scene(scan[2], scan[3])
-    return cli.save_blend(tmp_path_factory.mktemp("blend") / "scene.blend")
+    return blend_files.save_blend(tmp_path_factory.mktemp("blend") / "scene.blend")
 
 
 def holes_left(vertices, faces) -> int:
@@ -112,27 +113,27 @@ def test_fill_holes_and_clean_on_a_blend(scan, scan_blend, tmp_path, capsys):
     # two meshes do not fit one PLY
     second = bpy.data.objects.new("scan.001", bpy.data.objects["scan"].data.copy())
     bpy.context.scene.collection.objects.link(second)
-    two = cli.save_blend(tmp_path / "two.blend")
+    two = blend_files.save_blend(tmp_path / "two.blend")
     assert cli.main(["smooth", str(two), "-o", str(tmp_path / "two.ply")]) == 2
-    assert "two.ply: -o: a .ply holds one mesh, but 2 were chosen" in capsys.readouterr().err
+    assert "two.ply: field '-o': a .ply holds one mesh, but 2 were chosen" in capsys.readouterr().err
     assert not (tmp_path / "two.ply").exists()
 
 
 BAD = {
-    "missing input": (["fill-holes", "{tmp}/nothing.ply", "-o", "{tmp}/o.ply"], "nothing.ply: input: missing"),
-    "not a mesh file": (["fill-holes", "{tmp}/notes.txt", "-o", "{tmp}/o.ply"], "notes.txt: input: expected a .blend"),
-    "unknown object": (["fill-holes", "{blend}", "-o", "{tmp}/o.blend", "--object", "head"], "--object 'head'"),
+    "missing input": (["fill-holes", "{tmp}/nothing.ply", "-o", "{tmp}/o.ply"], "nothing.ply: field 'input': missing"),
+    "not a mesh file": (["fill-holes", "{tmp}/notes.txt", "-o", "{tmp}/o.ply"], "notes.txt: field 'input': expected a .blend"),
+    "unknown object": (["fill-holes", "{blend}", "-o", "{tmp}/o.blend", "--object", "head"], "field '--object': no mesh object with faces named 'head'"),
     "unknown second object": (["fill-holes", "{blend}", "-o", "{tmp}/o.blend", "--object", "scan", "--object",
-                               "scan2"], "--object 'scan2': no mesh object with faces of that name; expected one of "
-                                         "['scan']"),
-    "output is the input": (["smooth", "{ply}", "-o", "{ply}"], "-o: is the input file"),
-    "output folder missing": (["smooth", "{ply}", "-o", "{tmp}/no/o.ply"], "-o: the folder"),
-    "bad output type": (["smooth", "{ply}", "-o", "{tmp}/o.obj"], "o.obj: -o: expected a .blend or .ply"),
+                               "scan2"], "field '--object': no mesh object with faces named 'scan2'; "
+                                         "expected one of ['scan']"),
+    "output is the input": (["smooth", "{ply}", "-o", "{ply}"], "field '-o': is the input file"),
+    "output folder missing": (["smooth", "{ply}", "-o", "{tmp}/no/o.ply"], "field '-o': the folder"),
+    "bad output type": (["smooth", "{ply}", "-o", "{tmp}/o.obj"], "o.obj: field '-o': expected a .blend or .ply"),
     "too few edges": (["fill-holes", "{ply}", "-o", "{tmp}/o.ply", "--max-edges", "2"], "--max-edges: '2'"),
     "not a number": (["fill-holes", "{ply}", "-o", "{tmp}/o.ply", "--max-diameter", "wide"], "--max-diameter"),
     "unknown preset": (["smooth", "{ply}", "-o", "{tmp}/o.ply", "--preset", "1"], "--preset"),
     "truncated ply": (["fill-holes", "{tmp}/cut.ply", "-o", "{tmp}/o.ply"], "cut.ply: truncated"),
-    "broken blend": (["clean", "{tmp}/broken.blend", "-o", "{tmp}/o.blend"], "broken.blend: input: not a readable"),
+    "broken blend": (["clean", "{tmp}/broken.blend", "-o", "{tmp}/o.blend"], "broken.blend: field 'input': not a readable"),
 }
 
 
@@ -156,5 +157,5 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(case, scan_ply, scan
 def test_python_m_bad_input_is_one_line_too(tmp_path):
     done = run("fill-holes", tmp_path / "nothing.blend", "-o", tmp_path / "o.blend")
     assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert done.stderr.strip().splitlines() == [f"colmap_bridge: error: {tmp_path / 'nothing.blend'}: input: missing, "
+    assert done.stderr.strip().splitlines() == [f"colmap_bridge: error: {tmp_path / 'nothing.blend'}: field 'input': missing, "
                                                 "expected an existing .blend file"]

@@ -10,7 +10,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from blender_addon import cli, panels  # noqa: E402
+from blender_addon import panels  # noqa: E402
+from blender_addon.blender import blend_files  # noqa: E402
 from blender_addon.blender import texture_steps  # noqa: E402
 from blender_addon.blender.scene import import_reconstruction  # noqa: E402
 from blender_addon.export.transform import ExportTransform  # noqa: E402
@@ -35,7 +36,7 @@ def truth(output):
 
 
 def imported(output):
-    cli.clear_scene()
+    blend_files.clear_scene()
     result = import_reconstruction(bpy.context, output, ImportOptions(points=False, background_images=False))
     mesh = result.meshes[0]
     for obj in bpy.context.view_layer.objects:
@@ -135,10 +136,57 @@ def test_exr_bake_keeps_float_texture_and_a_cancelled_bake_changes_nothing(outpu
 def test_bake_on_a_mesh_that_was_not_imported_says_why(output):
     from blender_addon.blender.mesh_arrays import mesh_from_arrays
 
-    cli.clear_scene()
+    blend_files.clear_scene()
     obj = bpy.data.objects.new("loose", mesh_from_arrays("loose", np.eye(3), np.array([[0, 1, 2]])))
     bpy.context.scene.collection.objects.link(obj)
     bpy.context.view_layer.objects.active = obj
     with pytest.raises(RuntimeError, match="not imported by colmap-bridge"):
         bpy.ops.colmap_bridge.bake_texture(resolution=64)
     assert texture_steps.BAKE_PROPERTY not in obj
+
+
+def _same_deliverable(a, b) -> None:
+    """Same files with the same bytes, apart from the timings in the log and the quality report."""
+    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())
+
+    def untimed(doc):
+        if isinstance(doc, dict):
+            return {k: untimed(v) for k, v in doc.items() if k not in ("seconds", "cpu_seconds")}
+        return [untimed(v) for v in doc] if isinstance(doc, list) else doc
+
+    for rel in files:
+        if rel.suffix == ".json":
+            assert untimed(json.loads((a / rel).read_text())) == untimed(json.loads((b / rel).read_text())), rel
+        elif rel.suffix != ".log":
+            assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+
+
+def test_process_operator_and_function_write_the_same_deliverable_and_leave_the_scene_alone(output, tmp_path):
+    from blender_addon.blender.process import process
+    from blender_addon.options import BakeSettings, ExportSettings, ProcessOptions
+
+    assert panels.operator_available("colmap_bridge.process")
+    blend_files.clear_scene()
+    bpy.context.scene.collection.objects.link(bpy.data.objects.new("mine", None))
+
+    def scene():
+        return {kind: sorted(block.name for block in getattr(bpy.data, kind))
+                for kind in ("objects", "meshes", "cameras", "materials", "images", "collections")}
+
+    before = scene()
+    assert bpy.ops.colmap_bridge.process(source=str(output), directory=str(tmp_path / "operator"), resolution=128,
+                                         padding=1, gltf_format=False, exr=False) == {'FINISHED'}
+    assert scene() == before and bpy.context.scene.camera is None
+    options = ProcessOptions(bake=BakeSettings(resolution=128, padding=1),
+                             export=ExportSettings(formats=("obj", "ply", "glb"), textures=("png",)))
+    result = process(bpy.context, output, tmp_path / "function", options)
+    assert result.deliverables == {"000": tmp_path / "function"} and scene() == before
+    assert "1C" in (tmp_path / "function" / "metadata" / "calibration.json").read_text()
+    _same_deliverable(tmp_path / "operator", tmp_path / "function")
+    # a cancel during the bake writes nothing and leaves the scene as it was
+    with pytest.raises(Cancelled):
+        process(bpy.context, output, tmp_path / "cancelled", options, progress=lambda fraction, stage: "bake" not in stage)
+    assert scene() == before and sorted(p.name for p in tmp_path.iterdir()) == ["function", "operator"]
+    with pytest.raises(RuntimeError, match="field 'Frames': no frame '007'"):
+        bpy.ops.colmap_bridge.process(source=str(output), directory=str(tmp_path / "x"), frames="007")

@@ -16,6 +16,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from blender_addon import cli  # noqa: E402
+from blender_addon.blender import blend_files  # noqa: E402
 from tests import addon_support  # noqa: E402
 from tests.test_export_gltf import validate, validator  # noqa: E402,F401 (the validator fixture)
 
@@ -165,8 +166,8 @@ def test_bad_input_exits_2_with_one_line_naming_file_and_field(two_frames, tmp_p
     assert "manifest.json" in line and "'units'" in line
     # bake / export of .blend files without an imported (or baked) mesh
     empty = tmp_path / "empty.blend"
-    cli.clear_scene()
-    cli.save_blend(empty)
+    blend_files.clear_scene()
+    blend_files.save_blend(empty)
     assert cli.main(["bake", str(empty), "-o", str(tmp_path / "b.blend")]) == 2
     assert "empty.blend" in _error_line(capsys)
     assert cli.main(["export", str(empty), "-o", str(out)]) == 2

@@ -80,14 +80,17 @@ class BackgroundJob:
 
 @dataclass(frozen=True)
 class Stage:
-    """A job of a longer run and the share ``start..stop`` of the run's progress it covers."""
+    """A job of a longer run, the share ``start..stop`` of the run's progress it covers and the
+    prefix of its progress messages."""
 
     job: BackgroundJob
     start: float = 0.0
     stop: float = 1.0
+    prefix: str = ""
 
-    def overall(self, fraction: float) -> float:
-        return self.start + (self.stop - self.start) * fraction
+    def progress(self, progress: Progress | None) -> Progress | None:
+        """``progress`` of the whole run as the job's own 0..1 callback."""
+        return part(progress, self.start, self.stop, self.prefix)
 
 
 Stages = Generator[Stage, None, T]
@@ -99,7 +102,7 @@ def run_stages(stages: Stages[T], progress: Progress | None = None) -> T:
     try:
         stage = next(stages)
         while True:
-            stage.job.run(part(progress, stage.start, stage.stop))
+            stage.job.run(stage.progress(progress))
             stage = stages.send(None)
     except StopIteration as done:
         return done.value

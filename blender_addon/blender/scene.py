@@ -20,8 +20,9 @@ from ..io.plan import ImportOptions, ImportPlan, plan_import
 from . import cameras, images, meshes, points
 from .progress import ProgressDisplay
 
-# ID collections an import may add to; anything new there is removed again if the import fails.
-_TRACKED = ("objects", "cameras", "meshes", "materials", "images", "node_groups", "collections")
+# ID collections an import (and the steps after it) may add to; anything new there is removed
+# again if the import fails.
+TRACKED = ("objects", "cameras", "meshes", "materials", "images", "node_groups", "collections")
 
 
 @dataclass
@@ -47,16 +48,22 @@ def import_reconstruction(context: bpy.types.Context, source: str | Path,
 
 def import_plan(context: bpy.types.Context, plan: ImportPlan, options: ImportOptions) -> ImportResult:
     """Build a checked plan; anything created is removed again if building fails midway."""
-    before = {name: set(getattr(bpy.data, name)) for name in _TRACKED}
+    before = data_blocks()
     try:
         return _build(context, plan, options)
     except BaseException:
-        _remove_new(before)
+        remove_new(before)
         raise
 
 
-def _remove_new(before: dict[str, set]) -> None:
-    for name in _TRACKED:
+def data_blocks() -> dict[str, set]:
+    """The data-blocks there are now (of the kinds in TRACKED), for :func:`remove_new`."""
+    return {name: set(getattr(bpy.data, name)) for name in TRACKED}
+
+
+def remove_new(before: dict[str, set]) -> None:
+    """Remove every data-block made since ``before = data_blocks()``."""
+    for name in TRACKED:
         new = [block for block in getattr(bpy.data, name) if block not in before[name]]
         if new:
             bpy.data.batch_remove(new)

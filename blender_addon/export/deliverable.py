@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import UsageError
 from ..texturing.atlas import Atlas
 from ..texturing.image import bilinear, srgb_to_uint8
 from ..texturing.surface import vertex_normals
@@ -57,6 +58,22 @@ def open_deliverable(out_dir: str | Path) -> Iterator[Deliverable]:
         d = Deliverable(root=tmp)
         yield d
         atomic.write_text(tmp / "logs" / "process.log", "\n".join(d.log_lines) + "\n")
+
+
+def check_deliverable_path(path: str | Path, sources: list[Path], field: str = "out") -> Path:
+    """The resolved deliverable folder ``path`` once it is a folder name outside every input in
+    ``sources`` (inputs are never modified) with an existing parent; else UsageError naming ``field``."""
+    out = Path(path).resolve()
+    if not out.parent.is_dir():
+        raise UsageError(f"the folder {out.parent} does not exist", file=path, field=field)
+    if out.is_file():
+        raise UsageError("is a file; expected a folder name for the deliverable", file=path, field=field)
+    for source in sources:
+        source = Path(source).resolve()
+        if out == source or out in source.parents or source in out.parents:
+            raise UsageError(f"overlaps the input {source}; inputs are never modified, choose a folder outside it",
+                             file=path, field=field)
+    return out
 
 
 def vertex_colours(atlas: Atlas, image: np.ndarray, n_vertices: int) -> np.ndarray:

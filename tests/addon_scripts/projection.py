@@ -12,7 +12,7 @@ import bpy
 import numpy as np
 import pycolmap
 
-from blender_addon import cli
+from blender_addon.blender import blend_files
 from blender_addon.blender.scene import import_reconstruction
 from tests import addon_support
 
@@ -25,7 +25,7 @@ random_points = np.random.default_rng(1).uniform(-200, 200, (500, 3))
 for label, source, model, points in [("sample", workspace, workspace / "sparse", sample_points),
                                      ("awkward_bin", models["bin"], models["bin"], random_points),
                                      ("awkward_txt", models["txt"], models["txt"], random_points)]:
-    cli.clear_scene()
+    blend_files.clear_scene()
     start = time.perf_counter()
     result = import_reconstruction(bpy.context, source)
     seconds[label] = time.perf_counter() - start
