@@ -7,6 +7,8 @@
 - ``transform.ExportTransform(scale=0.001, up=(0,1,0), up_axis="Y")``: mm -> m and axes.
 - ``deliverable.open_deliverable(out)`` (models/ textures/ metadata/ logs/, atomic as a whole),
   ``write_textured_model``, ``write_json``, ``vertex_colours``.
-Every file is written atomically (temporary file in the same folder, then os.replace).
+Every file is written atomically (temporary file in the same folder, then os.replace) by
+``atomic``, the add-on's one atomic writer: ``write_bytes``, ``write_text``, ``write_json``,
+``write_atomically(path, writer)`` for writers that open the file themselves, ``atomic_dir``.
 GLB/glTF come from Blender's exporter: ``blender_addon.blender.export.export_deliverable``.
 """
