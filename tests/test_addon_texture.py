@@ -162,31 +162,129 @@ def _same_deliverable(a, b) -> None:
             assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
 
 
-def test_process_operator_and_function_write_the_same_deliverable_and_leave_the_scene_alone(output, tmp_path):
+SMALL = {"resolution": 64, "padding": 1}  # process runs at a texture size that keeps the tests quick
+
+
+@pytest.fixture(scope="module")
+def processed(output, tmp_path_factory):
+    """The deliverable of ``process`` (the function) at SMALL, OBJ and PLY, PNG only."""
     from blender_addon.blender.process import process
     from blender_addon.options import BakeSettings, ExportSettings, ProcessOptions
 
+    blend_files.clear_scene()
+    options = ProcessOptions(bake=BakeSettings(**SMALL), export=ExportSettings(formats=("obj", "ply"), textures=("png",)))
+    out = tmp_path_factory.mktemp("process") / "function"
+    result = process(bpy.context, output, out, options)
+    assert result.deliverables == {"000": out} and not bpy.data.objects
+    return out, options
+
+
+def _scene():
+    return {kind: sorted(block.name for block in getattr(bpy.data, kind))
+            for kind in ("objects", "meshes", "cameras", "materials", "images", "collections")}
+
+
+def test_process_operator_gives_the_functions_deliverable_and_leaves_the_scene_alone(output, processed, tmp_path):
+    from blender_addon.blender.process import process
+
+    reference, options = processed
     assert panels.operator_available("colmap_bridge.process")
     blend_files.clear_scene()
     bpy.context.scene.collection.objects.link(bpy.data.objects.new("mine", None))
-
-    def scene():
-        return {kind: sorted(block.name for block in getattr(bpy.data, kind))
-                for kind in ("objects", "meshes", "cameras", "materials", "images", "collections")}
-
-    before = scene()
-    assert bpy.ops.colmap_bridge.process(source=str(output), directory=str(tmp_path / "operator"), resolution=128,
-                                         padding=1, gltf_format=False, exr=False) == {'FINISHED'}
-    assert scene() == before and bpy.context.scene.camera is None
-    options = ProcessOptions(bake=BakeSettings(resolution=128, padding=1),
-                             export=ExportSettings(formats=("obj", "ply", "glb"), textures=("png",)))
-    result = process(bpy.context, output, tmp_path / "function", options)
-    assert result.deliverables == {"000": tmp_path / "function"} and scene() == before
-    assert "1C" in (tmp_path / "function" / "metadata" / "calibration.json").read_text()
-    _same_deliverable(tmp_path / "operator", tmp_path / "function")
+    before = _scene()
+    assert bpy.ops.colmap_bridge.process(source=str(output), directory=str(tmp_path / "operator"), glb_format=False,
+                                         gltf_format=False, exr=False, **SMALL) == {'FINISHED'}
+    assert _scene() == before and bpy.context.scene.camera is None
+    assert "1C" in (tmp_path / "operator" / "metadata" / "calibration.json").read_text()
+    _same_deliverable(tmp_path / "operator", reference)
     # a cancel during the bake writes nothing and leaves the scene as it was
     with pytest.raises(Cancelled):
         process(bpy.context, output, tmp_path / "cancelled", options, progress=lambda fraction, stage: "bake" not in stage)
-    assert scene() == before and sorted(p.name for p in tmp_path.iterdir()) == ["function", "operator"]
+    assert _scene() == before and sorted(p.name for p in tmp_path.iterdir()) == ["operator"]
     with pytest.raises(RuntimeError, match="field 'Frames': no frame '007'"):
         bpy.ops.colmap_bridge.process(source=str(output), directory=str(tmp_path / "x"), frames="007")
+
+
+class _Window:
+    """What a modal operator's handler needs of Blender's window manager, around the real one
+    (background Blender has no window to add a modal handler to); events come from the test."""
+
+    def __init__(self):
+        self.timers, self.handlers = [], []
+
+    def __getattr__(self, name):
+        return getattr(bpy.context.window_manager, name)
+
+    def event_timer_add(self, step, window=None):
+        self.timers.append(step)
+        return step
+
+    def event_timer_remove(self, timer):
+        self.timers.remove(timer)
+
+    def modal_handler_add(self, operator):
+        self.handlers.append(operator)
+
+
+class _Context:
+    def __init__(self):
+        self.window_manager, self.window = _Window(), object()
+
+    def __getattr__(self, name):
+        return getattr(bpy.context, name)
+
+
+def _modal(operator, context, cancel_during: type | None = None) -> set[str]:
+    """Drive ``operator`` as Blender's event loop would: timer events until it ends (Esc as soon as
+    a job of type ``cancel_during`` runs)."""
+    import time
+    from types import SimpleNamespace
+
+    state = operator._next_stage(context)
+    while state == {'RUNNING_MODAL'}:
+        time.sleep(0.05)
+        job = operator._stage.job
+        if cancel_during is not None and isinstance(job, cancel_during):
+            operator.modal(context, SimpleNamespace(type='ESC'))
+        state = operator.modal(context, SimpleNamespace(type='TIMER'))
+    return state
+
+
+def test_process_operator_modal_runs_the_jobs_in_threads_and_esc_writes_nothing(output, processed, tmp_path):
+    """The modal path of ThreadedStep (Process): jobs in threads, Blender work between them in the
+    main thread; the same deliverable as the blocking call; Esc during the bake writes nothing."""
+    from blender_addon import operators
+    from blender_addon.blender.progress import ProgressDisplay
+
+    class Process(operators.BakeProperties, operators.ExportProperties, operators.ThreadedStep):
+        _stages_of = operators.COLMAP_BRIDGE_OT_process._stages_of
+        job_label = "Processing"
+
+        def __init__(self, out):
+            self.source, self.directory, self.frames, self.holes = str(output), str(out), "", True
+            self.resolution, self.padding, self.atlas, self.quality = SMALL["resolution"], SMALL["padding"], "smart", True
+            self.obj_format, self.ply_format, self.glb_format, self.gltf_format = True, True, False, False
+            self.units, self.up_axis, self.exr = "m", "Y", False
+            self.reports = []
+
+        def report(self, kind, text):
+            self.reports.append((set(kind), text))
+
+        def start(self, context):
+            self._stage = None
+            self._progress = ProgressDisplay(context, 1000, "test").__enter__()
+            self._stages = self._stages_of(context, self._progress)
+
+    blend_files.clear_scene()
+    context = _Context()
+    modal = Process(tmp_path / "modal")
+    modal.start(context)
+    assert _modal(modal, context) == {'FINISHED'}, modal.reports
+    assert not context.window_manager.timers and len(context.window_manager.handlers) == 1
+    assert not bpy.data.objects and any("Processed 1 frame(s)" in text for _, text in modal.reports)
+    _same_deliverable(tmp_path / "modal", processed[0])
+    cancelled = Process(tmp_path / "cancelled")
+    cancelled.start(context)
+    assert _modal(cancelled, context, cancel_during=texture_steps.BakeJob) == {'CANCELLED'}
+    assert ({'WARNING'}, "Processing cancelled: nothing changed") in cancelled.reports
+    assert not bpy.data.objects and sorted(p.name for p in tmp_path.iterdir()) == ["modal"]
