@@ -170,7 +170,7 @@ def test_ply_points_binary_and_ascii(tmp_path):
         ply.check_points(tmp_path / "x.ply")
 
 
-# Image names -> (camera, frame, role), as the bridge reads a capture (colmap_bridge/rig/capture.py):
+# Image names -> (camera, frame, role), as the bridge reads a capture (colmap_bridge/contract/image_names.py):
 # ROLE_CAMERA_FRAME gives all three; otherwise the stem is the camera and the folder the frame.
 IMAGE_NAMES = [
     ("frame_000/STEREO_1A_000.png", "1A", "000", "stereo"),
@@ -182,7 +182,10 @@ IMAGE_NAMES = [
     ("dinoSR0001.png", "dinoSR0001", "", None),  # a turntable image named by its K/R/t file
     ("MARKERS_1A_000.png", "MARKERS_1A_000", "", None),  # not a role: a plain name
     ("frame_000/STEREO_1A.png", "STEREO_1A", "frame_000", None),  # no frame number: a plain name
-    ("frame_000/STEREO_1_A_000.png", "STEREO_1_A_000", "frame_000", None),  # camera names are [A-Za-z0-9]+
+    ("frame_000/STEREO_cam-01_000.png", "cam-01", "000", "stereo"),  # - and _ inside a camera name
+    ("STEREO_left_07_0003.png", "left_07", "0003", "stereo"),  # the frame is the last part
+    ("frame_000/STEREO__000.png", "STEREO__000", "frame_000", None),  # no camera: a plain name
+    ("frame_000/TEXTURE_1C-_000.png", "TEXTURE_1C-_000", "frame_000", None),  # camera ends in a letter or digit
 ]
 
 

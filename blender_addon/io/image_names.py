@@ -5,12 +5,16 @@ The bridge names the images of a workspace by their path relative to the capture
 and records frame -> camera -> image name and the cameras' roles in workspace.json
 (:mod:`.workspace`), so readers take camera, frame and role from there. The name is parsed only
 for models without that record (a bare COLMAP model), by the grammar the bridge reads captures
-with (``colmap_bridge/rig/capture.py``):
+with (``colmap_bridge/contract/image_names.py``; the add-on cannot import it):
 
-    [<folder>/]<ROLE>_<CAMERA>_<FRAME>.<ext>   ROLE stereo or texture (any case), CAMERA [A-Za-z0-9]+,
-                                               FRAME digits: all three from the name
+    [<folder>/]<ROLE>_<CAMERA>_<FRAME>.<ext>   ROLE stereo or texture (any case); CAMERA letters and
+                                               digits, with - or _ inside (1A, cam-01, left_07);
+                                               FRAME digits, the last part: all three from the name
     <folder>/<camera>.<ext>                    camera = the file's stem, frame = the folder's name
     <camera>.<ext>                             camera = the file's stem, frame unknown ("")
+
+A name with another prefix (``MARKERS_1A_000``) is a plain name here; the bridge refuses such
+images in a capture, so no workspace it writes holds one.
 
 An unknown frame is "" rather than the bridge's "0" for a single-frame capture: a reader can then
 group by COLMAP's own frames (multi-camera rigs) instead.
@@ -22,7 +26,8 @@ from dataclasses import dataclass
 from pathlib import PurePosixPath
 
 ROLES = ("stereo", "texture")
-_ROLE_NAME = re.compile(r"^(?P<role>STEREO|TEXTURE)_(?P<camera>[A-Za-z0-9]+)_(?P<frame>\d+)$", re.IGNORECASE)
+_ROLE_NAME = re.compile(r"^(?P<role>STEREO|TEXTURE)_(?P<camera>[A-Za-z0-9](?:[A-Za-z0-9_-]*[A-Za-z0-9])?)"
+                        r"_(?P<frame>\d+)$", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
