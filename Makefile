@@ -18,7 +18,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 demo: $(STAMP)
-	$(PY) -m colmap_bridge.demo $(DEMO)
+	$(PY) -m samples.demo $(DEMO)
 
 clean:
 	rm -rf build .pytest_cache

@@ -16,7 +16,7 @@ from colmap_bridge.calibration import read_tsai
 from colmap_bridge.calibration.to_colmap import fit_colmap_camera, image_grid
 from colmap_bridge.calibration.tsai import parse_tsai
 from colmap_bridge.colmap_model import reprojection_errors
-from colmap_bridge.synthetic import face_rig, synthesize_capture
+from samples.synthetic import face_rig, synthesize_capture
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tsai-willson"
 

@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from colmap_bridge import import_rig  # noqa: E402
-from colmap_bridge.colmap_model.maps import map_path, read_map  # noqa: E402
+from colmap_bridge.validation import size_or_none  # noqa: E402
 from colmap_bridge.evaluate.workspace_depth import score_workspace_depth_maps  # noqa: E402
 from colmap_bridge.mvs.patchmatch import CpuPatchMatch, PatchMatchOptions, patch_match  # noqa: E402
 from samples.generator.ground_truth import ensure_ground_truth  # noqa: E402
@@ -41,7 +41,7 @@ def main() -> None:
         # compile the kernels outside the timings
         patch_match(ws, PatchMatchOptions(max_image_size=200, num_iterations=1, geom_iterations=1), force=True)
         for size in (int(s) for s in args.sizes.split(",")):
-            options = replace(PatchMatchOptions(), max_image_size=size)
+            options = replace(PatchMatchOptions(), max_image_size=size_or_none(size))
             t0 = time.perf_counter()
             timings = patch_match(ws, options, force=True)
             wall = time.perf_counter() - t0
@@ -49,7 +49,7 @@ def main() -> None:
                 "window_radius", "window_step", "num_iterations", "geom_iterations", "max_image_size",
                 "filter_min_num_consistent")}
             print(f"\n== {'full resolution' if size < 0 else f'max_image_size {size}'}: {settings}")
-            scores = score_workspace_depth_maps(ws, gt_mesh, options=options)
+            scores = score_workspace_depth_maps(ws, gt_mesh, max_image_size=options.max_image_size)
             rows = []
             for t in timings:
                 s, depth, _ = scores[t.name]
@@ -79,10 +79,10 @@ def middlebury() -> None:
         pm = CpuPatchMatch(ws, options)
         for name in names:
             view = pm.view(name)
-            d = read_map(map_path(ws, name, "geometric"))
+            d = pm.ws.read_map(name, "geometric")
             other = pm.view(pm.config[name][0])
             share, landed = neighbour_agreement(d, view.K, view.R, view.t,
-                                                read_map(map_path(ws, other.name, "photometric")), other.K, other.R, other.t)
+                                                pm.ws.read_map(other.name, "photometric"), other.K, other.R, other.t)
             print(f"  {name}: {int((d > 0).sum())} depths; {share:.1%} of the {landed} that land on {other.name}'s map "
                   f"agree within 1 % depth")
 

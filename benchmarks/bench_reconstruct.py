@@ -8,7 +8,7 @@ unchanged), the mesh's accuracy and completeness and the fused cloud's F1 over g
 stereo cameras see, F1 of the fused cloud from PatchMatch only, seed-and-grow only and both,
 and what fusion keeps of the surface only one vertical pair sees at min_num_pixels 2 and 5.
 Without the seed-and-grow matcher installed, its maps are a STAND-IN (ground truth + noise,
-holes and outliers; tests/test_fusion_maps.py) and the comparison says so.
+holes and outliers; samples/standin.py) and the comparison says so.
 """
 from __future__ import annotations
 
@@ -32,7 +32,8 @@ from colmap_bridge.evaluate.raster import visible_faces  # noqa: E402
 from colmap_bridge.fusion import FusionOptions, fuse_and_clean, read_fused  # noqa: E402
 from colmap_bridge.meshio import read_mesh, read_ply  # noqa: E402
 from colmap_bridge.pipeline import ReconstructOptions, reconstruct  # noqa: E402
-from colmap_bridge.pipeline.matchers import available_matchers  # noqa: E402
+from colmap_bridge.mvs.registry import MATCHER_NAMES  # noqa: E402
+from colmap_bridge.validation import size_or_none  # noqa: E402
 from samples.generator.ground_truth import ensure_ground_truth  # noqa: E402
 
 SAMPLE = REPO / "samples" / "face_rig"
@@ -74,23 +75,24 @@ def main() -> None:
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (other jobs share this machine)")
     gv, gf, views = load_gt()
     visible = views >= 2
-    matchers = available_matchers()
+    matchers = MATCHER_NAMES
+    max_image_size = size_or_none(args.max_image_size)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        reconstruct(SAMPLE, tmp / "warm", ReconstructOptions(max_image_size=200, gt=None), progress=False)
+        reconstruct(SAMPLE, tmp / "warm", ReconstructOptions(max_image_size=200, gt=None))
         t0 = time.perf_counter()
-        options = ReconstructOptions(max_image_size=args.max_image_size, gt=None)
-        result = reconstruct(SAMPLE, tmp / "out", options, progress=False)
+        options = ReconstructOptions(max_image_size=max_image_size, gt=None)
+        result = reconstruct(SAMPLE, tmp / "out", options)
         wall = time.perf_counter() - t0
         frame = result.frames[0]
         timings = json.loads((frame.folder / "timings.json").read_text())["stages"]
-        size = "full resolution" if args.max_image_size < 0 else f"max_image_size {args.max_image_size}"
+        size = "full resolution" if max_image_size is None else f"max_image_size {max_image_size}"
         print(f"\n== reconstruct, one frame, {size}, matchers {', '.join(matchers)}: {wall:.1f} s wall")
         for name, t in timings.items():
             print(f"  {name:<11} {t['seconds']:6.1f} s")
         print(f"  load average after {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
         t0 = time.perf_counter()
-        rerun = reconstruct(SAMPLE, tmp / "out", options, progress=False)
+        rerun = reconstruct(SAMPLE, tmp / "out", options)
         ran = [n for n, t in rerun.frames[0].timings["stages"].items() if t["ran"]]
         print(f"  rerun: {time.perf_counter() - t0:.1f} s, stages run: {ran or 'none'}")
 
@@ -108,11 +110,11 @@ def main() -> None:
               f"recall {f05.recall_pct:.2f}), accuracy {f05.accuracy_mm:.4f} mm")
         if args.no_compare:
             return
-        compare(frame.workspace, gv, gf, views, args.max_image_size, matchers)
+        compare(frame.workspace, gv, gf, views, max_image_size, matchers)
 
 
-def compare(ws: Path, gv, gf, views, max_image_size: int, matchers) -> None:
-    from tests.test_fusion_maps import StandIn, mesh_truth, write_standin_maps
+def compare(ws: Path, gv, gf, views, max_image_size: int | None, matchers) -> None:
+    from samples.standin import StandIn, mesh_truth, write_standin_maps
 
     visible = views >= 2
     label = "seedgrow"
@@ -141,10 +143,10 @@ def compare(ws: Path, gv, gf, views, max_image_size: int, matchers) -> None:
 def mesh_of(cloud, ws: Path, gv, gf, visible) -> None:
     """Mesh a fused cloud as the pipeline does and score it."""
     from colmap_bridge.fusion import write_fused
-    from colmap_bridge.fusion.views import workspace_views
     from colmap_bridge.meshing import mesh_cloud
+    from colmap_bridge.workspace import DenseWorkspace
 
-    stereo = [v for v in workspace_views(ws) if "STEREO" in v.name]
+    stereo = DenseWorkspace(ws).stereo_views()
     with tempfile.TemporaryDirectory() as tmp:
         write_fused(Path(tmp) / "fused.ply", cloud)
         stats = mesh_cloud(Path(tmp) / "fused.ply", Path(tmp) / "mesh.ply", stereo)

@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from colmap_bridge import import_rig  # noqa: E402
-from colmap_bridge.colmap_model.maps import map_path, read_map  # noqa: E402
+from colmap_bridge.workspace.maps import map_path, read_map  # noqa: E402
 from colmap_bridge.evaluate.covisibility import covisible  # noqa: E402
 from colmap_bridge.evaluate.metrics import score_depth  # noqa: E402
 from colmap_bridge.evaluate.workspace_depth import workspace_ground_truth  # noqa: E402
@@ -96,7 +96,7 @@ def main() -> None:
         times, cpu = [], []
         for _ in range(args.runs):
             t0, c0 = time.perf_counter(), time.process_time()
-            result = seed_grow(ws, force=True, progress=False)
+            result = seed_grow(ws, force=True)
             times.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
         pairs = len(result.pairs)
@@ -132,7 +132,7 @@ def main() -> None:
             bad, total, bad2, total2 = outliers(ws, masks, states)
             print(f"  {label:<22} all surface: {bad:>6} of {total} ({100 * bad / max(total, 1):.3f} %) | "
                   f"surface both pairs see: {bad2:>5} of {total2} ({100 * bad2 / max(total2, 1):.3f} %)")
-        seed_grow(ws, force=True, progress=False)  # leave the default maps behind
+        seed_grow(ws, force=True)  # leave the default maps behind
 
 
 def pair_masks_names(views: WorkspaceViews) -> list[str]:

@@ -14,6 +14,8 @@ from . import __version__, atomic
 from .calibration.options import LengthUnit, PixelCentre, ReaderOptions, TkaDistortion, TkaScale
 from .cancel import CancelToken, Cancelled, cancel_on_sigint
 from .errors import BridgeError
+from .progress import TqdmProgress
+from .validation import size_or_none
 
 
 def _reader_args(p: argparse.ArgumentParser) -> None:
@@ -59,27 +61,20 @@ def cmd_describe_rig(args) -> int:
     return 0
 
 
-def cmd_import_rig(args) -> int:
-    from tqdm import tqdm
+def _progress(args, *, on_pipes: bool = False) -> TqdmProgress:
+    """Bars on stderr unless --quiet; into a pipe only where a caller reads them (the add-on runs
+    ``reconstruct`` as a child process and follows its bars)."""
+    return TqdmProgress(disable=True if args.quiet else (False if on_pipes else None))
 
+
+def cmd_import_rig(args) -> int:
     from .colmap_model import ImportOptions, SparseOptions, import_rig
-    from .colmap_model.importer import STAGES
 
     options = ImportOptions(capture=_capture_options(args), sparse=SparseOptions(max_num_features=args.max_features),
-                            working_radius_mm=args.working_radius, allow_invalid_rig=args.allow_invalid_rig)
-    bar = tqdm(total=len(STAGES), desc="import-rig", unit="stage", disable=args.quiet or None)
-
-    def on_stage(name: str) -> None:
-        bar.update(STAGES.index(name) - bar.n)  # stages before this one are done
-        bar.set_postfix_str(name)
-
+                            working_radius_mm=args.working_radius, allow_invalid_rig=args.allow_invalid_rig).validate()
     token = CancelToken()
-    with cancel_on_sigint(token):
-        try:
-            result = import_rig(args.capture, args.output, options, on_stage=on_stage, cancel=token)
-            bar.update(len(STAGES) - bar.n)
-        finally:
-            bar.close()
+    with cancel_on_sigint(token), _progress(args) as progress:
+        result = import_rig(args.capture, args.output, options, progress=progress, cancel=token)
     s = result.summary
     print(f"workspace {result.workspace}: {len(s['frames'])} frame(s), {len(s['cameras'])} cameras, "
           f"{result.num_points3D} sparse points (median reprojection {result.median_reprojection_px:.3f} px)")
@@ -100,38 +95,26 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_patch_match(args) -> int:
-    from tqdm import tqdm
-
-    from .colmap_model.workspace import read_stereo_config
     from .mvs.patchmatch import PatchMatchOptions, patch_match
 
     options = PatchMatchOptions(window_radius=args.window_radius, window_step=args.window_step,
                                 num_iterations=args.num_iterations, geom_consistency=not args.no_geom_consistency,
-                                max_image_size=args.max_image_size, depth_min=args.depth_min, depth_max=args.depth_max,
-                                filter_min_num_consistent=args.filter_min_num_consistent)
-    if not (args.workspace / "stereo" / "patch-match.cfg").is_file():
-        from .errors import WorkspaceError
-
-        raise WorkspaceError("not a COLMAP dense workspace (no stereo/patch-match.cfg)", file=args.workspace)
-    refs = len(read_stereo_config(args.workspace))
-    passes = 2 if options.geom_consistency else 1
-    bar = tqdm(total=refs * passes, desc="patch-match", unit="map", disable=args.quiet or None)
-
-    def on_image(kind: str, name: str) -> None:
-        bar.set_postfix_str(f"{kind} {name}")
-        bar.update(1)
-
+                                max_image_size=size_or_none(args.max_image_size), depth_min=_auto(args.depth_min),
+                                depth_max=_auto(args.depth_max),
+                                filter_min_num_consistent=args.filter_min_num_consistent).validate()
     token = CancelToken()
-    with cancel_on_sigint(token):
-        try:
-            timings = patch_match(args.workspace, options, backend=args.backend, force=args.force, on_image=on_image,
-                                  cancel=token)
-        finally:
-            bar.close()
+    with cancel_on_sigint(token), _progress(args) as progress:
+        timings = patch_match(args.workspace, options, backend=args.backend, force=args.force, progress=progress,
+                              cancel=token)
     for t in timings:
         print(f"  {t.name:<36} photometric {t.photometric_s:6.1f} s  geometric {t.geometric_s:6.1f} s  "
               f"{t.valid_pixels} valid pixels")
     return 0
+
+
+def _auto(value: float | None) -> float | None:
+    """COLMAP's -1 (any value <= 0) for "from the data" -> None."""
+    return None if value is None or value <= 0 else value
 
 
 def cmd_seed_grow(args) -> int:
@@ -141,11 +124,11 @@ def cmd_seed_grow(args) -> int:
     from .mvs.seedgrow.options import parse_assignments
 
     options = read_parameter_file(args.params) if args.params else SeedGrowOptions()
-    options = replace(options, **parse_assignments(args.set or []))
+    options = replace(options, **parse_assignments(args.set or [])).validate()
     token = CancelToken()
-    with cancel_on_sigint(token):
+    with cancel_on_sigint(token), _progress(args, on_pipes=True) as progress:
         result = seed_grow(args.workspace, options, frames=args.frames.split(",") if args.frames else None,
-                           force=args.force, progress=not args.quiet, cancel=token)
+                           force=args.force, progress=progress, cancel=token)
     for label, st in result.pairs.items():
         print(f"  {label:<14} seeds {st['seeds']:>4}  grown {st['grown']:>8}  kept {st['points']:>8}  "
               f"({st['seed_s'] + st['grow_s'] + st['check_s']:.1f} s)")
@@ -160,28 +143,24 @@ def cmd_seed_grow(args) -> int:
 def cmd_reconstruct(args) -> int:
     from dataclasses import replace
 
+    from .mvs.registry import parse_matchers
     from .pipeline import ReconstructOptions, reconstruct
-    from .pipeline.matchers import parse_matchers
-    from .pipeline.options import STAGES
 
     capture = _capture_options(args)
     force: bool | tuple[str, ...] = False
     if args.force is not None:
         force = True if args.force == "all" else tuple(s.strip() for s in args.force.split(","))
-        unknown = [s for s in (force if isinstance(force, tuple) else ()) if s not in STAGES]
-        if unknown:
-            from .errors import BridgeError
-
-            raise BridgeError(f"unknown stage {unknown[0]!r}, expected 'all' or some of {', '.join(STAGES)}", field="--force")
     options = ReconstructOptions(frames=capture.frames, reader=capture.reader,
                                  matchers=parse_matchers(args.matchers) if args.matchers else None,
-                                 max_image_size=args.max_image_size, allow_invalid_rig=args.allow_invalid_rig,
+                                 max_image_size=size_or_none(args.max_image_size),
+                                 allow_invalid_rig=args.allow_invalid_rig,
                                  gt=None if args.gt == "none" else args.gt, force=force)
     if args.poisson_depth:
         options = replace(options, meshing=replace(options.meshing, depth=args.poisson_depth))
+    options.validate()
     token = CancelToken()
-    with cancel_on_sigint(token):
-        result = reconstruct(args.capture, args.output, options, progress=not args.quiet, cancel=token)
+    with cancel_on_sigint(token), _progress(args, on_pipes=True) as progress:
+        result = reconstruct(args.capture, args.output, options, progress=progress, cancel=token)
     for fr in result.frames:
         q = fr.quality
         ran = [n for n, t in fr.timings["stages"].items() if t["ran"]]
@@ -233,9 +212,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window-step", type=int, default=2)
     p.add_argument("--num-iterations", type=int, default=5)
     p.add_argument("--no-geom-consistency", action="store_true", help="photometric pass only")
-    p.add_argument("--max-image-size", type=int, default=-1, help="downscale larger images to this (the fast preset)")
-    p.add_argument("--depth-min", type=float, default=-1.0, help="mm; default from the sparse points")
-    p.add_argument("--depth-max", type=float, default=-1.0)
+    p.add_argument("--max-image-size", type=int, help="downscale larger images to this (the fast preset; default and "
+                                                      "-1: full size)")
+    p.add_argument("--depth-min", type=float, help="mm; default (or -1) from the sparse points; give both or neither")
+    p.add_argument("--depth-max", type=float)
     p.add_argument("--filter-min-num-consistent", type=int, default=1,
                    help="sources that must confirm a pixel (1 keeps what only the vertical partner sees)")
     p.add_argument("--force", action="store_true", help="recompute maps that already exist")
@@ -255,13 +235,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("capture", type=Path)
     p.add_argument("-o", "--output", type=Path, required=True, help="output folder (manifest.json, frame_<key>/)")
     p.add_argument("--matchers", help="comma list of patchmatch, seedgrow (default: every installed matcher)")
-    p.add_argument("--max-image-size", type=int, default=-1, help="match and fuse at this image size (fast preset)")
+    p.add_argument("--max-image-size", type=int, help="match and fuse at this image size (fast preset; default and -1: "
+                                                      "full size)")
     p.add_argument("--gt", default="auto", help="ground-truth mesh, or a folder with frame_<key>/mesh.ply, for the "
                                                "report's scores; 'auto' (default): the capture's ground_truth/ folder if "
                                                "any; 'none': no scores")
     p.add_argument("--force", nargs="?", const="all", default=None,
                    help="redo stages even if unchanged: all (no value) or a comma list of stages")
-    p.add_argument("--poisson-depth", type=int, default=0, help="Poisson octree depth (default: from point spacing)")
+    p.add_argument("--poisson-depth", type=int, help="Poisson octree depth (default: from point spacing)")
     p.add_argument("--allow-invalid-rig", action="store_true", help="reconstruct even when the rig report has errors")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     _reader_args(p)

@@ -42,3 +42,7 @@ class RigError(BridgeError):
 
 class WorkspaceError(BridgeError):
     """A COLMAP workspace is missing, partial or inconsistent."""
+
+
+class OptionsError(BridgeError):
+    """An option has a value it cannot take (raised by the options' ``validate()``, before any work)."""

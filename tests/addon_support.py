@@ -212,10 +212,10 @@ def run_script(script: str, *args: str, env: dict | None = None, timeout: float 
 
 
 def punched_scan():
-    """The hole-filling benchmark's scenario (benchmarks/bench_holes.py): the ground-truth face
+    """The hole-filling scenario of samples/holes.py (benchmarks/bench_holes.py measures it): the ground-truth face
     scan with 12 round holes 2-15 mm across. Returns (truth vertices, truth faces, punched
     vertices, punched faces) in mm; the punched mesh has no unreferenced vertices."""
-    from benchmarks.bench_holes import punched_face_scan
+    from samples.holes import punched_face_scan
     from blender_addon.geometry import topology
 
     v0, f0, punched, _, _ = punched_face_scan()

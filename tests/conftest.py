@@ -14,7 +14,7 @@ WILLSON_HEIGHT = 480
 @pytest.fixture(scope="session")
 def small_capture(tmp_path_factory) -> Path:
     """A six-camera face rig at 640x512 (ellipsoid subject, exact Tsai distortion)."""
-    from colmap_bridge.synthetic import synthesize_capture
+    from samples.synthetic import synthesize_capture
 
     return synthesize_capture(tmp_path_factory.mktemp("capture") / "cap", width=640, height=512)
 

@@ -3,55 +3,14 @@ exporters read back with trimesh/plyfile."""
 from __future__ import annotations
 
 import json
-import shutil
-import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from .texture_fixtures import REPO, face_bake, face_mesh
+from .fixtures.gltf_validator import VALIDATOR_VERSION, validate, validator  # noqa: F401 (the validator fixture)
+from .texture_fixtures import face_bake, face_mesh
 
 bpy = pytest.importorskip("bpy")
-
-VALIDATOR_VERSION = "2.0.0-dev.3.10"  # npm gltf-validator (Khronos), pinned
-TOOLS = REPO / "build" / "tools" / f"gltf-validator-{VALIDATOR_VERSION}"
-RUNNER = """
-const fs = require('fs'), path = require('path');
-const validator = require('gltf-validator');
-const file = process.argv[2];
-validator.validateBytes(new Uint8Array(fs.readFileSync(file)), {
-  uri: file, maxIssues: 100,
-  externalResourceFunction: (uri) => new Promise((resolve, reject) => {
-    fs.readFile(path.resolve(path.dirname(file), decodeURIComponent(uri)),
-                (err, data) => err ? reject(err.toString()) : resolve(new Uint8Array(data)));
-  }),
-}).then((report) => console.log(JSON.stringify(report)))
-  .catch((err) => { console.error(err); process.exit(1); });
-"""
-
-
-@pytest.fixture(scope="session")
-def validator() -> Path:
-    """The Khronos validator installed with npm under build/tools (once), and a runner script."""
-    node, npm = shutil.which("node"), shutil.which("npm")
-    if node is None:
-        pytest.skip("node is not installed")
-    assert npm is not None, "node without npm"
-    if not (TOOLS / "node_modules" / "gltf-validator" / "package.json").is_file():
-        TOOLS.mkdir(parents=True, exist_ok=True)
-        (TOOLS / "package.json").write_text('{"private": true}\n')
-        subprocess.run([npm, "install", "--no-audit", "--no-fund", "--silent", f"gltf-validator@{VALIDATOR_VERSION}"],
-                       cwd=TOOLS, check=True, timeout=600)
-    script = TOOLS / "validate.js"
-    script.write_text(RUNNER)
-    return script
-
-
-def validate(script: Path, file: Path) -> dict:
-    out = subprocess.run(["node", str(script), str(file)], capture_output=True, text=True, timeout=300, check=True)
-    return json.loads(out.stdout)
-
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):

@@ -4,7 +4,7 @@ import pytest
 
 from colmap_bridge.calibration import (LengthUnit, PixelCentre, ReaderOptions, TkaDistortion, read_calibration,
                                        read_krt, read_tka, sniff_format, write_krt, write_tka)
-from colmap_bridge.synthetic import face_rig
+from samples.synthetic import face_rig
 
 from .conftest import MIDDLEBURY, WILLSON
 

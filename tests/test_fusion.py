@@ -1,6 +1,5 @@
 """Fusion of one or two matchers' depth maps, and cleanup, on the small synthetic rig (an ellipsoid
-head whose true surface is known exactly). The second matcher is a stand-in (tests/test_fusion_maps.py)
-until seed-and-grow lands."""
+head whose true surface is known exactly). The second matcher is a stand-in (samples/standin.py)."""
 import shutil
 from dataclasses import replace
 
@@ -9,7 +8,6 @@ import pytest
 from scipy.spatial import cKDTree
 
 from colmap_bridge import load_capture
-from colmap_bridge.colmap_model.maps import map_path, read_map
 from colmap_bridge.errors import WorkspaceError
 from colmap_bridge.evaluate import sample_surface, score_points
 from colmap_bridge.evaluate.raster import visible_faces
@@ -17,34 +15,18 @@ from colmap_bridge.fusion import CleanupOptions, CombineOptions, FusionOptions, 
 from colmap_bridge.fusion.cleanup import voxel_representatives
 from colmap_bridge.fusion.cloud import read_fused, read_vis, write_fused
 from colmap_bridge.fusion.sources import SourceMaps, combine
-from colmap_bridge.fusion.views import workspace_views
 from colmap_bridge.mvs.patchmatch import PatchMatchOptions, patch_match
-from colmap_bridge.synthetic import Ellipsoid
+from colmap_bridge.workspace import DenseWorkspace
+from samples.standin import StandIn, ellipsoid_truth, write_standin_maps
+from samples.synthetic import Ellipsoid
 
-from .test_fusion_maps import StandIn, ellipsoid_truth, write_standin_maps
+from .fixtures.meshes import ellipsoid_mesh
 
 SIZE = 320  # half the small capture's 640x512
 # mm: at this size a pixel spans 1.2 mm of surface, so fused points are that far apart and ground
 # truth within 1 mm of one is a matter of sampling; 0.1 px of disparity is about 0.5 mm of depth
 TOL = 2.0
 BOTH = ("patchmatch", "seedgrow")
-
-
-def ellipsoid_mesh(scene: Ellipsoid, n_lat: int = 120, n_lon: int = 240):
-    lat = np.linspace(0, np.pi, n_lat + 1)
-    lon = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
-    la, lo = np.meshgrid(lat[1:-1], lon, indexing="ij")
-    unit = np.stack([np.sin(la) * np.cos(lo), np.cos(la), np.sin(la) * np.sin(lo)], axis=-1).reshape(-1, 3)
-    v = np.vstack([[0, 1, 0], unit, [0, -1, 0]]) * np.asarray(scene.axes) + np.asarray(scene.centre)
-    ring = lambda i: 1 + i * n_lon + (np.arange(n_lon) % n_lon)  # noqa: E731
-    faces = [np.stack([np.zeros(n_lon, int), ring(0)[np.r_[1:n_lon, 0]], ring(0)], 1)]
-    for i in range(n_lat - 2):
-        a, b = ring(i), ring(i + 1)
-        a1, b1 = np.roll(a, -1), np.roll(b, -1)
-        faces += [np.stack([a, a1, b], 1), np.stack([a1, b1, b], 1)]
-    last = ring(n_lat - 2)
-    faces.append(np.stack([np.full(n_lon, len(v) - 1), last, last[np.r_[1:n_lon, 0]]], 1))
-    return v, np.vstack(faces)
 
 
 @pytest.fixture(scope="module")
@@ -116,14 +98,14 @@ def test_single_pair_surface_is_kept_and_colmaps_default_loses_it(matched, cloud
 
 def test_visibility_lists_the_workspace_cameras_that_see_each_point(clouds, matched):
     cloud, _ = clouds[BOTH]
-    views = workspace_views(matched)
+    views = DenseWorkspace(matched).views()
     stereo = {i for i, v in enumerate(views) if "STEREO" in v.name}
     assert set(np.unique(cloud.vis_images).tolist()) == stereo  # indices in sorted-image-id order; no texture camera
     owner = cloud.point_of_each_view()
     assert np.all(np.diff(cloud.vis_offsets) >= 1)
     for i in stereo:
         sel = owner[cloud.vis_images == i]
-        d = read_map(map_path(matched, views[i].name, "geometric"))
+        d = DenseWorkspace(matched).read_map(views[i].name, "geometric")
         view = views[i].scaled(d.shape[1], d.shape[0])
         uv, z = view.project(cloud.xyz[sel])
         assert np.all(z > 0)
@@ -158,7 +140,7 @@ def test_cleanup_removes_outliers_and_orients_normals(clouds, matched):
     # off the surface along its normal (a shift along it would be no outlier)
     off = Ellipsoid().normal(dirty.xyz[len(cloud):]) * rng.choice([-1, 1], (n_out, 1))
     dirty.xyz[len(cloud):] += off * rng.uniform(4, 15, (n_out, 1))
-    centres = np.array([v.centre for v in workspace_views(matched)])
+    centres = DenseWorkspace(matched).centres()
     clean, stats = clean_cloud(dirty, centres)
     tree = cKDTree(clean.xyz)
     survivors = tree.query(dirty.xyz[len(cloud):], distance_upper_bound=1e-9)[0] == 0
@@ -171,7 +153,7 @@ def test_cleanup_removes_outliers_and_orients_normals(clouds, matched):
 
 def test_voxel_grid_keeps_one_point_per_voxel(clouds, matched):
     cloud, _ = clouds[("patchmatch",)]
-    centres = np.array([v.centre for v in workspace_views(matched)])
+    centres = DenseWorkspace(matched).centres()
     coarse, stats = clean_cloud(cloud, centres, CleanupOptions(outlier_neighbours=0, voxel_mm=3.0))
     keys = np.floor(coarse.xyz / 3.0).astype(np.int64)
     assert len(np.unique(keys, axis=0)) == len(coarse) < 0.5 * len(cloud)

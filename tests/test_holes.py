@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from benchmarks.bench_holes import hole_metrics, punched_face_scan
+from samples.holes import hole_metrics, punched_face_scan
 from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, loop_stats
 
 

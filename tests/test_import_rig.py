@@ -7,8 +7,9 @@ import pycolmap
 import pytest
 
 from colmap_bridge import CaptureOptions, ImportOptions, import_rig
-from colmap_bridge.colmap_model import read_stereo_config, reprojection_errors
-from colmap_bridge.synthetic import Ellipsoid, synthesize_capture
+from colmap_bridge.colmap_model import reprojection_errors
+from colmap_bridge.workspace import read_patch_match_cfg as read_stereo_config
+from samples.synthetic import Ellipsoid, synthesize_capture
 
 from .conftest import tree_digest
 
@@ -140,8 +141,8 @@ def test_middlebury_ring_imports(tmp_path):
 def test_colmap_stereo_fusion_reads_the_workspace(small_workspace, tmp_path):
     """Ground-truth depth and normal maps written into the workspace fuse with COLMAP's own tool."""
     from colmap_bridge.calibration.camera import CalibratedCamera
-    from colmap_bridge.colmap_model.maps import map_path, read_map, write_map
-    from colmap_bridge.synthetic import render
+    from colmap_bridge.workspace.maps import map_path, read_map, write_map
+    from samples.synthetic import render
 
     ws = small_workspace.workspace
     rec = pycolmap.Reconstruction(str(ws / "sparse"))

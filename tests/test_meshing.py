@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 from colmap_bridge import load_capture
 from colmap_bridge.evaluate import sample_surface, score_mesh
 from colmap_bridge.fusion.cloud import FusedCloud, write_fused
-from colmap_bridge.fusion.views import View
+from colmap_bridge.workspace import View
 from colmap_bridge.meshing import MeshingOptions, check_topology, mesh_cloud, poisson_depth
 from colmap_bridge.meshing.topology import make_manifold, nonmanifold
 from colmap_bridge.meshio import read_ply

@@ -8,7 +8,7 @@ import pytest
 
 from colmap_bridge import import_rig
 from colmap_bridge.cli import main
-from colmap_bridge.colmap_model.maps import map_path, read_map
+from colmap_bridge.workspace.maps import map_path, read_map
 from colmap_bridge.evaluate.workspace_depth import score_workspace_depth_maps
 from colmap_bridge.mvs.patchmatch import CpuPatchMatch, PatchMatchOptions, patch_match
 from samples.generator.ground_truth import ensure_ground_truth
@@ -28,7 +28,8 @@ def matched(tmp_path_factory):
 
 def _scores(ws, kind, options=OPTIONS, only=None):
     gt = ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply"
-    return {n: r[0] for n, r in score_workspace_depth_maps(ws, gt, options=options, kind=kind, names=only).items()}
+    scores = score_workspace_depth_maps(ws, gt, max_image_size=options.max_image_size, kind=kind, names=only)
+    return {n: r[0] for n, r in scores.items()}
 
 
 def test_geometric_maps_match_the_ground_truth(matched):

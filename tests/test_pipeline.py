@@ -4,9 +4,7 @@ import json
 import os
 import signal
 import shutil
-import sys
-import types
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -15,13 +13,14 @@ import pytest
 from colmap_bridge import ReconstructOptions, reconstruct
 from colmap_bridge.cancel import CancelToken, Cancelled
 from colmap_bridge.cli import main
-from colmap_bridge.errors import BridgeError
+from colmap_bridge.errors import OptionsError
 from colmap_bridge.fusion.cloud import read_fused
 from colmap_bridge.meshio import read_ply
 from colmap_bridge.pipeline.options import STAGES
-from colmap_bridge.synthetic import Ellipsoid
+from samples.standin import StandIn, ellipsoid_truth, write_standin_maps
+from samples.synthetic import Ellipsoid
 
-from .test_fusion_maps import StandIn, ellipsoid_truth, write_standin_maps
+from .fixtures.meshes import ellipsoid_mesh
 
 SIZE = 320
 OPTIONS = ReconstructOptions(max_image_size=SIZE, matchers=("patchmatch",), gt=None)
@@ -30,7 +29,7 @@ OPTIONS = ReconstructOptions(max_image_size=SIZE, matchers=("patchmatch",), gt=N
 @pytest.fixture(scope="module")
 def built(small_capture, tmp_path_factory):
     out = tmp_path_factory.mktemp("recon") / "out"
-    result = reconstruct(small_capture, out, OPTIONS, progress=False)
+    result = reconstruct(small_capture, out, OPTIONS)
     return out, result
 
 
@@ -82,7 +81,7 @@ def test_output_layout_and_manifest(built):
 def test_rerun_skips_every_unchanged_stage(built, small_capture):
     out, _ = built
     before = _snapshot(out / "frame_000")
-    result = reconstruct(small_capture, out, OPTIONS, progress=False)
+    result = reconstruct(small_capture, out, OPTIONS)
     assert not any(t["ran"] for t in result.frames[0].timings["stages"].values())
     after = _snapshot(out / "frame_000")
     changed = {k for k in before if before[k] != after.get(k)}
@@ -96,7 +95,7 @@ def copy(built, tmp_path):
 
 def test_changed_parameters_rerun_only_the_stages_after_them(copy, small_capture):
     options = replace(OPTIONS, meshing=replace(OPTIONS.meshing, depth=8))  # the spacing alone gives 6
-    result = reconstruct(small_capture, copy, options, progress=False)
+    result = reconstruct(small_capture, copy, options)
     ran = {n for n, t in result.frames[0].timings["stages"].items() if t["ran"]}
     assert ran == {"mesh", "report"}
     assert json.loads((copy / "frame_000" / "stages" / "mesh.json").read_text())["stats"]["poisson_depth"] == 8
@@ -104,7 +103,7 @@ def test_changed_parameters_rerun_only_the_stages_after_them(copy, small_capture
 
 def test_force_redoes_stages_and_identical_results_let_later_ones_skip(copy, small_capture):
     mesh = (copy / "frame_000" / "mesh.ply").read_bytes()
-    result = reconstruct(small_capture, copy, replace(OPTIONS, force=("fusion", "mesh")), progress=False)
+    result = reconstruct(small_capture, copy, replace(OPTIONS, force=("fusion", "mesh")))
     ran = {n for n, t in result.frames[0].timings["stages"].items() if t["ran"]}
     # fusion and meshing are deterministic: cleanup and report see unchanged inputs
     assert ran == {"fusion", "mesh"}
@@ -113,7 +112,7 @@ def test_force_redoes_stages_and_identical_results_let_later_ones_skip(copy, sma
 
 def test_a_changed_output_is_redone(copy, small_capture):
     (copy / "frame_000" / "mesh.ply").write_bytes(b"broken")
-    result = reconstruct(small_capture, copy, OPTIONS, progress=False)
+    result = reconstruct(small_capture, copy, OPTIONS)
     assert result.frames[0].timings["stages"]["mesh"]["ran"]
     assert read_ply(copy / "frame_000" / "mesh.ply")["face"]["vertex_indices"].shape[1] == 3
 
@@ -131,12 +130,12 @@ def test_an_interrupted_stage_leaves_nothing_half_written(copy, small_capture, m
 
     monkeypatch.setattr(cleanup, "plane_normals", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        reconstruct(small_capture, copy, replace(OPTIONS, force=("cleanup",)), progress=False)
+        reconstruct(small_capture, copy, replace(OPTIONS, force=("cleanup",)))
     _no_temporaries(copy)
     assert (f / "fused.ply").read_bytes() == fused_before  # the previous complete file, not a partial one
     assert json.loads((f / "stages" / "cleanup.json").read_text())["status"] == "running"
     monkeypatch.setattr(cleanup, "plane_normals", real)
-    result = reconstruct(small_capture, copy, OPTIONS, progress=False)
+    result = reconstruct(small_capture, copy, OPTIONS)
     ran = {n for n, t in result.frames[0].timings["stages"].items() if t["ran"]}
     assert ran == {"cleanup"}  # not trusted after the interruption; same result, so mesh and report skip
 
@@ -153,37 +152,33 @@ def test_cancel_during_fusion_of_a_first_run(copy, small_capture):
             token.cancel()
 
     with pytest.raises(Cancelled):
-        reconstruct(small_capture, copy, OPTIONS, progress=False, cancel=token, log=log)
+        reconstruct(small_capture, copy, OPTIONS, cancel=token, log=log)
     _no_temporaries(copy)
     assert not (f / "workspace" / "fused.ply").exists() and not (f / "fused.ply").exists()
-    result = reconstruct(small_capture, copy, OPTIONS, progress=False)
+    result = reconstruct(small_capture, copy, OPTIONS)
     ran = {n for n, t in result.frames[0].timings["stages"].items() if t["ran"]}
     assert {"import", "patchmatch"}.isdisjoint(ran) and {"fusion", "cleanup"} <= ran
 
 
-@dataclass(frozen=True)
-class _StandInOptions:
-    noise_mm: float = 0.15
-
-
 @pytest.fixture
 def fake_seedgrow(monkeypatch):
-    """A seed-and-grow module with the real one's interface, writing stand-in maps."""
-    module = types.ModuleType("colmap_bridge.mvs.seedgrow")
-    module.SeedGrowOptions = _StandInOptions
+    """The registry's seed-and-grow entry, writing stand-in maps (cheap) instead of matching."""
+    from colmap_bridge.mvs import registry
+
     calls = []
 
-    def seed_grow(workspace, options=_StandInOptions(), *, progress=True, cancel=None):
+    def run(workspace, options, *, resume, progress, cancel):
         calls.append(workspace)
-        write_standin_maps(Path(workspace), ellipsoid_truth(Ellipsoid()), StandIn(noise_mm=options.noise_mm))
+        write_standin_maps(Path(workspace), ellipsoid_truth(Ellipsoid()), StandIn(noise_mm=0.15))
+        return {}
 
-    module.seed_grow = seed_grow
-    monkeypatch.setitem(sys.modules, "colmap_bridge.mvs.seedgrow", module)
+    entry = replace(registry.MATCHERS["seedgrow"], run=run, extra_outputs=lambda ws: [])
+    monkeypatch.setitem(registry.MATCHERS, "seedgrow", entry)
     return calls
 
 
 def test_two_matchers_through_the_pipeline(copy, small_capture, fake_seedgrow):
-    result = reconstruct(small_capture, copy, replace(OPTIONS, matchers=None), progress=False)
+    result = reconstruct(small_capture, copy, replace(OPTIONS, matchers=None))
     ran = {n for n, t in result.frames[0].timings["stages"].items() if t["ran"]}
     assert {"import", "patchmatch"}.isdisjoint(ran) and {"seedgrow", "fusion", "mesh"} <= ran and fake_seedgrow
     doc = json.loads((copy / "manifest.json").read_text())
@@ -199,14 +194,12 @@ def test_ground_truth_scores_in_the_report(copy, small_capture, tmp_path):
     from colmap_bridge.evaluate.raster import visible_faces
     from colmap_bridge.meshio import write_ply
 
-    from .test_fusion import ellipsoid_mesh
-
     v, f = ellipsoid_mesh(Ellipsoid(), 60, 120)
     views = np.sum([visible_faces(c, v, f) for c in load_capture(small_capture).rig.stereo_cameras], axis=0)
     gt = write_ply(tmp_path / "gt.ply", v, f, face_props={"stereo_views": views.astype(np.uint8)})
     options = replace(OPTIONS, gt=gt, report=replace(OPTIONS.report, sample_spacing_mm=0.5, cloud_tolerance_mm=2.0,
                                                      mesh_tolerance_mm=2.0))
-    result = reconstruct(small_capture, copy, options, progress=False)
+    result = reconstruct(small_capture, copy, options)
     assert {n for n, t in result.frames[0].timings["stages"].items() if t["ran"]} == {"report"}
     q = result.frames[0].quality
     # a coarse ground-truth mesh (60 x 120 facets, up to 0.5 mm from the ellipsoid) at a quarter resolution,
@@ -234,12 +227,17 @@ def test_cli_bad_input_exits_2_with_one_line(small_capture, tmp_path, capsys, ar
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").rglob("*.ply"))
 
 
-def test_cli_missing_capture_and_seedgrow_not_installed(tmp_path, capsys, monkeypatch, small_capture):
+def test_cli_missing_capture_and_bad_options_fail_before_any_work(tmp_path, capsys, small_capture):
     assert main(["reconstruct", str(tmp_path / "nothing"), "-o", str(tmp_path / "o"), "-q"]) == 2
     assert "nothing" in capsys.readouterr().err
-    monkeypatch.setitem(sys.modules, "colmap_bridge.mvs.seedgrow", None)  # as if not installed
-    with pytest.raises(BridgeError, match="seed-and-grow"):
-        reconstruct(small_capture, tmp_path / "o", replace(OPTIONS, matchers=("seedgrow",)))
+    for options, field in ((replace(OPTIONS, matchers=("seedgrow", "seedgrow")), "matchers"),
+                           (replace(OPTIONS, max_image_size=-1), "max_image_size"),
+                           (replace(OPTIONS, meshing=replace(OPTIONS.meshing, min_part_share=2.0)),
+                            "meshing.min_part_share"),
+                           (replace(OPTIONS, force=("fusoin",)), "force")):
+        with pytest.raises(OptionsError, match=f"field '{field}'"):
+            reconstruct(small_capture, tmp_path / "o", options)
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_ctrl_c_exits_130(copy, small_capture, capsys, monkeypatch):

@@ -7,7 +7,7 @@ import pytest
 from colmap_bridge.errors import RigError
 from colmap_bridge.rig import Role, StereoPair, detect_vertical_pairs, load_capture, read_rig, validate_rig, write_rig
 from colmap_bridge.rig.model import Rig
-from colmap_bridge.synthetic import face_rig, look_at
+from samples.synthetic import face_rig, look_at
 
 
 def test_vertical_pairs_come_from_geometry_not_names():

@@ -11,7 +11,7 @@ import pytest
 from colmap_bridge import import_rig
 from colmap_bridge.calibration.camera import CalibratedCamera
 from colmap_bridge.cli import main as cli
-from colmap_bridge.colmap_model.maps import map_path, read_map
+from colmap_bridge.workspace.maps import map_path, read_map
 from colmap_bridge.errors import BridgeError
 from colmap_bridge.evaluate.covisibility import covisible
 from colmap_bridge.evaluate.metrics import score_depth
@@ -32,7 +32,7 @@ def sample(tmp_path_factory):
     """The sample workspace with seed-and-grow maps (defaults) and the ground-truth mesh."""
     ws = tmp_path_factory.mktemp("sg") / "ws"
     import_rig(SAMPLE, ws)
-    result = seed_grow(ws, progress=False)
+    result = seed_grow(ws)
     return ws, result, ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply"
 
 
@@ -188,17 +188,17 @@ def test_reruns_skip_finished_frames_and_are_deterministic(small_workspace, tmp_
 
     ws = tmp_path / "ws"
     shutil.copytree(small_workspace.workspace, ws)
-    first = seed_grow(ws, progress=False)
+    first = seed_grow(ws)
     assert first.frames_done and not first.frames_skipped
     names = sorted((ws / "stereo").rglob("*.seedgrow.bin"))
     assert len(names) == 3 * 4  # depth, normal, confidence for the four stereo cameras
     before = {p: p.read_bytes() for p in names}
-    again = seed_grow(ws, progress=False)
+    again = seed_grow(ws)
     assert again.frames_skipped == first.frames_done and not again.frames_done
-    forced = seed_grow(ws, force=True, progress=False)
+    forced = seed_grow(ws, force=True)
     assert forced.frames_done == first.frames_done
     assert all(p.read_bytes() == data for p, data in before.items())  # same inputs, same bytes
-    changed = seed_grow(ws, SeedGrowOptions(seedspacing=60), progress=False)
+    changed = seed_grow(ws, SeedGrowOptions(seedspacing=60))
     assert changed.frames_done == first.frames_done  # other options: redone
 
 

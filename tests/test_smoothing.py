@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from benchmarks.bench_holes import noisy_sphere, sphere_rms
+from samples.holes import noisy_sphere, sphere_rms
 from blender_addon.geometry import PRESETS, find_boundary_loops, shapes, smooth
 
 

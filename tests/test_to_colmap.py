@@ -5,7 +5,7 @@ import pytest
 
 from colmap_bridge.calibration import InverseRadial, OpenCVDistortion, read_tsai
 from colmap_bridge.calibration.to_colmap import fit_colmap_camera, image_grid
-from colmap_bridge.synthetic import face_rig
+from samples.synthetic import face_rig
 
 from .conftest import WILLSON, WILLSON_HEIGHT
 

@@ -71,7 +71,7 @@ def test_write_then_read_round_trips(tmp_path):
 
 
 def test_from_camera_reproduces_the_camera():
-    from colmap_bridge.synthetic import face_rig
+    from samples.synthetic import face_rig
 
     cam = face_rig(seed=3)[0]
     params = TsaiParameters.from_camera(cam, pixel_size_mm=0.0048)

@@ -4,6 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
+from ..validation import check_fields
+
 
 class PixelCentre(StrEnum):
     # Files give pixel coordinates with integer pixel centres (OpenCV's convention, and that of
@@ -41,6 +43,10 @@ class ReaderOptions:
     tka_scale: TkaScale = TkaScale.SX
     # Middlebury's *_par.txt files are in metres; the bridge works in millimetres.
     krt_unit: LengthUnit = LengthUnit.M
+
+    def validate(self) -> "ReaderOptions":
+        check_fields(self)
+        return self
 
     @property
     def centre_offset(self) -> float:

@@ -1,8 +1,6 @@
 """Capture folder -> COLMAP dense workspace with the calibrated poses, in one call."""
 from __future__ import annotations
 
-import json
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -11,15 +9,17 @@ import numpy as np
 from .. import __version__, atomic
 from ..calibration.to_colmap import DEFAULT_TOLERANCE_PX
 from ..cancel import CancelToken
+from ..contract.workspace_meta import WorkspaceMeta, write_workspace_meta
 from ..errors import RigError
+from ..progress import Progress, Steps
 from ..rig.capture import Capture, CaptureOptions, load_capture
 from ..rig.rig_file import write_rig
 from ..rig.validate import Level, RigReport, validate_rig
 from .reconstruction import build_reconstruction
 from .sparse import SparseOptions, quiet_colmap, reprojection_errors, triangulate_sparse
 from .workspace import texture_image_names, undistort_to_workspace
+from ..validation import check_fields, positive
 
-WORKSPACE_FILE = "workspace.json"
 STAGES = ("read capture", "validate rig", "build model", "sparse points", "undistort", "write")
 
 
@@ -27,9 +27,14 @@ STAGES = ("read capture", "validate rig", "build model", "sparse points", "undis
 class ImportOptions:
     capture: CaptureOptions = CaptureOptions()
     sparse: SparseOptions = SparseOptions()
-    tolerance_px: float = DEFAULT_TOLERANCE_PX
-    working_radius_mm: float | None = None
+    tolerance_px: float = DEFAULT_TOLERANCE_PX  # largest residual of the COLMAP camera fit against the calibration
+    working_radius_mm: float | None = None  # None: from the rig
     allow_invalid_rig: bool = False
+
+    def validate(self) -> "ImportOptions":
+        check_fields(self)
+        positive(self, "tolerance_px", "working_radius_mm")
+        return self
 
 
 @dataclass
@@ -43,15 +48,20 @@ class ImportResult:
 
 
 def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOptions = ImportOptions(), *,
-               on_stage: Callable[[str], None] | None = None, cancel: CancelToken | None = None) -> ImportResult:
+               progress: Progress | None = None, cancel: CancelToken | None = None) -> ImportResult:
     """Read, validate, model, triangulate and undistort a capture into ``workspace``.
 
     The workspace appears whole or not at all: it is built beside its final place and
     renamed over it at the end. Bad input raises a :class:`~colmap_bridge.errors.BridgeError`
     before anything is written.
     """
+    options.validate()
     cancel = cancel or CancelToken()
-    stage = on_stage or (lambda _: None)
+    steps = Steps(progress, "import-rig", len(STAGES), "stage")
+
+    def stage(name: str) -> None:
+        steps.at(STAGES.index(name), name)
+
     workspace = Path(workspace)
     stage("read capture")
     capture = load_capture(capture_dir, options.capture)
@@ -79,18 +89,18 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
         median = float(np.median(errs)) if len(errs) else float("nan")
         write_rig(tmp / "rig.toml", capture.rig)
         atomic.write_text(tmp / "rig_report.txt", report.format_text() + "\n")
-        summary = {
-            "format": "colmap-bridge-workspace", "version": 1, "bridge_version": __version__, "units": "mm",
-            "capture": str(Path(capture_dir).resolve()),
-            "frames": {f.key: {c: capture.image_name(p) for c, p in f.images.items()} for f in capture.frames},
-            "roles": {c: r.value for c, r in capture.rig.roles.items()},
-            "pairs": [[p.top, p.bottom] for p in capture.rig.pairs],
-            "texture_images": texture_image_names(capture),
-            "cameras": {c: {"camera_id": ids.camera_id[c], "model": f.model, "max_residual_px": f.max_residual_px}
-                        for c, f in ids.fits.items()},
-            "sparse": {"num_points3D": rec.num_points3D(), "median_reprojection_px": median},
-            "rig_report": report.to_dict(),
-        }
-        atomic.write_text(tmp / WORKSPACE_FILE, json.dumps(summary, indent=2) + "\n")
+        meta = WorkspaceMeta(
+            bridge_version=__version__, units="mm", capture=str(Path(capture_dir).resolve()),
+            frames={f.key: {c: capture.image_name(p) for c, p in f.images.items()} for f in capture.frames},
+            roles={c: r.value for c, r in capture.rig.roles.items()},
+            pairs=[(p.top, p.bottom) for p in capture.rig.pairs],
+            texture_images=texture_image_names(capture),
+            cameras={c: {"camera_id": ids.camera_id[c], "model": f.model, "max_residual_px": f.max_residual_px}
+                     for c, f in ids.fits.items()},
+            sparse={"num_points3D": rec.num_points3D(), "median_reprojection_px": median},
+            rig_report=report.to_dict())
+        write_workspace_meta(tmp, meta)
+        summary = meta.to_dict()
+        steps.finish()
     return ImportResult(workspace=workspace, capture=capture, report=report, num_points3D=summary["sparse"]["num_points3D"],
                         median_reprojection_px=median, summary=summary)

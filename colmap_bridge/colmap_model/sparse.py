@@ -14,6 +14,7 @@ import numpy as np
 
 from .. import atomic
 from ..rig.capture import Capture
+from ..validation import at_least, check_fields, positive
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -23,8 +24,18 @@ class SparseOptions:
     # Tracks seen by one vertical pair only are most of a face rig's tracks; COLMAP drops them by default.
     keep_two_view_tracks: bool = True
     max_reproj_error_px: float = 4.0
-    num_threads: int = -1
+    num_threads: int | None = None  # None: every core
     seed: int = 0  # fixes RANSAC, so reruns give the same points
+
+    def validate(self) -> "SparseOptions":
+        check_fields(self)
+        positive(self, "max_num_features", "min_num_matches", "max_reproj_error_px", "num_threads")
+        at_least(self, 0, "seed")
+        return self
+
+    @property
+    def colmap_threads(self) -> int:
+        return -1 if self.num_threads is None else self.num_threads
 
 
 def quiet_colmap() -> None:
@@ -76,14 +87,14 @@ def triangulate_sparse(reconstruction, capture: Capture, workdir: str | Path, op
 
     names = [im.name for im in sorted(reconstruction.images.values(), key=lambda im: im.image_id)]
     extraction = pycolmap.FeatureExtractionOptions()
-    extraction.num_threads = options.num_threads
+    extraction.num_threads = options.colmap_threads
     extraction.sift.max_num_features = options.max_num_features
     pycolmap.extract_features(str(tmp_db), str(capture.root), image_names=names, extraction_options=extraction,
                               device=pycolmap.Device.cpu, cancellation_token=cancel)
 
     pairs_path = atomic.write_text(workdir / "pairs.txt", "".join(f"{a} {b}\n" for a, b in frame_pairs(capture)))
     matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = options.num_threads
+    matching.num_threads = options.colmap_threads
     verification = pycolmap.TwoViewGeometryOptions()
     verification.min_num_inliers = options.min_num_matches
     verification.ransac.random_seed = options.seed
@@ -94,7 +105,7 @@ def triangulate_sparse(reconstruction, capture: Capture, workdir: str | Path, op
 
     tri = pycolmap.IncrementalPipelineOptions()
     tri.min_num_matches = options.min_num_matches
-    tri.num_threads = options.num_threads
+    tri.num_threads = options.colmap_threads
     tri.random_seed = options.seed
     tri.triangulation.ignore_two_view_tracks = not options.keep_two_view_tracks
     tri.triangulation.random_seed = options.seed

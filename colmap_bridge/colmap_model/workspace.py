@@ -1,21 +1,14 @@
-"""The COLMAP dense workspace: undistorted images, PINHOLE model, stereo configuration.
-
-Layout (what COLMAP's own dense tools expect)::
-
-    WORKSPACE/images/<image name>          undistorted images
-    WORKSPACE/sparse/                      PINHOLE cameras, rigs, frames, images, points3D
-    WORKSPACE/stereo/patch-match.cfg       reference image, then its source images
-    WORKSPACE/stereo/fusion.cfg            images to fuse
-    WORKSPACE/stereo/{depth,normal}_maps/  filled by PatchMatch / seed-and-grow
+"""Making the dense workspace (layout: colmap_bridge/workspace/dense.py): undistorted images,
+PINHOLE model, and which images PatchMatch matches against which.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from .. import atomic
 from ..rig.capture import Capture
 from ..rig.model import Role
 from ..rig.pairs import convergence_deg
+from ..workspace.config import write_fusion_cfg, write_patch_match_cfg
 
 # Source views further apart than this see too different a surface to help PatchMatch.
 MAX_SOURCE_ANGLE_DEG = 80.0
@@ -40,18 +33,19 @@ def source_views(capture: Capture) -> dict[str, list[str]]:
     return out
 
 
-def stereo_config(capture: Capture) -> tuple[str, str]:
-    """Text of patch-match.cfg and fusion.cfg (sources from the same frame only)."""
+def stereo_config(capture: Capture) -> tuple[dict[str, list[str]], list[str]]:
+    """patch-match.cfg (reference image -> source images) and fusion.cfg (images to fuse); sources
+    from the same frame only."""
     sources = source_views(capture)
-    pm, fusion = [], []
+    pm, fusion = {}, []
     for frame in capture.frames:
         name = {c: capture.image_name(p) for c, p in frame.images.items()}
         for cam in capture.rig.stereo_cameras:
             if not sources[cam.name]:
                 continue
-            pm += [name[cam.name], ", ".join(name[s] for s in sources[cam.name])]
+            pm[name[cam.name]] = [name[s] for s in sources[cam.name]]
             fusion.append(name[cam.name])
-    return "\n".join(pm) + "\n", "\n".join(fusion) + "\n"
+    return pm, fusion
 
 
 def undistort_to_workspace(sparse_dir: Path, capture: Capture, out: Path, *, num_threads: int = -1, cancel=None) -> None:
@@ -61,15 +55,10 @@ def undistort_to_workspace(sparse_dir: Path, capture: Capture, out: Path, *, num
     pycolmap.undistort_images(str(out), str(sparse_dir), str(capture.root), output_type="COLMAP",
                               num_threads=num_threads, cancellation_token=cancel)
     pm, fusion = stereo_config(capture)
-    atomic.write_text(out / "stereo" / "patch-match.cfg", pm)
-    atomic.write_text(out / "stereo" / "fusion.cfg", fusion)
+    write_patch_match_cfg(out, pm)
+    write_fusion_cfg(out, fusion)
 
 
 def texture_image_names(capture: Capture) -> list[str]:
     return [capture.image_name(f.images[c.name]) for f in capture.frames for c in capture.rig.cameras
             if capture.rig.roles[c.name] is Role.TEXTURE]
-
-
-def read_stereo_config(workspace: Path) -> dict[str, list[str]]:
-    lines = [ln.strip() for ln in (Path(workspace) / "stereo" / "patch-match.cfg").read_text().splitlines() if ln.strip()]
-    return {lines[i]: [s.strip() for s in lines[i + 1].split(",")] for i in range(0, len(lines) - 1, 2)}

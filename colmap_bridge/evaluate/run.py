@@ -35,7 +35,7 @@ def load_depth(path: str | Path) -> np.ndarray:
 
         return read_exr(path)
     if path.suffix.lower() == ".bin":
-        from ..colmap_model.maps import read_map
+        from ..workspace.maps import read_map
 
         d = read_map(path)
         if d.ndim != 2:

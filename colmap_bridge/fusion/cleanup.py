@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..validation import at_least, check_fields, positive, require
 from .cloud import FusedCloud
 
 
@@ -26,6 +27,14 @@ class CleanupOptions:
     voxel_mm: float = 0.0  # keep one point per voxel of this size (0 = off)
     normal_neighbours: int = 16  # plane fit over this many neighbours (0 = keep fusion's normals)
     chunk: int = 100_000
+
+    def validate(self) -> "CleanupOptions":
+        check_fields(self)
+        at_least(self, 0, "outlier_neighbours", "voxel_mm", "normal_neighbours")
+        positive(self, "outlier_std_ratio", "isolated_std_ratio", "chunk")
+        require(self.normal_neighbours == 0 or self.normal_neighbours >= 3, "normal_neighbours",
+                "0 (keep fusion's normals) or at least 3 neighbours for a plane", self.normal_neighbours)
+        return self
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -98,6 +107,7 @@ def orient_towards_cameras(cloud: FusedCloud, normals: np.ndarray, centres: np.n
 
 def clean_cloud(cloud: FusedCloud, centres: np.ndarray, options: CleanupOptions = CleanupOptions()) -> tuple[FusedCloud, dict]:
     """Outlier removal, optional voxel grid, oriented plane-fit normals; returns (cloud, statistics)."""
+    options.validate()
     stats = {"input_points": len(cloud)}
     tree = cKDTree(cloud.xyz)
     outliers = statistical_outliers(cloud.xyz, options.outlier_neighbours, options.outlier_std_ratio,

@@ -11,7 +11,10 @@ import numpy as np
 from ..cancel import CancelToken
 from ..errors import WorkspaceError
 from .cloud import FusedCloud, read_fused
-from .sources import MATCHERS, CombineOptions
+from ..mvs.registry import MATCHER_NAMES
+from ..validation import check_fields, image_size, positive, require
+from ..workspace import DenseWorkspace
+from .sources import CombineOptions
 from .workspace import FusionWorkspace, build_fusion_workspace
 
 
@@ -27,20 +30,31 @@ class FusionOptions:
     max_depth_error: float = 0.01
     max_normal_error: float = 10.0
     check_num_images: int = 50
-    max_image_size: int = -1  # must match the size the depth maps were computed at
+    max_image_size: int | None = None  # must match the size the depth maps were computed at; None: full size
     link_all_views: bool = True  # let fusion test every stereo view against every other (see workspace.py)
     combine: CombineOptions = field(default_factory=CombineOptions)
     # COLMAP fuses images in parallel tasks whose results vary in order and grouping run to run; one
     # thread makes fusion deterministic, so an unchanged rerun skips the stages after it
     num_threads: int = 1
 
+    def validate(self) -> "FusionOptions":
+        check_fields(self)
+        positive(self, "min_num_pixels", "max_num_pixels", "max_traversal_depth", "max_reproj_error", "max_depth_error",
+                 "max_normal_error", "check_num_images", "num_threads")
+        require(self.min_num_pixels <= self.max_num_pixels, "min_num_pixels",
+                f"at most max_num_pixels ({self.max_num_pixels})", self.min_num_pixels)
+        image_size(self)
+        return self
+
     def colmap(self):
+        """As pycolmap.StereoFusionOptions (COLMAP spells "full size" -1)."""
         import pycolmap
 
         o = pycolmap.StereoFusionOptions()
         for key in ("min_num_pixels", "max_num_pixels", "max_traversal_depth", "max_reproj_error", "max_depth_error",
-                    "max_normal_error", "check_num_images", "max_image_size", "num_threads"):
+                    "max_normal_error", "check_num_images", "num_threads"):
             setattr(o, key, getattr(self, key))
+        o.max_image_size = -1 if self.max_image_size is None else self.max_image_size
         return o
 
     def to_dict(self) -> dict:
@@ -59,13 +73,14 @@ def _remap_visibility(cloud: FusedCloud, index_map: np.ndarray) -> FusedCloud:
 
 def _support(cloud: FusedCloud, fws: FusionWorkspace) -> dict[str, int]:
     """How many fused points each matcher (or both) contributed to."""
-    matcher = np.array([MATCHERS.index(fws.matcher_of[n]) for n in fws.indexed])[cloud.vis_images]
+    matcher = np.array([MATCHER_NAMES.index(fws.matcher_of[n]) for n in fws.indexed])[cloud.vis_images]
     owner = cloud.point_of_each_view()
-    has = np.zeros((len(cloud), len(MATCHERS)), dtype=bool)
+    has = np.zeros((len(cloud), len(MATCHER_NAMES)), dtype=bool)
     has[owner, matcher] = True
-    out = {f"points_with_{m}": int(has[:, i].sum()) for i, m in enumerate(MATCHERS) if f"{m}_pixels" in fws.stats}
-    if has[:, 0].any() and has[:, 1].any():
-        out["points_with_both"] = int((has[:, 0] & has[:, 1]).sum())
+    out = {f"points_with_{m}": int(has[:, i].sum()) for i, m in enumerate(MATCHER_NAMES) if f"{m}_pixels" in fws.stats}
+    used = [i for i in range(len(MATCHER_NAMES)) if has[:, i].any()]
+    if len(used) == 2:
+        out["points_with_both"] = int(has[:, used].all(axis=1).sum())
     return out
 
 
@@ -75,6 +90,7 @@ def fuse(workspace: str | Path, matchers: tuple[str, ...], options: FusionOption
     """Fuse ``matchers``' maps of ``workspace``'s stereo images; returns the cloud (visibility in the
     workspace's image indices) and statistics. The fusion workspace is built in a temporary folder
     under ``scratch_dir`` (default: the workspace) and removed, unless ``keep_workspace`` names a place."""
+    options.validate()
     cancel = cancel or CancelToken()
     workspace = Path(workspace)
     scratch = Path(tempfile.mkdtemp(prefix=".tmp-fusion-", dir=scratch_dir or workspace))
@@ -105,10 +121,8 @@ def fuse_and_clean(workspace: str | Path, matchers: tuple[str, ...], options: Fu
                    cleanup=None, *, cancel: CancelToken | None = None) -> tuple[FusedCloud, dict]:
     """:func:`fuse` then :func:`~colmap_bridge.fusion.cleanup.clean_cloud`, nothing kept on disk."""
     from .cleanup import CleanupOptions, clean_cloud
-    from .views import workspace_views
 
-    workspace = Path(workspace)
     cloud, stats = fuse(workspace, matchers, options, cancel=cancel)
-    centres = np.array([v.centre for v in workspace_views(workspace)])
+    centres = DenseWorkspace(workspace).centres()
     cloud, clean_stats = clean_cloud(cloud, centres, cleanup or CleanupOptions())
     return cloud, stats | {"cleanup": clean_stats}

@@ -20,9 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import atomic
-from ..colmap_model.maps import map_path, write_map
 from ..errors import WorkspaceError
-from .sources import MATCHERS, CombineOptions, combine, load_source
+from ..mvs.registry import parse_matchers
+from ..workspace import DenseWorkspace, write_fusion_cfg, write_patch_match_cfg
+from ..workspace.config import FUSION_CFG
+from ..workspace.maps import map_path, write_map
+from .sources import CombineOptions, combine, load_source
 
 
 @dataclass
@@ -81,55 +84,52 @@ def _model_text(rec, images: list[tuple[int, object, str]], link_all: bool) -> t
     return "\n".join(cam_lines) + "\n", "\n".join(img_lines) + "\n", "\n".join(pt_lines) + "\n"
 
 
-def build_fusion_workspace(workspace: str | Path, out: str | Path, matchers: tuple[str, ...],
+def build_fusion_workspace(workspace: str | Path | DenseWorkspace, out: str | Path, matchers: tuple[str, ...],
                            combine_options: CombineOptions = CombineOptions(), *, link_all_views: bool = True,
                            images: list[str] | None = None) -> FusionWorkspace:
     """Write a fusion workspace under ``out`` from ``workspace``'s stereo images and matchers' maps."""
-    import pycolmap
-
-    workspace, out = Path(workspace), Path(out)
-    unknown = [m for m in matchers if m not in MATCHERS]
-    if unknown or not matchers:
-        raise WorkspaceError(f"unknown matcher {unknown[0] if unknown else '(none)'!r}; expected some of "
-                             f"{', '.join(MATCHERS)}", field="matchers")
-    cfg = workspace / "stereo" / "fusion.cfg"
-    if not cfg.is_file():
-        raise WorkspaceError("not a COLMAP dense workspace (no stereo/fusion.cfg)", file=workspace)
-    stereo = images or [ln.strip() for ln in cfg.read_text().splitlines() if ln.strip()]
-    rec = pycolmap.Reconstruction(str(workspace / "sparse"))
+    ws = workspace if isinstance(workspace, DenseWorkspace) else DenseWorkspace(workspace)
+    out = Path(out)
+    matchers = parse_matchers(matchers)
+    stereo = images or ws.stereo_images
+    rec = ws.reconstruction
     by_name = {im.name: im for im in rec.images.values()}
     missing = [n for n in stereo if n not in by_name]
     if missing:
-        raise WorkspaceError(f"image {missing[0]!r} of fusion.cfg is not in the sparse model", file=cfg)
-    real_order = {im.name: i for i, im in enumerate(sorted(rec.images.values(), key=lambda im: im.image_id))}
+        raise WorkspaceError(f"image {missing[0]!r} of fusion.cfg is not in the sparse model",
+                             file=ws.path / FUSION_CFG)
+    real_order = {v.name: i for i, v in enumerate(ws.views())}
+    # Every matcher's map of every stereo image. To fuse only what each matcher covers, take
+    # [p for p in registry.covered(ws, matchers) if p[0] in stereo] instead.
+    sources = [(name, m) for m in matchers for name in stereo]
 
     next_id = max(rec.images) + 1
     entries, real_name, matcher_of = [], {}, {}
-    for m in matchers:
-        for name in stereo:
-            vname = virtual_name(name, m, matchers[0])
-            im = by_name[name]
-            new_id = im.image_id if m == matchers[0] else next_id
-            next_id += m != matchers[0]
-            entries.append((new_id, im, vname))
-            real_name[vname], matcher_of[vname] = name, m
+    for name, m in sources:
+        vname = virtual_name(name, m, matchers[0])
+        im = by_name[name]
+        new_id = im.image_id if m == matchers[0] else next_id
+        next_id += m != matchers[0]
+        entries.append((new_id, im, vname))
+        real_name[vname], matcher_of[vname] = name, m
     entries.sort(key=lambda e: e[0])
 
     stats: dict[str, int] = {}
-    for name in stereo:
-        maps, s = combine({m: load_source(workspace, name, m) for m in matchers}, combine_options)
+    for name in dict.fromkeys(n for n, _ in sources):
+        maps, s = combine({m: load_source(ws, name, m) for n, m in sources if n == name}, combine_options)
         for k, v in s.items():
             stats[k] = stats.get(k, 0) + v
         for m, sm in maps.items():
             vname = virtual_name(name, m, matchers[0])
             write_map(map_path(out, vname, "geometric"), sm.depth)
             write_map(map_path(out, vname, "geometric", "normal"), sm.normal)
-            _link(workspace / "images" / name, out / "images" / vname)
+            _link(ws.image_path(name), out / "images" / vname)
     cameras, images_txt, points = _model_text(rec, entries, link_all_views)
     for fname, text in (("cameras.txt", cameras), ("images.txt", images_txt), ("points3D.txt", points)):
         atomic.write_text(out / "sparse" / fname, text)
-    names = [e[2] for e in sorted(entries, key=lambda e: (matchers.index(matcher_of[e[2]]), stereo.index(real_name[e[2]])))]
-    atomic.write_text(out / "stereo" / "fusion.cfg", "\n".join(names) + "\n")
-    atomic.write_text(out / "stereo" / "patch-match.cfg", "".join(f"{n}\n__auto__, 1\n" for n in names))
+    order = {p: i for i, p in enumerate(sources)}
+    names = [e[2] for e in sorted(entries, key=lambda e: order[(real_name[e[2]], matcher_of[e[2]])])]
+    write_fusion_cfg(out, names)
+    write_patch_match_cfg(out, {n: ["__auto__", "1"] for n in names})
     index_map = np.array([real_order[real_name[e[2]]] for e in entries], dtype=np.uint32)
     return FusionWorkspace(out, names, real_name, matcher_of, [e[2] for e in entries], index_map, stats)

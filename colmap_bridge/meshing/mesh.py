@@ -19,8 +19,9 @@ from scipy.spatial import cKDTree
 from ..errors import WorkspaceError
 from ..fusion.cleanup import voxel_representatives
 from ..fusion.cloud import FusedCloud, read_fused, write_fused
-from ..fusion.views import View
 from ..meshio import read_ply, write_ply
+from ..validation import at_least, check_fields, positive, require, within
+from ..workspace import View
 from .topology import check_topology, clean_faces, compact, make_manifold, remove_small_parts
 
 # PoissonRecon fits its grid to the points' bounding box enlarged by this factor
@@ -29,7 +30,7 @@ POISSON_BOX_SCALE = 1.1
 
 @dataclass(frozen=True, kw_only=True)
 class MeshingOptions:
-    depth: int = 0  # Poisson octree depth; 0 = from the point spacing
+    depth: int | None = None  # Poisson octree depth; None = from the point spacing
     # wanted finest cell over the cloud's median point spacing. Poisson places a smooth surface well
     # inside a cell: on the sample's fused cloud (0.29 mm spacing) depth 7 (1.8 mm cells) measured
     # 0.03-0.04 mm mean error, depth 8 0.025-0.027 mm, at 4.3 s against 14 s (benchmarks/bench_reconstruct.py)
@@ -39,16 +40,27 @@ class MeshingOptions:
     min_depth: int = 6
     max_depth: int = 11
     point_weight: float = 1.0  # COLMAP's default: how strongly the surface is pulled through the points
-    # keep faces within this of a fused point; 0 = 4 point spacings or 2 cells, whichever is more: the
+    # keep faces within this of a fused point; None = 4 point spacings or 2 cells, whichever is more: the
     # Poisson surface may bridge gaps up to about twice that. On the sample (PatchMatch only) 2 cells
     # measured 0.026 mm mean error and 94.2 % completeness within 1 mm, 3 cells 0.037 mm and 96.7 %,
     # but 3 also let border lips curl away from the surface (0.10 mm on tests/test_meshing.py's cloud)
-    trim_distance_mm: float = 0.0
+    trim_distance_mm: float | None = None
     trim_out_of_view: bool = True  # drop faces no stereo camera sees from the front
     min_part_share: float = 0.05  # parts smaller than this share of the largest are removed
     # PoissonRecon's OpenMP threads spin while they wait: on a shared machine two threads measured
     # 2-6x slower than one (5.5 s vs 12-34 s at depth 7), so one is the default
     num_threads: int = 1
+
+    def validate(self) -> "MeshingOptions":
+        check_fields(self)
+        positive(self, "cell_spacing_ratio", "point_weight", "trim_distance_mm", "num_threads")
+        at_least(self, 1, "min_depth")
+        at_least(self, 0, "points_per_cell_voxel")
+        within(self, "min_part_share", 0.0, 1.0)
+        require(self.min_depth <= self.max_depth, "min_depth", f"at most max_depth ({self.max_depth})", self.min_depth)
+        require(self.depth is None or 1 <= self.depth <= 16, "depth", "an octree depth from 1 to 16, or None (from "
+                "the point spacing)", self.depth)
+        return self
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -64,7 +76,7 @@ def median_spacing(points: np.ndarray, tree: cKDTree | None = None, sample: int 
 
 def poisson_depth(points: np.ndarray, spacing_mm: float, options: MeshingOptions) -> int:
     """Octree depth whose finest cell is about ``cell_spacing_ratio`` point spacings."""
-    if options.depth > 0:
+    if options.depth is not None:
         return options.depth
     extent = float(np.max(points.max(axis=0) - points.min(axis=0))) * POISSON_BOX_SCALE
     depth = round(math.log2(max(extent / (options.cell_spacing_ratio * spacing_mm), 2.0)))
@@ -148,7 +160,9 @@ def trim_surface(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, tr
 
 def mesh_cloud(fused_ply: str | Path, out_ply: str | Path, cameras: list[View],
                options: MeshingOptions = MeshingOptions()) -> dict:
-    """Poisson-mesh ``fused_ply`` (oriented normals), trim it and write ``out_ply``; returns statistics."""
+    """Poisson-mesh ``fused_ply`` (oriented normals), trim it and write ``out_ply``; returns statistics.
+    ``cameras``: the stereo views (faces none of them sees from the front are trimmed)."""
+    options.validate()
     fused_ply, out_ply = Path(fused_ply), Path(out_ply)
     cloud = read_fused(fused_ply)
     if len(cloud) < 100:
@@ -162,7 +176,7 @@ def mesh_cloud(fused_ply: str | Path, out_ply: str | Path, cameras: list[View],
         sparse = cloud.select(voxel_representatives(cloud.xyz, options.points_per_cell_voxel * cell))
     vertices, faces = run_poisson(sparse, out_ply.parent, depth, options)
     raw_faces = len(faces)
-    trim_mm = options.trim_distance_mm if options.trim_distance_mm > 0 else max(4.0 * spacing, 2.0 * cell)
+    trim_mm = options.trim_distance_mm if options.trim_distance_mm is not None else max(4.0 * spacing, 2.0 * cell)
     faces, removed = trim_surface(vertices, faces, cloud.xyz, tree, trim_mm, cameras, options)
     if len(faces) == 0:
         raise WorkspaceError("trimming left no surface (no Poisson face lies near the fused points)", file=fused_ply)

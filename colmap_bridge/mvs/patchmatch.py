@@ -8,7 +8,6 @@ kept, so an interrupted run resumes where it stopped.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from enum import StrEnum
 from pathlib import Path
@@ -17,9 +16,10 @@ import cv2
 import numpy as np
 
 from ..cancel import CancelToken
-from ..colmap_model.maps import map_path, read_map, write_map
-from ..colmap_model.workspace import read_stereo_config
 from ..errors import WorkspaceError
+from ..progress import Progress, Steps
+from ..validation import at_least, check_fields, image_size, positive, require, within
+from ..workspace import DenseWorkspace, View, shift_half_pixel
 from . import kernel
 
 
@@ -35,7 +35,7 @@ class PatchMatchOptions:
 
     window_radius: int = 4
     window_step: int = 2
-    sigma_spatial: float = -1.0  # -1: the window radius
+    sigma_spatial: float | None = None  # None: the window radius
     sigma_color: float = 0.2
     num_iterations: int = 5
     geom_consistency: bool = True
@@ -48,9 +48,9 @@ class PatchMatchOptions:
     # one consistent source keeps surface that only the vertical partner sees (COLMAP's default is 2)
     filter_min_num_consistent: int = 1
     filter_geom_consistency_max_cost: float = 1.5
-    depth_min: float = -1.0  # -1: from the sparse points
-    depth_max: float = -1.0
-    max_image_size: int = -1
+    depth_min: float | None = None  # mm; None (both): from the sparse points
+    depth_max: float | None = None
+    max_image_size: int | None = None  # longest side (px) to match at; None: full size
     min_texture_std: float = 0.01  # windows flatter than this (intensity std, 0..1) are not matched
     # final sub-step depth refinement with every pixel of the window (0 = off); relative depth step
     polish_step: float = 0.0002
@@ -65,7 +65,36 @@ class PatchMatchOptions:
 
     @property
     def spatial_sigma(self) -> float:
-        return self.sigma_spatial if self.sigma_spatial > 0 else float(self.window_radius)
+        return self.sigma_spatial if self.sigma_spatial is not None else float(self.window_radius)
+
+    def validate(self) -> "PatchMatchOptions":
+        check_fields(self)
+        positive(self, "window_radius", "window_step", "sigma_spatial", "sigma_color", "num_iterations",
+                 "geom_consistency_max_cost", "filter_geom_consistency_max_cost", "polish_radius", "coarse_min_size")
+        at_least(self, 0, "geom_iterations", "geom_consistency_regularizer", "filter_min_triangulation_angle",
+                 "filter_min_num_consistent", "min_texture_std", "polish_step", "filter_median_max_diff",
+                 "coarse_iterations", "seed")
+        within(self, "filter_min_ncc", -1.0, 1.0)
+        require(self.window_step <= self.window_radius, "window_step", f"at most window_radius ({self.window_radius})",
+                self.window_step)
+        require((self.depth_min is None) == (self.depth_max is None), "depth_min",
+                "depth_min and depth_max both given, or both None (from the sparse points)", self.depth_min)
+        if self.depth_min is not None:
+            require(0 < self.depth_min < self.depth_max, "depth_max", f"above depth_min ({self.depth_min:g}) > 0",
+                    self.depth_max)
+        image_size(self)
+        return self
+
+    def colmap(self):
+        """As pycolmap.PatchMatchOptions (COLMAP spells "automatic" -1)."""
+        import pycolmap
+
+        po = pycolmap.PatchMatchOptions()
+        auto = {"sigma_spatial": -1.0, "depth_min": -1.0, "depth_max": -1.0, "max_image_size": -1}
+        for key, value in asdict(self).items():
+            if hasattr(po, key) and key != "seed":
+                setattr(po, key, auto[key] if value is None else value)
+        return po
 
 
 @dataclass
@@ -76,45 +105,7 @@ class ImageTiming:
     valid_pixels: int = 0
 
 
-@dataclass
-class _View:
-    name: str
-    image: np.ndarray  # float32 grey 0..1
-    K: np.ndarray
-    R: np.ndarray
-    t: np.ndarray
-
-
-def _load_view(workspace: Path, rec, name: str, max_size: int) -> _View:
-    image = next((im for im in rec.images.values() if im.name == name), None)
-    if image is None:
-        raise WorkspaceError(f"image {name!r} of patch-match.cfg is not in the sparse model", file=workspace / "sparse")
-    path = workspace / "images" / name
-    grey = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if grey is None:
-        raise WorkspaceError("cannot read the undistorted image", file=path)
-    cam = rec.cameras[image.camera_id]
-    fx, fy, cx, cy = cam.params[:4]
-    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
-    if max_size > 0 and max(grey.shape) > max_size:
-        scale = max_size / max(grey.shape)
-        h0, w0 = grey.shape
-        grey = cv2.resize(grey, (round(w0 * scale), round(h0 * scale)), interpolation=cv2.INTER_AREA)
-        # image positions scale about the origin by the sizes' actual ratios, which rounding makes
-        # differ per axis and per camera (a shared factor shifts rows by up to a quarter pixel)
-        K[0] *= grey.shape[1] / w0
-        K[1] *= grey.shape[0] / h0
-    m = image.cam_from_world().matrix()
-    grey = grey.astype(np.float32) / 255.0
-    # Maps index rays by integer pixel, K^-1 (col, row, 1), while pixel (col, row) holds the image at
-    # (col + 0.5, row + 0.5). Shifting every image by half a pixel makes index = position for the
-    # content too, so reference and source agree whatever the local scale between them.
-    grey = cv2.warpAffine(grey, np.float32([[1, 0, 0.5], [0, 1, 0.5]]), (grey.shape[1], grey.shape[0]),
-                          flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return _View(name, grey, K, m[:, :3].copy(), m[:, 3].copy())
-
-
-def _relative(ref: _View, srcs: list[_View]):
+def _relative(ref: View, srcs: list[View]):
     Rs = np.stack([s.R @ ref.R.T for s in srcs])
     ts = np.stack([s.t - R @ ref.t for s, R in zip(srcs, Rs)])
     R_invs = np.transpose(Rs, (0, 2, 1)).copy()
@@ -122,8 +113,8 @@ def _relative(ref: _View, srcs: list[_View]):
     return Rs, ts, R_invs, t_invs
 
 
-def _depth_range(rec, view: _View, options: PatchMatchOptions) -> tuple[float, float]:
-    if options.depth_min > 0 and options.depth_max > options.depth_min:
+def _depth_range(rec, view: View, options: PatchMatchOptions) -> tuple[float, float]:
+    if options.depth_min is not None:
         return options.depth_min, options.depth_max
     image = next(im for im in rec.images.values() if im.name == view.name)
     ids = [p.point3D_id for p in image.points2D if p.has_point3D()]
@@ -150,18 +141,19 @@ def _triangulation_ok(Kinv: np.ndarray, t_invs: np.ndarray, depth: np.ndarray, m
 class CpuPatchMatch:
     def __init__(self, workspace: Path, options: PatchMatchOptions, *, _finer: "CpuPatchMatch | None" = None):
         """``_finer``: build the coarse level of that matcher, sharing its model and configuration."""
-        import pycolmap
-
-        self.workspace = Path(workspace)
+        self.ws = _finer.ws if _finer else DenseWorkspace(workspace)
+        self.workspace = self.ws.path
         self.options = options
-        self.config = _finer.config if _finer else read_stereo_config(self.workspace)
-        self.rec = _finer.rec if _finer else pycolmap.Reconstruction(str(self.workspace / "sparse"))
-        self._views: dict[str, _View] = {}
+        self.config = self.ws.sources
+        self.rec = self.ws.reconstruction
+        self._views: dict[str, View] = {}
         self._coarse_pm: CpuPatchMatch | None = None
 
-    def view(self, name: str) -> _View:
+    def view(self, name: str) -> View:
+        """The view as matched: at the matching size, grey 0..1, shifted by half a pixel (see workspace.images)."""
         if name not in self._views:
-            self._views[name] = _load_view(self.workspace, self.rec, name, self.options.max_image_size)
+            v = self.ws.load(name, self.options.max_image_size)
+            self._views[name] = replace(v, image=shift_half_pixel(v.image / 255.0))
         return self._views[name]
 
     def _setup(self, ref_name: str):
@@ -198,10 +190,10 @@ class CpuPatchMatch:
         src_depths = np.zeros((len(srcs), h, w), dtype=np.float32)
         if geometric:
             for i, s in enumerate(srcs):
-                d = read_map(map_path(self.workspace, s.name, "photometric"))
+                d = self.ws.read_map(s.name, "photometric")
                 src_depths[i, :min(h, d.shape[0]), :min(w, d.shape[1])] = d[:h, :w]
-            depth = read_map(map_path(self.workspace, ref_name, "photometric")).astype(np.float64)
-            normal = np.transpose(read_map(map_path(self.workspace, ref_name, "photometric", "normal")), (2, 0, 1)).astype(np.float64)
+            depth = self.ws.read_map(ref_name, "photometric").astype(np.float64)
+            normal = np.transpose(self.ws.read_map(ref_name, "photometric", "normal"), (2, 0, 1)).astype(np.float64)
             # pixels the photometric pass dropped start again from a random plane
             seeded = depth > 0
             d0 = np.zeros((h, w))
@@ -280,21 +272,18 @@ def cuda_available() -> bool:
 def _run_cuda(workspace: Path, options: PatchMatchOptions) -> None:
     import pycolmap
 
-    po = pycolmap.PatchMatchOptions()
-    for key, value in asdict(options).items():
-        if hasattr(po, key) and key not in ("seed",):
-            setattr(po, key, value)
-    pycolmap.patch_match_stereo(str(workspace), options=po)
+    pycolmap.patch_match_stereo(str(workspace), options=options.colmap())
 
 
 def patch_match(workspace: str | Path, options: PatchMatchOptions = PatchMatchOptions(), *,
                 backend: Backend | str = Backend.AUTO, images: list[str] | None = None, force: bool = False,
-                on_image: Callable[[str, str], None] | None = None, cancel: CancelToken | None = None) -> list[ImageTiming]:
+                progress: Progress | None = None, cancel: CancelToken | None = None) -> list[ImageTiming]:
     """Depth and normal maps for every reference image of ``patch-match.cfg`` (or ``images``).
 
     Photometric maps for all images first (the geometric pass needs its sources'), then the
     geometric pass. Maps that already exist are reused unless ``force``.
     """
+    options.validate()
     workspace = Path(workspace)
     backend = Backend(backend)
     if not (workspace / "stereo" / "patch-match.cfg").is_file():
@@ -313,19 +302,21 @@ def patch_match(workspace: str | Path, options: PatchMatchOptions = PatchMatchOp
     needed = set(names) | {s for n in names for s in pm.config[n]} if options.geom_consistency else set(names)
     timings = {n: ImageTiming(n) for n in names}
     kinds = ["photometric"] + (["geometric"] if options.geom_consistency else [])
+    todo = {kind: [n for n in pm.config if n in (needed if kind == "photometric" else names)] for kind in kinds}
+    steps = Steps(progress, "patch-match", sum(map(len, todo.values())), "map")
     for kind in kinds:
-        todo = [n for n in pm.config if n in (needed if kind == "photometric" else names)]
-        for name in todo:
-            if not force and map_path(workspace, name, kind).is_file() and map_path(workspace, name, kind, "normal").is_file():
+        for name in todo[kind]:
+            if not force and pm.ws.map_path(name, kind).is_file() and pm.ws.map_path(name, kind, "normal").is_file():
+                steps.advance()
                 continue
             cancel.check()
-            if on_image:
-                on_image(kind, name)
+            steps.start(f"{kind} {Path(name).stem}")
             t = time.perf_counter()
             depth, normal, valid = pm.run_image(name, geometric=(kind == "geometric"))
             # normal first: the depth map's presence marks the pair complete
-            write_map(map_path(workspace, name, kind, "normal"), normal)
-            write_map(map_path(workspace, name, kind), depth)
+            pm.ws.write_map(name, kind, normal, "normal")
+            pm.ws.write_map(name, kind, depth)
+            steps.advance()
             if name in timings:
                 setattr(timings[name], f"{kind}_s", time.perf_counter() - t)
                 timings[name].valid_pixels = valid

@@ -6,27 +6,32 @@ from pathlib import Path
 
 from ..calibration.options import ReaderOptions
 from ..colmap_model.sparse import SparseOptions
+from ..errors import OptionsError
 from ..fusion.cleanup import CleanupOptions
 from ..fusion.fuse import FusionOptions
 from ..meshing.mesh import MeshingOptions
 from ..mvs.patchmatch import PatchMatchOptions
+from ..mvs.registry import MATCHER_NAMES, parse_matchers
+from ..mvs.seedgrow import SeedGrowOptions
 from ..report.build import ReportOptions
+from ..validation import check_fields, image_size, positive, require
 
-STAGES = ("import", "patchmatch", "seedgrow", "fusion", "cleanup", "mesh", "report")
+STAGES = ("import",) + MATCHER_NAMES + ("fusion", "cleanup", "mesh", "report")
 
 
 @dataclass(frozen=True, kw_only=True)
 class ReconstructOptions:
     frames: tuple[str, ...] | None = None  # frame keys; None = all
-    matchers: tuple[str, ...] | None = None  # None = every installed matcher
-    # downscale images to this for matching and fusion (the fast preset); -1 = full resolution
-    max_image_size: int = -1
+    matchers: tuple[str, ...] | None = None  # None = every matcher (mvs/registry.py)
+    # downscale images to this for matching and fusion (the fast preset); None = full resolution
+    max_image_size: int | None = None
     reader: ReaderOptions = field(default_factory=ReaderOptions)
     sparse: SparseOptions = field(default_factory=SparseOptions)
     working_radius_mm: float | None = None
     allow_invalid_rig: bool = False
+    # one field per matcher, named as the registry names it
     patchmatch: PatchMatchOptions = field(default_factory=PatchMatchOptions)
-    seedgrow: dict = field(default_factory=dict)  # SeedGrowOptions fields to change
+    seedgrow: SeedGrowOptions = field(default_factory=SeedGrowOptions)
     fusion: FusionOptions = field(default_factory=FusionOptions)
     cleanup: CleanupOptions = field(default_factory=CleanupOptions)
     meshing: MeshingOptions = field(default_factory=MeshingOptions)
@@ -36,12 +41,31 @@ class ReconstructOptions:
     gt: str | Path | None = "auto"
     force: bool | tuple[str, ...] = False  # True, or names of stages to redo
 
+    def validate(self) -> "ReconstructOptions":
+        check_fields(self)
+        parse_matchers(self.matchers)
+        image_size(self)
+        positive(self, "working_radius_mm")
+        require(self.frames is None or len(self.frames) > 0, "frames", "some frame keys, or None for all", self.frames)
+        if not isinstance(self.force, bool):
+            unknown = [s for s in self.force if s not in STAGES]
+            if unknown:
+                raise OptionsError(f"unknown stage {unknown[0]!r}, expected 'all' or some of {', '.join(STAGES)}",
+                                   field="force")
+        return self
+
+    def matcher_options(self, name: str):
+        """The options of matcher ``name`` (its field of the same name)."""
+        return {"patchmatch": self.patchmatch, "seedgrow": self.seedgrow}[name]
+
     def resolved(self) -> "ReconstructOptions":
-        """With the image size handed to every stage that takes one."""
-        if self.max_image_size <= 0:
+        """With the image size handed to every stage that takes one (so all maps share a size)."""
+        if self.max_image_size is None:
             return self
-        return replace(self, patchmatch=replace(self.patchmatch, max_image_size=self.max_image_size),
-                       fusion=replace(self.fusion, max_image_size=self.max_image_size))
+        size = self.max_image_size
+        return replace(self, patchmatch=replace(self.patchmatch, max_image_size=size),
+                       seedgrow=replace(self.seedgrow, max_image_size=size),
+                       fusion=replace(self.fusion, max_image_size=size))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -2,21 +2,21 @@
 from __future__ import annotations
 
 import datetime
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__, atomic
+from .. import __version__
 from ..cancel import CancelToken
 from ..errors import BridgeError
 from ..rig.capture import Capture, CaptureOptions, load_capture
 from .frame import FrameResult, frame_folder, run_frame
-from .matchers import parse_matchers
+from ..contract import manifest
+from ..mvs.registry import parse_matchers
+from ..progress import Progress
 from .options import ReconstructOptions
 
-MANIFEST = "manifest.json"
 GT_FOLDER = "ground_truth"
 
 
@@ -56,56 +56,32 @@ def ground_truth_for(gt, capture: Capture, key: str) -> Path | None:
     return gt
 
 
-def _manifest_entry(result: FrameResult, out: Path) -> dict:
-    def rel(p: Path) -> str | None:
-        return p.relative_to(out).as_posix() if p.is_file() or p.is_dir() else None
-
-    return {"name": result.key, "workspace": rel(result.workspace), "fused": rel(result.fused), "mesh": rel(result.mesh),
-            "report": rel(result.report), "quality": result.quality}
-
-
 def write_manifest(out: Path, capture: Capture, frames: list[FrameResult], matchers: tuple[str, ...]) -> Path:
-    """OUT/manifest.json, the bridge -> Blender add-on contract (version 1). Frames of earlier runs
-    whose folders are still there stay listed."""
-    path = out / MANIFEST
-    entries = {}
-    if path.is_file():
-        try:
-            for e in json.loads(path.read_text()).get("frames", []):
-                if (out / frame_folder(e["name"])).is_dir():
-                    entries[e["name"]] = e
-        except (json.JSONDecodeError, KeyError, TypeError):
-            entries = {}
-    entries |= {r.key: _manifest_entry(r, out) for r in frames}
+    """OUT/manifest.json (contract/manifest.py). Frames of earlier runs whose folders are still there stay listed."""
+    entries = manifest.earlier_frames(out, lambda name: (out / frame_folder(name)).is_dir())
+    entries |= {r.key: manifest.frame_entry(out, r.key, workspace=r.workspace, fused=r.fused, mesh=r.mesh,
+                                            report=r.report, quality=r.quality) for r in frames}
     rig = capture.rig
-    doc = {
-        "format": "colmap-bridge-output", "version": 1, "units": "mm",
-        "up": [float(u) for u in rig_up(capture)],
-        "cameras": {c.name: {"role": rig.roles[c.name].value} for c in rig.cameras},
-        "pairs": [[p.top, p.bottom] for p in rig.pairs],
-        "frames": [entries[k] for k in sorted(entries, key=lambda k: (len(k), k))],
-        "matchers": list(matchers),
-        "bridge_version": __version__,
-        "capture": str(capture.root.resolve()),
-        "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
-    return atomic.write_text(path, json.dumps(doc, indent=2) + "\n")
+    return manifest.write_manifest(out, up=rig_up(capture),
+                                   roles={c.name: rig.roles[c.name].value for c in rig.cameras},
+                                   pairs=[(p.top, p.bottom) for p in rig.pairs], frames=entries, matchers=matchers,
+                                   capture=capture.root, bridge_version=__version__)
 
 
 def reconstruct(capture: str | Path, out: str | Path, options: ReconstructOptions = ReconstructOptions(), *,
-                progress: bool = True, cancel: CancelToken | None = None, log=None) -> ReconstructResult:
+                progress: Progress | None = None, cancel: CancelToken | None = None, log=None) -> ReconstructResult:
     """Capture folder -> OUT/frame_<key>/{workspace/, fused.ply(.vis), mesh.ply, report.json/html, params.json,
     timings.json, logs/} and OUT/manifest.json. Stages whose inputs and parameters did not change are skipped
     (``options.force`` redoes them). Bad input raises a BridgeError naming the file and field."""
+    options = options.validate().resolved()
     cancel = cancel or CancelToken()
-    options = options.resolved()
     out = Path(out)
     matchers = parse_matchers(options.matchers)
     cap = load_capture(capture, CaptureOptions(reader=options.reader, frames=options.frames))
     gts = {f.key: ground_truth_for(options.gt, cap, f.key) for f in cap.frames}
     up = rig_up(cap)
     out.mkdir(parents=True, exist_ok=True)
-    result = ReconstructResult(out, out / MANIFEST)
+    result = ReconstructResult(out, out / manifest.FILE)
     for frame in cap.frames:
         cancel.check()
         logger = _FrameLog(out / frame_folder(frame.key) / "logs" / "reconstruct.log", log)

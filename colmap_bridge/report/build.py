@@ -13,18 +13,17 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import atomic
-from ..colmap_model.maps import map_path, read_map
 from ..evaluate.distance import sample_surface
 from ..evaluate.raster import rasterize
 from ..fusion.cloud import read_fused
-from ..fusion.sources import MAP_KIND
-from ..fusion.views import View
 from ..meshio import read_mesh, read_ply
+from ..mvs.registry import matcher as registered
+from ..validation import check_fields, positive, at_least
+from ..workspace import DenseWorkspace, View, read_grey, resize_grey
 from . import pictures
 
 
@@ -36,12 +35,18 @@ class ReportOptions:
     heatmap_max_mm: float = 0.5
     sample_spacing_mm: float | None = None  # ground-truth sampling; None = tolerance / 5 (the evaluator's)
 
+    def validate(self) -> "ReportOptions":
+        check_fields(self)
+        at_least(self, 0, "min_stereo_views")
+        positive(self, "cloud_tolerance_mm", "mesh_tolerance_mm", "heatmap_max_mm", "sample_spacing_mm")
+        return self
+
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def _depth_section(workspace: Path, stereo: list[View], matchers: tuple[str, ...]) -> tuple[dict, dict, dict]:
-    maps = {(v.name, m): read_map(map_path(workspace, v.name, MAP_KIND[m])) for v in stereo for m in matchers}
+def _depth_section(ws: DenseWorkspace, stereo: list[View], matchers: tuple[str, ...]) -> tuple[dict, dict, dict]:
+    maps = {(v.name, m): ws.read_map(v.name, registered(m).map_kind) for v in stereo for m in matchers}
     valid = np.concatenate([d[d > 0] for d in maps.values()] or [np.zeros(1)])
     lo, hi = (np.percentile(valid, [1, 99]) if valid.size > 1 else (0.0, 1.0))
     stats = {f"{n}|{m}": {"valid_pct": 100 * float((d > 0).mean()), "size": [d.shape[1], d.shape[0]]}
@@ -50,7 +55,7 @@ def _depth_section(workspace: Path, stereo: list[View], matchers: tuple[str, ...
     return stats, pics, maps
 
 
-def _coverage(workspace: Path, stereo: list[View], maps: dict, matchers, vertices, faces) -> tuple[dict, dict]:
+def _coverage(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, vertices, faces) -> tuple[dict, dict]:
     stats, pics = {}, {}
     for view in stereo:
         matched = np.zeros_like(maps[(view.name, matchers[0])], dtype=bool)
@@ -60,8 +65,8 @@ def _coverage(workspace: Path, stereo: list[View], maps: dict, matchers, vertice
         cam = view.scaled(w, h).calibrated()
         _, ids = rasterize(cam, vertices, faces, pixel_offset=0.0)
         meshed = ids >= 0
-        grey = cv2.imread(str(workspace / "images" / view.name), cv2.IMREAD_GRAYSCALE)
-        grey = cv2.resize(grey, (w, h), interpolation=cv2.INTER_AREA) if grey is not None else np.zeros((h, w), np.uint8)
+        path = ws.image_path(view.name)
+        grey = resize_grey(read_grey(path), w, h) if path.is_file() else np.zeros((h, w), np.uint8)
         stats[view.name] = {"matched_pct_of_image": 100 * float(matched.mean()),
                             "meshed_pct_of_matched": 100 * float((meshed & matched).sum() / max(matched.sum(), 1)),
                             "filled_pct_of_matched": 100 * float((meshed & ~matched).sum() / max(matched.sum(), 1))}
@@ -106,16 +111,18 @@ def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions,
     return out, pics
 
 
-def build_report(frame_dir: Path, workspace: Path, views: list[View], matchers: tuple[str, ...], stage_stats: dict,
+def build_report(frame_dir: Path, workspace: str | Path | DenseWorkspace, matchers: tuple[str, ...], stage_stats: dict,
                  up: np.ndarray, *, gt_mesh: Path | None = None, options: ReportOptions = ReportOptions(),
                  title: str = "") -> dict:
-    """Write ``frame_dir/report.json`` and ``report.html``; returns the JSON content."""
-    cfg = [ln.strip() for ln in (workspace / "stereo" / "fusion.cfg").read_text().splitlines() if ln.strip()]
-    stereo = [v for v in views if v.name in cfg]
+    """Write ``frame_dir/report.json`` and ``report.html`` (of ``frame_dir``'s fused.ply and mesh.ply and
+    the workspace's maps); returns the JSON content."""
+    options.validate()
+    ws = workspace if isinstance(workspace, DenseWorkspace) else DenseWorkspace(workspace)
+    stereo = ws.stereo_views()
     cloud = read_fused(frame_dir / "fused.ply")
     vertices, faces = read_mesh(frame_dir / "mesh.ply")
-    depth_stats, pics, maps = _depth_section(workspace, stereo, matchers)
-    coverage, cov_pics = _coverage(workspace, stereo, maps, matchers, vertices, faces)
+    depth_stats, pics, maps = _depth_section(ws, stereo, matchers)
+    coverage, cov_pics = _coverage(ws, stereo, maps, matchers, vertices, faces)
     pics |= cov_pics
     forward = np.mean([v.R[2] for v in stereo], axis=0)
     frame = pictures.front_frame(np.asarray(up, float), forward)

@@ -5,8 +5,9 @@ Accepted layouts::
     capture/calib/calib_1A.tka ...            capture/rig.toml
     capture/frame_000/STEREO_1A_000.bmp ...   capture/STEREO_1A_000.bmp  (frames by number)
 
-Images are named ``STEREO_<camera>_<frame>`` or ``TEXTURE_<camera>_<frame>`` (the prefix gives
-the role), ``<camera>.<ext>`` inside a frame folder, or as a K/R/t file lists them.
+Images are named by the grammar of contract/image_names.py (``STEREO_<camera>_<frame>`` or
+``TEXTURE_<camera>_<frame>``: the prefix gives the role), ``<camera>.<ext>`` inside a frame
+folder, or as a K/R/t file lists them.
 """
 from __future__ import annotations
 
@@ -16,15 +17,16 @@ from pathlib import Path
 
 from ..calibration import CALIBRATION_SUFFIXES, ReaderOptions, read_calibration, sniff_format
 from ..calibration.camera import CalibratedCamera
+from ..contract import image_names
 from ..errors import CaptureError
 from .images import image_size, is_image
 from .model import Rig, Role
 from .pairs import detect_vertical_pairs
 from .rig_file import read_rig
+from ..validation import check_fields, require
 
 RIG_FILE = "rig.toml"
 CALIBRATION_DIRS = ("calib", "calibration")
-_ROLE_NAME = re.compile(r"^(?P<role>[A-Za-z]+)_(?P<camera>[A-Za-z0-9]+)_(?P<frame>\d+)$")
 _EXPLICIT_TSAI = {".cal", ".tsai"}
 
 
@@ -56,6 +58,11 @@ class Capture:
 class CaptureOptions:
     reader: ReaderOptions = ReaderOptions()
     frames: tuple[str, ...] | None = None  # keys to keep; None = all
+
+    def validate(self) -> "CaptureOptions":
+        check_fields(self)
+        require(self.frames is None or len(self.frames) > 0, "frames", "some frame keys, or None for all", self.frames)
+        return self
 
 
 def _calibration_dir(root: Path) -> tuple[Path, bool]:
@@ -101,14 +108,13 @@ def _image_folders(root: Path) -> list[Path]:
 def _classify(path: Path, root: Path, cameras: dict[str, CalibratedCamera], by_image_name: dict[str, str]):
     """(frame key, camera, role or None) for one image, or None if it is no capture image."""
     folder_key = path.parent.name if path.parent != root else "0"
-    m = _ROLE_NAME.match(path.stem)
-    if m:
-        role = Role.parse(m["role"], file=path, field="image name prefix")
-        cam = m["camera"]
-        if cam not in cameras:
-            raise CaptureError(f"image of camera {cam!r}, which the calibration does not have "
+    named = image_names.parse_stem(path.stem)
+    if named:
+        role = Role.parse(named.role, file=path, field="image name prefix")
+        if named.camera not in cameras:
+            raise CaptureError(f"image of camera {named.camera!r}, which the calibration does not have "
                                f"(cameras: {', '.join(cameras)})", file=path, field="image name")
-        return m["frame"], cam, role
+        return named.frame, named.camera, role
     if path.name in by_image_name:
         return folder_key, by_image_name[path.name], None
     if path.stem in cameras and path.parent != root:
@@ -123,6 +129,7 @@ def _default_role(name: str) -> Role:
 
 def load_capture(root: str | Path, options: CaptureOptions = CaptureOptions()) -> Capture:
     """Read and cross-check a capture folder; raises a :class:`CaptureError` naming what is wrong."""
+    options.validate()
     root = Path(root)
     if not root.is_dir():
         raise CaptureError("capture folder does not exist", file=root)
@@ -169,8 +176,9 @@ def load_capture(root: str | Path, options: CaptureOptions = CaptureOptions()) -
             if cam not in frames[key]:
                 folder = next(iter(frames[key].values())).parent
                 example = next(iter(frames[key].values())).name
-                m = _ROLE_NAME.match(Path(example).stem)
-                hint = f" (expected a file like {prefix_roles.get(cam, (_default_role(cam),))[0].value.upper()}_{cam}_{key}{Path(example).suffix})" if m else ""
+                role = prefix_roles.get(cam, (_default_role(cam),))[0].value
+                hint = (f" (expected a file like {image_names.image_name(role, cam, key, Path(example).suffix)})"
+                        if image_names.parse_stem(Path(example).stem) else "")
                 raise CaptureError(f"frame {key} has no image of camera {cam}{hint}", file=folder, field=f"frame {key}")
 
     sizes: dict[str, tuple[tuple[int, int], Path]] = {}

@@ -25,7 +25,7 @@ from colmap_bridge.calibration.camera import CalibratedCamera
 from colmap_bridge.evaluate.raster import rasterize
 from colmap_bridge.exr import write_exr
 from colmap_bridge.meshio import write_ply
-from colmap_bridge.synthetic import face_rig, look_at
+from samples.synthetic import face_rig, look_at
 
 from .subjects import SUBJECTS, moved, vertex_albedo
 

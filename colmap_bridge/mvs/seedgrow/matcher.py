@@ -19,8 +19,9 @@ import numpy as np
 
 from ... import atomic
 from ...cancel import CancelToken
-from ...colmap_model.maps import map_path
+from ...workspace.maps import map_path
 from ...errors import WorkspaceError
+from ...progress import Progress, Steps
 from . import kernels
 from .options import SeedGrowOptions
 from .outputs import KIND, camera_maps, write_camera_maps, write_pair_ply
@@ -325,14 +326,14 @@ def write_frame(workspace: Path, states: list[PairState]) -> None:
 
 
 def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(), *, frames: list[str] | None = None,
-              force: bool = False, progress: bool = True, cancel: CancelToken | None = None) -> SeedGrowResult:
+              force: bool = False, progress: Progress | None = None,
+              cancel: CancelToken | None = None) -> SeedGrowResult:
     """Depth, normal and confidence maps (``stereo/{depth,normal,confidence}_maps/<image>.seedgrow.bin``)
     for both cameras of every vertical pair, and one PLY per pair (``stereo/seedgrow/``).
 
     A frame whose maps exist and were made with the same options is skipped unless ``force``.
     """
-    from tqdm import tqdm
-
+    options.validate()
     t0 = time.perf_counter()
     workspace = Path(workspace)
     views = WorkspaceViews(workspace, options.max_image_size)
@@ -346,19 +347,18 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
     todo = frames or all_frames
     done, skipped, stats = [], [], {}
     record = options.to_dict()
-    bar = tqdm(total=len(todo) * len(STAGES), desc="seed-and-grow", unit="stage", disable=not progress)
-
-    def on_stage(name: str) -> None:
-        bar.set_postfix_str(f"frame {frame}: {name}")
-        bar.update(1)
+    steps = Steps(progress, "seed-and-grow", len(todo) * len(STAGES), "stage")
 
     for frame in todo:
+        def on_stage(name: str) -> None:  # a stage counts once it has begun (as the matcher's STAGES say)
+            steps.advance(item=f"frame {frame}: {name}")
+
         rec_path = _record_path(workspace, frame)
         names = [views.image_name(frame, c) for j in views.jobs() if j.frame == frame for c in (j.ref, j.tgt)]
         if not force and rec_path.is_file() and json.loads(rec_path.read_text()).get("options") == record \
                 and all(map_path(workspace, n, KIND).is_file() for n in names):
             skipped.append(frame)
-            bar.update(len(STAGES))
+            steps.advance(len(STAGES))
             continue
         states = match_frame(views, frame, options, cancel=cancel, on_stage=on_stage)
         on_stage("write")
@@ -368,5 +368,4 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
         # the record goes last: a frame without it is redone
         atomic.write_text(rec_path, json.dumps({"options": record, "pairs": frame_stats}, indent=2))
         done.append(frame)
-    bar.close()
     return SeedGrowResult(done, skipped, stats, time.perf_counter() - t0)

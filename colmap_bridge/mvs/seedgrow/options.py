@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 from ...errors import BridgeError
+from ...validation import at_least, check_fields, image_size, positive, require, size_or_none, within
 
 LEGACY_NAMES = ("seed_xmin", "seed_xmax", "seed_ymin", "seed_ymax", "seed_zmin", "seed_zmax", "seedspacing",
                 "fixedpatchdiameter", "adaptive", "precisionlimit", "maxskewerror", "seedchi2sigmalimit",
@@ -59,26 +60,34 @@ class SeedGrowOptions:
     polish_iterations: int = 2  # it starts from the growth fit, so fewer than lsm_iterations do
     median_max_diff: float = 2.0  # mm from the 5x5 median depth (0 = off), as PatchMatch's filter
     min_ncc_confirm: float = 0.8  # a fit in the other pair below this neither confirms nor refutes a point
-    max_image_size: int = -1  # match downscaled images (longest side, px; -1 = full size), as PatchMatch's option
+    max_image_size: int | None = None  # match downscaled images (longest side, px; None = full size), as PatchMatch
     cross_check: bool = True
     chi2_check: bool = True
     occlusion_margin: float = 3.0  # mm: the other pair's surface this much nearer means it cannot see the point
 
-    def __post_init__(self):
+    def validate(self) -> "SeedGrowOptions":
+        check_fields(self)
         for lo, hi in (("seed_xmin", "seed_xmax"), ("seed_ymin", "seed_ymax"), ("seed_zmin", "seed_zmax")):
-            if getattr(self, lo) >= getattr(self, hi):
-                raise BridgeError(f"{lo} must be below {hi}", field=lo)
-        if self.seedspacing <= 0:
-            raise BridgeError("must be positive", field="seedspacing")
-        if not 4 <= self.fixedpatchdiameter <= self.maxpatchdiameter:
-            raise BridgeError(f"must be between 4 and maxpatchdiameter ({self.maxpatchdiameter})",
-                              field="fixedpatchdiameter")
+            require(getattr(self, lo) < getattr(self, hi), lo, f"a value below {hi} ({getattr(self, hi):g})",
+                    getattr(self, lo))
+        positive(self, "seedspacing", "precisionlimit", "maxskewerror", "seedchi2sigmalimit", "growchi2sigmalimit",
+                 "pixelnoise", "pixelsigma", "lsm_iterations")
+        require(4 <= self.fixedpatchdiameter <= self.maxpatchdiameter, "fixedpatchdiameter",
+                f"a diameter from 4 to maxpatchdiameter ({self.maxpatchdiameter})", self.fixedpatchdiameter)
+        for name in ("adaptive", "min_ncc_seed", "seed_uniqueness", "min_ncc_grow", "min_ncc_confirm"):
+            within(self, name, -1.0, 1.0)
+        at_least(self, 0, "grow_search", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
+                 "polish_iterations", "median_max_diff", "occlusion_margin")
+        image_size(self)
+        return self
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 def _convert(name: str, kind: str, raw: str, *, file: Path | None = None):
+    if kind == "int | None":  # a size; the legacy spelling of "no limit" is -1
+        return size_or_none(_convert(name, "int", raw, file=file))
     try:
         if kind == "bool":
             if raw.lower() not in ("0", "1", "true", "false", "yes", "no", "on", "off"):
@@ -129,6 +138,6 @@ def read_parameter_file(path: str | Path, base: SeedGrowOptions = SeedGrowOption
                               file=path, field=name)
         values[name] = _convert(name, known[name], raw, file=path)
     try:
-        return replace(base, **values)
+        return replace(base, **values).validate()
     except BridgeError as e:
         raise BridgeError(e.message, file=path, field=e.field) from None

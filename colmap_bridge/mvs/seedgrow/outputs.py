@@ -6,10 +6,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ...colmap_model.maps import map_path, write_map
+from ...workspace.maps import map_path, write_map
 from ...meshio import write_ply
 from . import kernels
-from .rectify import RectifiedPair, View
+from ...workspace import View
+from .rectify import RectifiedPair
 
 KIND = "seedgrow"
 

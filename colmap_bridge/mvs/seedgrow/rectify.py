@@ -11,28 +11,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-
-@dataclass
-class View:
-    """An undistorted workspace image with its COLMAP PINHOLE intrinsics and pose (world mm)."""
-
-    name: str
-    camera: str
-    image: np.ndarray  # float32 grey levels 0..255
-    K: np.ndarray  # COLMAP convention: the top-left pixel's centre is (0.5, 0.5)
-    R: np.ndarray  # cam_from_world
-    t: np.ndarray
-
-    @property
-    def centre(self) -> np.ndarray:
-        return -self.R.T @ self.t
-
-    @property
-    def K_index(self) -> np.ndarray:
-        """Intrinsics for array indices (OpenCV's convention)."""
-        K = self.K.copy()
-        K[:2, 2] -= 0.5
-        return K
+from ...workspace import View
 
 
 @dataclass

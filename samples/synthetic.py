@@ -1,8 +1,8 @@
-"""Small synthetic rig captures with exact ground truth, for tests and examples.
+"""Small synthetic rig captures with exact ground truth, for tests, benchmarks and examples.
 
 An analytic scene (a speckled ellipsoid "head") is ray-cast through the exact calibrated
 camera model, so every pixel's surface point is known. This is the quick fixture; the
-photo-real sample capture with Cycles lives in ``samples/``.
+photo-real sample capture with Cycles is ``samples.generator``'s.
 """
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .calibration.camera import CalibratedCamera
-from .calibration.distortion import InverseRadial
-from .calibration.tka import write_tka
+from colmap_bridge.calibration.camera import CalibratedCamera
+from colmap_bridge.calibration.distortion import InverseRadial
+from colmap_bridge.calibration.tka import write_tka
 
 FACE_RIG = {  # name: (azimuth deg, height mm) around the subject
     "1A": (-34.0, 100.0), "1B": (-34.0, -100.0), "1C": (-20.0, 0.0),

@@ -1,5 +1,5 @@
-"""``make demo``: ``reconstruct`` on the committed sample capture, scored against its ground truth,
-then the Blender side: the add-on's ``process`` (import -> clean and fill holes -> bake -> export)
+"""``make demo`` (``python -m samples.demo [OUT]``): ``reconstruct`` on the committed sample capture,
+scored against its ground truth, then the Blender side: the add-on's ``process`` (import -> clean and fill holes -> bake -> export)
 run headless with the bpy module, ending in the textured deliverable folder.
 """
 from __future__ import annotations
@@ -10,7 +10,9 @@ import sys
 import time
 from pathlib import Path
 
-from . import atomic
+from colmap_bridge import atomic
+
+from samples.generator.ground_truth import ensure_ground_truth
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "samples" / "face_rig"
@@ -28,19 +30,18 @@ def blender_side(output: Path, deliverable: Path) -> Path:
 
 
 def run(out: Path) -> int:
-    from .pipeline import ReconstructOptions, reconstruct
-    from .pipeline.matchers import available_matchers
-
-    sys.path.insert(0, str(REPO))
-    from samples.generator.ground_truth import ensure_ground_truth
+    from colmap_bridge.mvs.registry import MATCHER_NAMES
+    from colmap_bridge.pipeline import ReconstructOptions, reconstruct
+    from colmap_bridge.progress import TqdmProgress
 
     out = Path(out)
     print(f"sample capture: {SAMPLE}")
     gt = ensure_ground_truth(SAMPLE) / "ground_truth"
-    matchers = available_matchers()
+    matchers = MATCHER_NAMES
     print(f"reconstruct with {', '.join(matchers)} (stages already done with the same inputs are skipped) ...")
     t0 = time.perf_counter()
-    result = reconstruct(SAMPLE, out / "reconstruct", ReconstructOptions(gt=gt))
+    with TqdmProgress() as progress:
+        result = reconstruct(SAMPLE, out / "reconstruct", ReconstructOptions(gt=gt), progress=progress)
     seconds = time.perf_counter() - t0
     summary = {"capture": str(SAMPLE), "manifest": str(result.manifest), "matchers": list(matchers),
                "seconds": round(seconds, 1), "frames": {}}
