@@ -10,6 +10,7 @@ import numpy as np
 from .. import atomic
 from ..errors import BridgeError
 from ..meshio import read_ply
+from ..validation import at_least, check_fields, positive
 from .heatmap import cloud_heatmap, depth_heatmap
 from .metrics import score_depth, score_points
 from .distance import sample_surface
@@ -24,6 +25,12 @@ class EvaluateOptions:
     outlier_mm: float = 2.0
     min_stereo_views: int = MIN_STEREO_VIEWS  # 0 = all ground truth counts
     heatmap_max_mm: float = 1.0
+
+    def validate(self) -> "EvaluateOptions":
+        check_fields(self)
+        positive(self, "tolerance_mm", "outlier_mm", "heatmap_max_mm")
+        at_least(self, 0, "min_stereo_views")
+        return self
 
 
 def load_depth(path: str | Path) -> np.ndarray:
@@ -90,6 +97,7 @@ def evaluate(recon: str | Path, *, gt_mesh: str | Path | None = None, gt_depth: 
              mask: str | Path | None = None, options: EvaluateOptions = EvaluateOptions(),
              json_path: str | Path | None = None, heatmap_path: str | Path | None = None):
     """Score ``recon`` (a .ply against ``gt_mesh``, or a depth map against ``gt_depth``); write JSON/heat map."""
+    options.validate()
     recon = Path(recon)
     if (gt_mesh is None) == (gt_depth is None):
         raise BridgeError("give exactly one of a ground-truth mesh or a ground-truth depth map", file=recon)

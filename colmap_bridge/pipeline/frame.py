@@ -82,7 +82,7 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     raw = ws_path / "fused.ply"
     # confidence maps are optional (seed-and-grow without them counts every pixel as sure)
     map_inputs = [p for m in matchers for image in ws.stereo_images for p in registered(m).map_files(ws, image)
-                  if p.is_file() or "confidence" not in p.parent.name]
+                  if p.is_file() or "confidence_maps" not in p.parts]
     runner.run("fusion", lambda resume: _fusion(ws_path, raw, matchers, options, cancel),
                inputs=[ws_path / "images", ws_path / "sparse", ws_path / FUSION_CFG] + map_inputs,
                params={"matchers": list(matchers), "fusion": asdict(options.fusion)},
