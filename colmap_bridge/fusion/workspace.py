@@ -84,6 +84,17 @@ def _model_text(rec, images: list[tuple[int, object, str]], link_all: bool) -> t
     return "\n".join(cam_lines) + "\n", "\n".join(img_lines) + "\n", "\n".join(pt_lines) + "\n"
 
 
+def fused_maps(ws: DenseWorkspace, matchers: tuple[str, ...],
+               images: list[str] | None = None) -> list[tuple[str, str]]:
+    """(image, matcher) of every map fusion takes, matcher by matcher, over ``images`` (default fusion.cfg's).
+
+    Every matcher's map of every stereo image: a missing one is an error. To fuse only what each
+    matcher covers, return ``[p for p in covered(ws, matchers) if p[0] in stereo]`` (mvs/registry.py).
+    """
+    stereo = images or ws.stereo_images
+    return [(name, m) for m in matchers for name in stereo]
+
+
 def build_fusion_workspace(workspace: str | Path | DenseWorkspace, out: str | Path, matchers: tuple[str, ...],
                            combine_options: CombineOptions = CombineOptions(), *, link_all_views: bool = True,
                            images: list[str] | None = None) -> FusionWorkspace:
@@ -99,9 +110,7 @@ def build_fusion_workspace(workspace: str | Path | DenseWorkspace, out: str | Pa
         raise WorkspaceError(f"image {missing[0]!r} of fusion.cfg is not in the sparse model",
                              file=ws.path / FUSION_CFG)
     real_order = {v.name: i for i, v in enumerate(ws.views())}
-    # Every matcher's map of every stereo image. To fuse only what each matcher covers, take
-    # [p for p in registry.covered(ws, matchers) if p[0] in stereo] instead.
-    sources = [(name, m) for m in matchers for name in stereo]
+    sources = fused_maps(ws, matchers, stereo)
 
     next_id = max(rec.images) + 1
     entries, real_name, matcher_of = [], {}, {}

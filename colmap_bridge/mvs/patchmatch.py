@@ -20,6 +20,7 @@ from ..errors import WorkspaceError
 from ..progress import Progress, Steps
 from ..validation import at_least, check_fields, image_size, positive, require, within
 from ..workspace import DenseWorkspace, View, shift_half_pixel
+from ..workspace.config import PATCH_MATCH_CFG
 from . import kernel
 
 
@@ -286,7 +287,7 @@ def patch_match(workspace: str | Path, options: PatchMatchOptions = PatchMatchOp
     options.validate()
     workspace = Path(workspace)
     backend = Backend(backend)
-    if not (workspace / "stereo" / "patch-match.cfg").is_file():
+    if not (workspace / PATCH_MATCH_CFG).is_file():
         raise WorkspaceError("not a COLMAP dense workspace (no stereo/patch-match.cfg)", file=workspace)
     if backend is Backend.CUDA or (backend is Backend.AUTO and cuda_available()):
         if not cuda_available():

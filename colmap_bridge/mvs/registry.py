@@ -1,7 +1,7 @@
 """The dense matchers, one entry each: its name, options, the maps it writes and the images it covers.
 
 Stages downstream (fusion, the report, the pipeline) look matchers up here instead of naming
-them. A matcher writes, for every image it covers,
+them; ``ReconstructOptions`` holds each matcher's options in a field named as the matcher. A matcher writes, for every image it covers,
 ``stereo/{depth,normal}_maps/<image>.<map_kind>.bin`` (and ``confidence_maps/`` if
 ``writes_confidence``: 0..1 per pixel, 0 = none) in COLMAP's dense-map layout.
 """

@@ -16,6 +16,7 @@ from .. import atomic
 from ..cancel import CancelToken
 from ..colmap_model.importer import ImportOptions, import_rig
 from ..fusion import clean_cloud, fuse, read_fused, write_fused
+from ..fusion.workspace import fused_maps
 from ..meshing.mesh import mesh_cloud
 from ..mvs.registry import matcher as registered
 from ..progress import Progress, Steps
@@ -81,7 +82,7 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     steps.start("fusion")
     raw = ws_path / "fused.ply"
     # confidence maps are optional (seed-and-grow without them counts every pixel as sure)
-    map_inputs = [p for m in matchers for image in ws.stereo_images for p in registered(m).map_files(ws, image)
+    map_inputs = [p for image, m in fused_maps(ws, matchers) for p in registered(m).map_files(ws, image)
                   if p.is_file() or "confidence_maps" not in p.parts]
     runner.run("fusion", lambda resume: _fusion(ws_path, raw, matchers, options, cancel),
                inputs=[ws_path / "images", ws_path / "sparse", ws_path / FUSION_CFG] + map_inputs,

@@ -12,6 +12,7 @@ from ..fusion.fuse import FusionOptions
 from ..meshing.mesh import MeshingOptions
 from ..mvs.patchmatch import PatchMatchOptions
 from ..mvs.registry import MATCHER_NAMES, parse_matchers
+from ..mvs.registry import matcher as registered
 from ..mvs.seedgrow import SeedGrowOptions
 from ..report.build import ReportOptions
 from ..validation import check_fields, image_size, positive, require
@@ -43,7 +44,9 @@ class ReconstructOptions:
 
     def validate(self) -> "ReconstructOptions":
         check_fields(self)
-        parse_matchers(self.matchers)
+        for name in parse_matchers(self.matchers):
+            require(isinstance(self.matcher_options(name), registered(name).options_type), name,
+                    registered(name).options_type.__name__, self.matcher_options(name))
         image_size(self)
         positive(self, "working_radius_mm")
         require(self.frames is None or len(self.frames) > 0, "frames", "some frame keys, or None for all", self.frames)
@@ -55,8 +58,9 @@ class ReconstructOptions:
         return self
 
     def matcher_options(self, name: str):
-        """The options of matcher ``name`` (its field of the same name)."""
-        return {"patchmatch": self.patchmatch, "seedgrow": self.seedgrow}[name]
+        """The options of matcher ``name``: the field named as the matcher (a new matcher in
+        mvs/registry.py gets a field here of its ``options_type``)."""
+        return getattr(self, registered(name).name)
 
     def resolved(self) -> "ReconstructOptions":
         """With the image size handed to every stage that takes one (so all maps share a size)."""

@@ -110,6 +110,15 @@ class DenseWorkspace:
             raise WorkspaceError(f"frame {frame!r} has no image of camera {camera!r}",
                                  file=self.path / "workspace.json", field="frames") from None
 
+    def depth_range(self, name: str) -> tuple[float, float] | None:
+        """workspace.json's (near, far) in mm for image ``name``; None when it does not say."""
+        return self.meta.depth_ranges.get(name) if self.has_meta else None
+
+    def mask_path(self, name: str) -> Path | None:
+        """The silhouette mask of image ``name`` (non-zero = subject) workspace.json names; None if none."""
+        mask = self.meta.masks.get(name) if self.has_meta else None
+        return self.path / mask if mask else None
+
     # --- pixels
     def image_path(self, name: str) -> Path:
         return self.path / "images" / name
