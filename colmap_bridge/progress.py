@@ -70,7 +70,8 @@ class TqdmProgress:
                                                  leave=not self._bars, disable=self.disable)
         bar.total = update.total
         bar.n = update.done
-        bar.set_postfix_str(update.item, refresh=False)
+        if update.item:  # a step's end keeps showing what it was
+            bar.set_postfix_str(update.item, refresh=False)
         bar.refresh()
         if update.done >= update.total:
             bar.close()
