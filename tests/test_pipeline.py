@@ -254,3 +254,15 @@ def test_cli_ctrl_c_exits_130(copy, small_capture, capsys, monkeypatch):
                  str(SIZE), "--gt", "none", "-q", "--force", "mesh"])
     assert code == 130 and "cancelled" in capsys.readouterr().err
     _no_temporaries(copy)
+
+
+def test_one_frame_through_the_per_frame_seam_writes_no_manifest(copy, small_capture):
+    from colmap_bridge.pipeline.run import reconstruct_frame
+
+    manifest = (copy / "manifest.json").read_bytes()
+    params = (copy / "frame_000" / "params.json").read_bytes()
+    result = reconstruct_frame(small_capture, copy, "000", OPTIONS)
+    assert result.key == "000" and not any(t["ran"] for t in result.timings["stages"].values())
+    assert (copy / "manifest.json").read_bytes() == manifest
+    # params.json records what made the frame, not which frames the run chose
+    assert (copy / "frame_000" / "params.json").read_bytes() == params

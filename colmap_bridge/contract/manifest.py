@@ -14,6 +14,11 @@ Fields (the add-on reads them; a change here is a new version):
     bridge_version  colmap-bridge version that wrote it
     capture         the capture folder (absolute)
     written         UTC time, ISO 8601
+    failed          (only when a frame failed; ``batch`` writes it) [{"name", "stage", "error", "log",
+                    "attempts", ...}, ...] sorted by frame key; a failed frame is not under "frames".
+                    Readers of version 1 that do not know it ignore it.
+
+Frame entries may carry more fields (``batch`` adds timings, the worker, usage); readers ignore them.
 """
 from __future__ import annotations
 
@@ -48,9 +53,22 @@ def earlier_frames(out: Path, still_there) -> dict[str, dict]:
         return {}
 
 
+def earlier_failures(out: Path) -> dict[str, dict]:
+    """The "failed" records of an existing manifest; none if it is unreadable."""
+    path = out / FILE
+    if not path.is_file():
+        return {}
+    try:
+        return {f["name"]: f for f in json.loads(path.read_text()).get("failed", []) if isinstance(f, dict)}
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
+        return {}
+
+
 def write_manifest(out: Path, *, up, roles: dict[str, str], pairs: list[tuple[str, str]], frames: dict[str, dict],
-                   matchers: tuple[str, ...], capture: Path, bridge_version: str) -> Path:
-    """Write ``out/manifest.json`` atomically; ``frames``: name -> :func:`frame_entry`."""
+                   matchers: tuple[str, ...], capture: Path, bridge_version: str,
+                   failed: dict[str, dict] | None = None) -> Path:
+    """Write ``out/manifest.json`` atomically; ``frames``: name -> :func:`frame_entry`; ``failed``: name ->
+    failure record."""
     doc = {
         "format": FORMAT, "version": VERSION, "units": "mm",
         "up": [float(u) for u in up],
@@ -62,4 +80,6 @@ def write_manifest(out: Path, *, up, roles: dict[str, str], pairs: list[tuple[st
         "capture": str(Path(capture).resolve()),
         "written": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
     }
+    if failed:
+        doc["failed"] = [failed[k] for k in sorted(failed, key=lambda k: (len(k), k))]
     return atomic.write_text(out / FILE, json.dumps(doc, indent=2) + "\n")

@@ -121,10 +121,20 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     atomic.write_text(folder / "timings.json", json.dumps(timings_doc, indent=2) + "\n")
     atomic.write_text(folder / "params.json", json.dumps({"frame": frame.key, "matchers": list(matchers),
                                                           "gt": str(gt_mesh) if gt_mesh else None,
-                                                          "options": options.to_dict()}, indent=2, default=str) + "\n")
+                                                          "options": _frame_options(options)}, indent=2,
+                                                         default=str) + "\n")
     return FrameResult(frame.key, folder, ws_path, fused, mesh, folder / "report.json", report.get("quality", {}),
                        timings_doc)
 
+
+
+def _frame_options(options: ReconstructOptions) -> dict:
+    """What made this frame's files: not which frames the run chose, nor what it forced, so the file is
+    the same whether the frame ran alone, in a sequence or on a cluster."""
+    d = options.to_dict()
+    for run_only in ("frames", "force"):
+        d.pop(run_only, None)
+    return d
 
 def _import(capture: Capture, ws: Path, import_options: ImportOptions, cancel: CancelToken) -> dict:
     result = import_rig(capture.root, ws, import_options, cancel=cancel)

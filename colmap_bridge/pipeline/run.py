@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import datetime
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -56,16 +56,27 @@ def ground_truth_for(gt, capture: Capture, key: str) -> Path | None:
     return gt
 
 
-def write_manifest(out: Path, capture: Capture, frames: list[FrameResult], matchers: tuple[str, ...]) -> Path:
-    """OUT/manifest.json (contract/manifest.py). Frames of earlier runs whose folders are still there stay listed."""
-    entries = manifest.earlier_frames(out, lambda name: (out / frame_folder(name)).is_dir())
-    entries |= {r.key: manifest.frame_entry(out, r.key, workspace=r.workspace, fused=r.fused, mesh=r.mesh,
-                                            report=r.report, quality=r.quality) for r in frames}
+def manifest_entry(result: FrameResult, out: Path) -> dict:
+    return manifest.frame_entry(out, result.key, workspace=result.workspace, fused=result.fused, mesh=result.mesh,
+                                report=result.report, quality=result.quality)
+
+
+def write_manifest(out: Path, capture: Capture, frames: list, matchers: tuple[str, ...], *,
+                   failures: list[dict] | None = None) -> Path:
+    """OUT/manifest.json (contract/manifest.py). ``frames``: FrameResults or ready entries (dicts). Frames of
+    earlier runs whose folders are still there stay listed; ``failures`` (records with a "name") go to
+    "failed", and an earlier run's entry of a frame that fails now is dropped (its outputs are stale), as
+    is an earlier failure of a frame given in ``frames``."""
+    fresh = {e["name"]: e for e in (manifest_entry(r, out) if isinstance(r, FrameResult) else r for r in frames)}
+    failed = {k: f for k, f in manifest.earlier_failures(out).items() if k not in fresh}
+    failed |= {f["name"]: f for f in failures or ()}
+    entries = {k: e for k, e in manifest.earlier_frames(out, lambda name: (out / frame_folder(name)).is_dir()).items()
+               if k not in failed} | fresh
     rig = capture.rig
     return manifest.write_manifest(out, up=rig_up(capture),
                                    roles={c.name: rig.roles[c.name].value for c in rig.cameras},
                                    pairs=[(p.top, p.bottom) for p in rig.pairs], frames=entries, matchers=matchers,
-                                   capture=capture.root, bridge_version=__version__)
+                                   capture=capture.root, bridge_version=__version__, failed=failed)
 
 
 def reconstruct(capture: str | Path, out: str | Path, options: ReconstructOptions = ReconstructOptions(), *,
@@ -73,26 +84,49 @@ def reconstruct(capture: str | Path, out: str | Path, options: ReconstructOption
     """Capture folder -> OUT/frame_<key>/{workspace/, fused.ply(.vis), mesh.ply, report.json/html, params.json,
     timings.json, logs/} and OUT/manifest.json. Stages whose inputs and parameters did not change are skipped
     (``options.force`` redoes them). Bad input raises a BridgeError naming the file and field."""
-    options = options.validate().resolved()
     cancel = cancel or CancelToken()
     out = Path(out)
-    matchers = parse_matchers(options.matchers)
-    cap = load_capture(capture, CaptureOptions(reader=options.reader, frames=options.frames))
+    cap, options, matchers = prepare(capture, options)
     gts = {f.key: ground_truth_for(options.gt, cap, f.key) for f in cap.frames}
-    up = rig_up(cap)
     out.mkdir(parents=True, exist_ok=True)
     result = ReconstructResult(out, out / manifest.FILE)
     for frame in cap.frames:
         cancel.check()
-        logger = _FrameLog(out / frame_folder(frame.key) / "logs" / "reconstruct.log", log)
-        logger(f"reconstruct {cap.root} frame {frame.key} with {', '.join(matchers)} (colmap-bridge {__version__})")
-        result.frames.append(run_frame(cap, frame, out, options, matchers, gt_mesh=gts[frame.key], up=up,
-                                       cancel=cancel, progress=progress, log=logger))
+        result.frames.append(_reconstruct_frame(cap, frame, out, options, matchers, gts[frame.key], progress=progress,
+                                                cancel=cancel, log=log))
     write_manifest(out, cap, result.frames, matchers)
     return result
 
 
-class _FrameLog:
+def prepare(capture: str | Path, options: ReconstructOptions) -> tuple[Capture, ReconstructOptions, tuple[str, ...]]:
+    """The capture (its selected frames) at its absolute path, so that files recording it are the same from
+    any working folder or machine; the checked, resolved options; the matchers."""
+    options = options.validate().resolved()
+    matchers = parse_matchers(options.matchers)
+    cap = load_capture(Path(capture).absolute(), CaptureOptions(reader=options.reader, frames=options.frames))
+    return cap, options, matchers
+
+
+def reconstruct_frame(capture: str | Path, out: str | Path, key: str,
+                      options: ReconstructOptions = ReconstructOptions(), *, progress: Progress | None = None,
+                      cancel: CancelToken | None = None, log=None) -> FrameResult:
+    """One frame of a capture into OUT/frame_<key>/, the same files ``reconstruct`` writes for it, and its
+    result; writes no OUT/manifest.json (whoever runs the frames writes that once, for all)."""
+    cap, options, matchers = prepare(capture, replace(options, frames=(key,)))
+    (frame,) = cap.frames
+    return _reconstruct_frame(cap, frame, Path(out), options, matchers, ground_truth_for(options.gt, cap, key),
+                              progress=progress, cancel=cancel or CancelToken(), log=log)
+
+
+def _reconstruct_frame(cap: Capture, frame, out: Path, options: ReconstructOptions, matchers, gt, *,
+                       progress: Progress | None, cancel: CancelToken, log) -> FrameResult:
+    logger = FrameLog(out / frame_folder(frame.key) / "logs" / "reconstruct.log", log)
+    logger(f"reconstruct {cap.root} frame {frame.key} with {', '.join(matchers)} (colmap-bridge {__version__})")
+    return run_frame(cap, frame, out, options, matchers, gt_mesh=gt, up=rig_up(cap), cancel=cancel, progress=progress,
+                     log=logger)
+
+
+class FrameLog:
     """Appends timestamped lines to a frame's log (a log may end mid-run; it is a log)."""
 
     def __init__(self, path: Path, echo=None):
