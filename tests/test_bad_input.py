@@ -128,3 +128,15 @@ def test_a_misnamed_image_in_a_frame_folder_is_an_error_but_other_folders_are_ig
     cv2.imwrite(str(cap / "frame_000" / "holiday.png"), np.zeros((8, 8), np.uint8))
     assert main(["validate-rig", str(cap)]) == 2
     assert "holiday.png" in capsys.readouterr().err
+
+
+def test_a_truncated_image_is_named_before_anything_is_written(small_capture, tmp_path, capsys):
+    """Its header still gives the size, so only decoding it tells: without that check the frame would
+    reach matching as an image with no features and fail far from the cause."""
+    cap = shutil.copytree(small_capture, tmp_path / "cap")
+    image = cap / "frame_000" / "STEREO_2A_000.png"
+    image.write_bytes(image.read_bytes()[:300])
+    assert main(["import-rig", str(cap), "-o", str(tmp_path / "ws"), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "STEREO_2A_000.png" in err and "'image'" in err and "truncated" in err, err
+    assert not (tmp_path / "ws").exists()

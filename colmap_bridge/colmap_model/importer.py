@@ -13,6 +13,7 @@ from ..contract.workspace_meta import WorkspaceMeta, write_workspace_meta
 from ..errors import RigError
 from ..progress import Progress, Steps
 from ..rig.capture import Capture, CaptureOptions, load_capture
+from ..rig.images import check_decodes
 from ..rig.rig_file import write_rig
 from ..rig.validate import Level, RigReport, validate_rig
 from .reconstruction import build_reconstruction
@@ -71,6 +72,9 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
     if errors and not options.allow_invalid_rig:
         raise RigError(f"rig validation failed: {errors[0].subject}: {errors[0].message}"
                        + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""), file=capture.root)
+    for frame in capture.frames:
+        for path in frame.images.values():
+            check_decodes(path)
     cancel.check()
     quiet_colmap()
     with atomic.atomic_dir(workspace) as tmp:
