@@ -7,6 +7,7 @@ A few calls do what the ``colmap-bridge`` command does::
     print(cb.validate_rig(capture.rig).format_text())
     result = cb.import_rig("capture/", "workspace/")
     out = cb.reconstruct("capture/", "out/", cb.ReconstructOptions(max_image_size=640))
+    summary = cb.batch("capture/", "out/", cb.ReconstructOptions(max_image_size=640), frames="000-099")
 """
 __version__ = "0.1.0"
 
@@ -24,9 +25,13 @@ def __getattr__(name):
         from . import pipeline
 
         return getattr(pipeline, name)
+    if name in ("batch", "BatchOptions", "BatchSummary"):
+        from . import cluster  # Dask: only for batch
+
+        return getattr(cluster, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["BridgeError", "ReconstructOptions", "reconstruct", "CalibrationError", "CancelToken", "Cancelled", "CaptureError", "CaptureOptions",
+__all__ = ["BatchOptions", "BatchSummary", "BridgeError", "ReconstructOptions", "batch", "reconstruct", "CalibrationError", "CancelToken", "Cancelled", "CaptureError", "CaptureOptions",
            "ImportOptions", "ReaderOptions", "RigError", "SparseOptions", "WorkspaceError", "__version__",
            "import_rig", "load_capture", "read_calibration", "read_rig", "validate_rig", "write_rig"]

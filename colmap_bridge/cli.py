@@ -1,7 +1,8 @@
 """``colmap-bridge``: a thin command line over the Python API.
 
 Exit codes: 0 success; 1 the rig report has errors (validate-rig); 2 bad input (the message
-names the file and field); 130 cancelled.
+names the file and field); 3 batch ran but some frames failed (OUT/manifest.json "failed" says
+which, why, and where their logs are); 130 cancelled.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from .progress import TqdmProgress
 from .validation import size_or_none
 
 
-def _reader_args(p: argparse.ArgumentParser) -> None:
+def _reader_args(p: argparse.ArgumentParser, *, frames: bool = True) -> None:
     g = p.add_argument_group("calibration reading (defaults: the Tsai reading)")
     g.add_argument("--pixel-centre", choices=[c.value for c in PixelCentre], default=PixelCentre.INTEGER.value,
                    help="pixel convention of the calibration files: 'integer' centres (OpenCV's; COLMAP adds 0.5) "
@@ -29,7 +30,8 @@ def _reader_args(p: argparse.ArgumentParser) -> None:
                    help=".tka %%S: Tsai's horizontal scale factor sx, or ignored")
     g.add_argument("--krt-unit", choices=[c.value for c in LengthUnit], default=LengthUnit.M.value,
                    help="length unit of *_par.txt K/R/t files (Middlebury's are metres)")
-    g.add_argument("--frames", help="comma-separated frame keys to use (default: all)")
+    if frames:
+        g.add_argument("--frames", help="comma-separated frame keys to use (default: all)")
 
 
 def _capture_options(args):
@@ -37,7 +39,7 @@ def _capture_options(args):
 
     reader = ReaderOptions(pixel_centre=PixelCentre(args.pixel_centre), tka_distortion=TkaDistortion(args.tka_distortion),
                            tka_scale=TkaScale(args.tka_scale), krt_unit=LengthUnit(args.krt_unit))
-    frames = tuple(f.strip() for f in args.frames.split(",")) if args.frames else None
+    frames = tuple(f.strip() for f in args.frames.split(",")) if getattr(args, "frames", None) else None
     return CaptureOptions(reader=reader, frames=frames)
 
 
@@ -140,16 +142,15 @@ def cmd_seed_grow(args) -> int:
     return 0
 
 
-def cmd_reconstruct(args) -> int:
+def _reconstruct_options(args, *, force: bool | tuple[str, ...] | None = None):
     from dataclasses import replace
 
     from .mvs.registry import parse_matchers
-    from .pipeline import ReconstructOptions, reconstruct
+    from .pipeline import ReconstructOptions
 
     capture = _capture_options(args)
-    force: bool | tuple[str, ...] = False
-    if args.force is not None:
-        force = True if args.force == "all" else tuple(s.strip() for s in args.force.split(","))
+    if force is None:
+        force = _force(args)
     options = ReconstructOptions(frames=capture.frames, reader=capture.reader,
                                  matchers=parse_matchers(args.matchers) if args.matchers else None,
                                  max_image_size=size_or_none(args.max_image_size),
@@ -157,23 +158,96 @@ def cmd_reconstruct(args) -> int:
                                  gt=None if args.gt == "none" else args.gt, force=force)
     if args.poisson_depth:
         options = replace(options, meshing=replace(options.meshing, depth=args.poisson_depth))
-    options.validate()
+    return options.validate()
+
+
+def _force(args) -> bool | tuple[str, ...]:
+    if args.force is None:
+        return False
+    return True if args.force == "all" else tuple(s.strip() for s in args.force.split(","))
+
+
+def _frame_line(key: str, q: dict, total_s: float, ran: list[str]) -> str:
+    line = (f"frame {key}: {q.get('fused_points', 0)} fused points, mesh {q.get('mesh_faces', 0)} faces "
+            f"({'manifold' if q.get('manifold') else 'NOT manifold'}), {total_s:.1f} s; "
+            f"ran {', '.join(ran) if ran else 'nothing (all stages unchanged)'}")
+    if "mesh_accuracy_mm" in q:
+        line += (f"; against ground truth: mesh accuracy {q['mesh_accuracy_mm']:.4f} mm, "
+                 f"completeness {q['mesh_completeness_pct']:.2f} % within {q['mesh_completeness_within_mm']:g} mm, "
+                 f"fused F1 {q['fused_f1_pct']:.2f} %")
+    return line
+
+
+def cmd_reconstruct(args) -> int:
+    from .pipeline import reconstruct
+
+    options = _reconstruct_options(args)
     token = CancelToken()
     with cancel_on_sigint(token), _progress(args, on_pipes=True) as progress:
         result = reconstruct(args.capture, args.output, options, progress=progress, cancel=token)
     for fr in result.frames:
-        q = fr.quality
-        ran = [n for n, t in fr.timings["stages"].items() if t["ran"]]
-        line = (f"frame {fr.key}: {q.get('fused_points', 0)} fused points, mesh {q.get('mesh_faces', 0)} faces "
-                f"({'manifold' if q.get('manifold') else 'NOT manifold'}), {fr.timings['total_s']:.1f} s; "
-                f"ran {', '.join(ran) if ran else 'nothing (all stages unchanged)'}")
-        if "mesh_accuracy_mm" in q:
-            line += (f"; against ground truth: mesh accuracy {q['mesh_accuracy_mm']:.4f} mm, "
-                     f"completeness {q['mesh_completeness_pct']:.2f} % within {q['mesh_completeness_within_mm']:g} mm, "
-                     f"fused F1 {q['fused_f1_pct']:.2f} %")
-        print(line)
+        print(_frame_line(fr.key, fr.quality, fr.timings["total_s"],
+                          [n for n, t in fr.timings["stages"].items() if t["ran"]]))
     print(f"manifest: {result.manifest}")
     return 0
+
+
+def cmd_batch(args) -> int:
+    import shlex
+
+    from tqdm import tqdm
+
+    from .cluster import BatchOptions, batch
+    from .cluster.deliver import STAGE as DELIVER
+
+    force = _force(args)
+    force_deliver = force is True or DELIVER in (force or ())
+    if isinstance(force, tuple):
+        force = tuple(s for s in force if s != DELIVER) or False
+    options = _reconstruct_options(args, force=force)
+    settings = BatchOptions(frames=args.frame_spec, scheduler=args.scheduler, workers=args.workers,
+                            threads_per_worker=args.threads_per_worker, retries=args.retries, deliver=args.deliver,
+                            deliver_args=tuple(shlex.split(args.deliver_args or "")), force_deliver=force_deliver,
+                            **({"deliver_command": args.deliver_command} if args.deliver_command else {}))
+
+    def on_frame(entry: dict) -> None:
+        if entry.get("status") == "failed":
+            line = f"frame {entry['name']}: FAILED in {entry['stage']} ({entry['error']}); log: {entry['log']}"
+        else:
+            line = _frame_line(entry["name"], entry.get("quality", {}), entry["timings"]["total_s"], entry["ran"])
+            line += f" [{entry['worker']}]"
+            if entry.get("deliverable"):
+                line += f"; deliverable {'written' if entry['delivered'] else 'unchanged'}: {entry['deliverable']}"
+        tqdm.write(line)
+
+    token = CancelToken()
+    with cancel_on_sigint(token), _progress(args, on_pipes=True) as progress:
+        try:
+            summary = batch(args.capture, args.output, options, settings, progress=progress, cancel=token,
+                            on_frame=on_frame, on_start=tqdm.write)
+        except Cancelled:
+            print(f"cancelled; the frames that finished are in {args.output / 'manifest.json'}, a rerun does the rest",
+                  file=sys.stderr)
+            return 130
+    print(f"{len(summary.frames)} frame(s) done ({len(summary.skipped)} unchanged), {len(summary.failed)} failed, "
+          f"in {summary.wall_s:.1f} s on {summary.workers} worker(s); manifest: {summary.manifest}")
+    return 0 if not summary.failed else 3
+
+
+def _reconstruct_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("capture", type=Path)
+    p.add_argument("-o", "--output", type=Path, required=True, help="output folder (manifest.json, frame_<key>/)")
+    p.add_argument("--matchers", help="comma list of patchmatch, seedgrow (default: every installed matcher)")
+    p.add_argument("--max-image-size", type=int, help="match and fuse at this image size (fast preset; default and -1: "
+                                                      "full size)")
+    p.add_argument("--gt", default="auto", help="ground-truth mesh, or a folder with frame_<key>/mesh.ply, for the "
+                                               "report's scores; 'auto' (default): the capture's ground_truth/ folder if "
+                                               "any; 'none': no scores")
+    p.add_argument("--force", nargs="?", const="all", default=None,
+                   help="redo stages even if unchanged: all (no value) or a comma list of stages")
+    p.add_argument("--poisson-depth", type=int, help="Poisson octree depth (default: from point spacing)")
+    p.add_argument("--allow-invalid-rig", action="store_true", help="reconstruct even when the rig report has errors")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -232,21 +306,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_seed_grow)
 
     p = sub.add_parser("reconstruct", help="capture -> per-frame workspace, fused cloud, mesh and quality report")
-    p.add_argument("capture", type=Path)
-    p.add_argument("-o", "--output", type=Path, required=True, help="output folder (manifest.json, frame_<key>/)")
-    p.add_argument("--matchers", help="comma list of patchmatch, seedgrow (default: every installed matcher)")
-    p.add_argument("--max-image-size", type=int, help="match and fuse at this image size (fast preset; default and -1: "
-                                                      "full size)")
-    p.add_argument("--gt", default="auto", help="ground-truth mesh, or a folder with frame_<key>/mesh.ply, for the "
-                                               "report's scores; 'auto' (default): the capture's ground_truth/ folder if "
-                                               "any; 'none': no scores")
-    p.add_argument("--force", nargs="?", const="all", default=None,
-                   help="redo stages even if unchanged: all (no value) or a comma list of stages")
-    p.add_argument("--poisson-depth", type=int, help="Poisson octree depth (default: from point spacing)")
-    p.add_argument("--allow-invalid-rig", action="store_true", help="reconstruct even when the rig report has errors")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    _reconstruct_args(p)
     _reader_args(p)
     p.set_defaults(func=cmd_reconstruct)
+
+    p = sub.add_parser("batch", help="reconstruct the frames of a capture as tasks on a Dask cluster (this "
+                                     "machine's cores by default), optionally each followed by the add-on's process")
+    _reconstruct_args(p)
+    _reader_args(p, frames=False)
+    g = p.add_argument_group("scheduling")
+    g.add_argument("--frames", dest="frame_spec", metavar="SPEC",
+                   help="frames to run: keys and ranges, e.g. 000-099,120 (default: all)")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler (tcp://host:8786); default: a "
+                                                         "LocalCluster on this machine")
+    g.add_argument("--workers", type=int, help="LocalCluster workers (default: from the cores and the frames)")
+    g.add_argument("--threads-per-worker", type=int, metavar="T",
+                   help="threads one frame uses (numba, OpenMP, BLAS, OpenCV); workers x T <= cores by default")
+    g.add_argument("--retries", type=int, default=2, metavar="R",
+                   help="more attempts for a frame that fails or whose worker dies (default %(default)s)")
+    g.add_argument("--deliver", type=Path, metavar="DIR",
+                   help="after each frame, the add-on's headless process into DIR/frame_<key>/ (needs bpy); "
+                        "--force deliver redoes deliverables that are up to date")
+    g.add_argument("--deliver-args", metavar="ARGS", help="more arguments for process, e.g. '--resolution 2048'")
+    g.add_argument("--deliver-command", metavar="TEMPLATE",
+                   help="the deliver command, with {python} {frame_dir} {target} {frame}; default: "
+                        "'{python} -m blender_addon process {frame_dir} -o {target} --frames {frame}' "
+                        "(Blender itself: 'blender -b -c colmap_bridge process ...')")
+    p.set_defaults(func=cmd_batch)
 
     p = sub.add_parser("evaluate", help="score a point cloud, mesh or depth map against ground truth")
     p.add_argument("input", type=Path, help="a .ply point cloud or mesh, or a depth map (.exr, COLMAP .bin)")
