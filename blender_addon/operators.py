@@ -8,7 +8,7 @@ import bpy
 
 from .errors import AddonError, Cancelled, UsageError
 from .geometry import CleanupOptions, HoleOptions, OuterBorder
-from .io.bridge_process import BridgeProcess, bridge_command
+from .io.bridge_process import SOME_FRAMES_FAILED, BridgeProcess, batch_arguments, bridge_command
 from .io.plan import ImportOptions
 from .options import (ATLAS_METHODS, FILE_UNITS_MM, FORMATS, RESOLUTIONS, TEXTURE_FILES, TEXTURE_FORMATS, UP_AXES,
                       BakeSettings, ExportSettings, ProcessOptions, SmoothSettings)
@@ -104,7 +104,8 @@ class COLMAP_BRIDGE_OT_use_camera(bpy.types.Operator):
 
 
 class COLMAP_BRIDGE_OT_reconstruct(ImportSettings, bpy.types.Operator):
-    """Run `colmap-bridge reconstruct` on the capture folder (Esc cancels), then import the result"""
+    """Run `colmap-bridge reconstruct` (or `batch`, for a sequence on Dask) on the capture folder (Esc cancels),
+    then import the result"""
 
     bl_idname = "colmap_bridge.reconstruct"
     bl_label = "Reconstruct"
@@ -129,9 +130,11 @@ class COLMAP_BRIDGE_OT_reconstruct(ImportSettings, bpy.types.Operator):
         if not self.output:
             self.report({'ERROR'}, "No output folder: choose where the reconstruction is written")
             return False
-        executable, arguments = bridge_settings(context)
-        command = bridge_command(self.bridge_executable or executable, self.bridge_arguments or arguments,
-                                 self.capture, self.output)
+        executable, arguments = bridge_settings(context, batch=settings.use_batch)
+        arguments = self.bridge_arguments or arguments
+        if settings.use_batch:
+            arguments = batch_arguments(arguments, settings.scheduler, settings.workers)
+        command = bridge_command(self.bridge_executable or executable, arguments, self.capture, self.output)
         if command is None:
             self.report({'ERROR'}, "colmap-bridge not found: install it or set its command in the add-on preferences")
             return False
@@ -189,7 +192,9 @@ class COLMAP_BRIDGE_OT_reconstruct(ImportSettings, bpy.types.Operator):
         state = self._process.poll()
         if state.cancelled:
             return {'CANCELLED'}
-        if state.returncode != 0:
+        if state.returncode == SOME_FRAMES_FAILED and settings.use_batch:
+            self.report({'WARNING'}, "Some frames failed (manifest.json lists why): " + " | ".join(self._process.tail(2)))
+        elif state.returncode != 0:
             self.report({'ERROR'}, f"colmap-bridge exited with {state.returncode}: " + " | ".join(self._process.tail(3)))
             return {'CANCELLED'}
         settings.output_dir = self.output

@@ -39,6 +39,11 @@ class VIEW3D_PT_colmap_bridge(bpy.types.Panel):
         box.label(text="1. Reconstruct", icon='CAMERA_DATA')
         box.prop(settings, "capture_dir")
         box.prop(settings, "output_dir")
+        box.prop(settings, "use_batch")
+        if settings.use_batch:
+            box.prop(settings, "scheduler")
+            if not settings.scheduler.strip():
+                box.prop(settings, "workers")
         if settings.running:
             box.progress(factor=settings.progress, text=settings.status[:60] or "Running...")
             box.label(text="Esc cancels")

@@ -299,6 +299,19 @@ def test_reconstruct_operator_runs_the_bridge_and_imports(tmp_path, output):
     assert settings.progress == pytest.approx(1.0) and settings.status == "done" and not settings.running
     assert {"1A", "2C"} <= {o.name for o in bpy.data.objects if o.type == 'CAMERA'}
 
+    # a sequence through batch: its arguments, and exit 3 (some frames failed) still imports the others
+    batch = tmp_path / "fake_batch.py"
+    batch.write_text(f"import sys\nopen({str(tmp_path / 'argv.txt')!r}, 'w').write(' '.join(sys.argv[1:]))\n"
+                     "print('batch: 100%|##| 4/4 [00:01<00:00, done 3, failed 1, running 0]')\nsys.exit(3)\n")
+    settings.use_batch, settings.workers = True, 2
+    try:
+        result = bpy.ops.colmap_bridge.reconstruct(capture=str(capture), output=str(output),
+                                                   bridge_executable=f"{sys.executable} {batch}", points=False)
+    finally:
+        settings.use_batch = False
+    assert result == {'FINISHED'} and settings.progress == pytest.approx(1.0)
+    assert (tmp_path / "argv.txt").read_text() == f"batch {capture} -o {output} --workers 2"
+
     failing = tmp_path / "failing.py"
     failing.write_text("import sys\nprint('bad capture: no calibration')\nsys.exit(2)\n")
     with pytest.raises(RuntimeError, match="exited with 2.*bad capture"):

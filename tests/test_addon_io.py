@@ -271,6 +271,15 @@ def test_bridge_command(tmp_path):
     assert default[1:] == ["reconstruct", "cap", "-o", "out"]
 
 
+def test_batch_arguments():
+    assert bridge_process.batch_arguments("") == "batch {capture} -o {output}"
+    assert bridge_process.batch_arguments("", workers=3) == "batch {capture} -o {output} --workers 3"
+    assert (bridge_process.batch_arguments("batch {capture} -o {output} -q", " tcp://farm:8786 ", workers=3)
+            == "batch {capture} -o {output} -q --scheduler tcp://farm:8786")  # the scheduler's workers
+    # batch's frame bar
+    assert bridge_process.parse_progress("batch:  50%|#####     | 2/4 [00:10<00:10, done 2, failed 0, running 2]") == 0.5
+
+
 def test_bridge_process_reports_progress_and_exit(tmp_path):
     script = tmp_path / "fake.py"
     script.write_text("import sys, time\n"

@@ -15,6 +15,10 @@ from pathlib import Path
 
 DEFAULT_EXECUTABLE = "colmap-bridge"
 DEFAULT_ARGUMENTS = "reconstruct {capture} -o {output}"
+# a sequence through Dask: a LocalCluster on this machine, or the scheduler given in the panel
+BATCH_ARGUMENTS = "batch {capture} -o {output}"
+# batch's exit code when it ran but some frames failed: the others are there to import
+SOME_FRAMES_FAILED = 3
 _PERCENT = re.compile(r"(\d{1,3}(?:\.\d+)?)%")
 _COUNT = re.compile(r"(?<![\d.])(\d+)/(\d+)(?![\d.])")
 _KEEP_LINES = 200
@@ -32,6 +36,17 @@ def bridge_command(executable: str, arguments: str, capture: str | Path, output:
         return None
     fields = {"capture": str(capture), "output": str(output)}
     return [found, *program[1:], *(part.format(**fields) for part in shlex.split(arguments or DEFAULT_ARGUMENTS))]
+
+
+def batch_arguments(template: str, scheduler: str = "", workers: int = 0) -> str:
+    """The batch arguments with the panel's scheduler address (empty: this machine) and worker count
+    (0: from the cores) appended."""
+    parts = [template or BATCH_ARGUMENTS]
+    if scheduler.strip():
+        parts.append(f"--scheduler {shlex.quote(scheduler.strip())}")
+    elif workers > 0:
+        parts.append(f"--workers {int(workers)}")
+    return " ".join(parts)
 
 
 def parse_progress(line: str) -> float | None:
