@@ -5,9 +5,10 @@ point lies inside the hull (negative outside). Each camera contributes the signe
 the point's projection to its silhouette's outline (pixels, from a Euclidean distance
 transform) turned into millimetres at the point's depth; the hull's field is the smallest of
 them, further limited by the working box and by how many cameras have the point in their frame.
-Every camera only speaks for what it sees: a point outside a camera's frame (or behind it) is
-not constrained by that camera's silhouette, so a subject cut by the image border keeps what
-lies beyond it. Millimetres are taken perpendicular to the ray and with the larger focal length,
+A camera whose silhouette stays inside its frame saw the whole subject, so beyond its frame
+is background too; a camera whose silhouette is cut by the image border only speaks for what
+it sees: beyond its frame (or behind it) it constrains nothing, and the subject keeps what lies
+there. Millimetres are taken perpendicular to the ray and with the larger focal length,
 so the field never overstates a distance: ``field(X) >= -d`` for a point ``d`` mm outside.
 
 A voxel grid refined near the surface (an octree built coarse to fine) finds the cells the
@@ -50,23 +51,24 @@ class HullOptions:
             raise ValueError(f"hull tolerance_mm must be >= 0, got {self.tolerance_mm}")
 
 
-def signed_distance_image(silhouette: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+def signed_distance_image(silhouette: np.ndarray | None, shape: tuple[int, int], open_border: bool) -> np.ndarray:
     """(H + 2, W + 2) float32: pixels from each pixel centre to the outline, positive inside.
 
-    The image is padded by one pixel of foreground: beyond the frame nothing is known, so the
-    outline never runs along the border and a background pixel next to it sits half a pixel out.
+    The image is padded by one pixel: of foreground where the border is open (the subject runs
+    off the image and nothing is known beyond it: a background pixel next to the border then sits
+    half a pixel out), of background where it is closed.
     """
     h, w = shape
     if silhouette is None:
         return np.full((h + 2, w + 2), np.float32(1e9))
-    pad = np.pad(np.asarray(silhouette, dtype=bool), 1, constant_values=True).astype(np.uint8)
+    pad = np.pad(np.asarray(silhouette, dtype=bool), 1, constant_values=open_border).astype(np.uint8)
     inside = cv2.distanceTransform(pad, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     outside = cv2.distanceTransform(1 - pad, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     return np.where(pad > 0, inside - 0.5, 0.5 - outside).astype(np.float32)
 
 
 @njit(cache=True, parallel=True)
-def _field(points, R, t, intr, size, sdf, has_sil, min_views, lo, hi, out):
+def _field(points, R, t, intr, size, sdf, has_sil, open_border, min_views, lo, hi, out):
     n = points.shape[0]
     cams = R.shape[0]
     chunk = 1024
@@ -81,6 +83,8 @@ def _field(points, R, t, intr, size, sdf, has_sil, min_views, lo, hi, out):
                 zc = R[c, 2, 0] * x + R[c, 2, 1] * y + R[c, 2, 2] * z + t[c, 2]
                 if zc <= 1e-9:
                     e[c] = -1e30
+                    if has_sil[c] and not open_border[c]:
+                        val = -1e30
                     continue
                 fx, fy, cx, cy, sk = intr[c, 0], intr[c, 1], intr[c, 2], intr[c, 3], intr[c, 4]
                 u = (fx * xc + sk * yc) / zc + cx
@@ -90,16 +94,19 @@ def _field(points, R, t, intr, size, sdf, has_sil, min_views, lo, hi, out):
                 w, h = size[c, 0], size[c, 1]
                 e[c] = min(u, w - u, v, h - v) * scale
                 if has_sil[c]:
-                    qc = u + 0.5  # padded pixel i has its centre at u = i - 0.5
-                    qr = v + 0.5
-                    if qc >= 0.0 and qr >= 0.0 and qc <= w + 1.0 and qr <= h + 1.0:
-                        c0 = min(int(qc), w)
-                        r0 = min(int(qr), h)
-                        fc = qc - c0
-                        fr = qr - r0
-                        s = ((sdf[c, r0, c0] * (1 - fc) + sdf[c, r0, c0 + 1] * fc) * (1 - fr)
-                             + (sdf[c, r0 + 1, c0] * (1 - fc) + sdf[c, r0 + 1, c0 + 1] * fc) * fr)
-                        val = min(val, s * scale)
+                    # padded pixel i has its centre at u = i - 0.5; beyond the padding the value
+                    # goes on with the distance from it (up if the border is open, down if not),
+                    # so the field stays continuous
+                    qc = min(max(u + 0.5, 0.0), w + 1.0)
+                    qr = min(max(v + 0.5, 0.0), h + 1.0)
+                    over = math.sqrt((u + 0.5 - qc) ** 2 + (v + 0.5 - qr) ** 2)
+                    c0 = min(int(qc), w)
+                    r0 = min(int(qr), h)
+                    fc = qc - c0
+                    fr = qr - r0
+                    s = ((sdf[c, r0, c0] * (1 - fc) + sdf[c, r0, c0 + 1] * fc) * (1 - fr)
+                         + (sdf[c, r0 + 1, c0] * (1 - fc) + sdf[c, r0 + 1, c0 + 1] * fc) * fr)
+                    val = min(val, (s + over if open_border[c] else s - over) * scale)
             if min_views > cams:
                 val = min(val, -1e30)
             else:
@@ -168,12 +175,14 @@ class VisualHull:
         self.tolerance_mm = options.tolerance_mm if options.tolerance_mm is not None else 2.0 * self.voxel_mm
         self.border_cut = [sil is not None and touches_border(sil) for sil in silhouettes]
         self.has_silhouette = np.array([s is not None for s in silhouettes], dtype=np.bool_)
+        self._open = np.array(self.border_cut, dtype=np.bool_)
         self._arrays: CameraArrays = stack(self.cameras)
         hmax = max(c.height for c in cameras) + 2
         wmax = max(c.width for c in cameras) + 2
         self._sdf = np.zeros((len(cameras), hmax, wmax), np.float32)
         for i, (cam, sil) in enumerate(zip(cameras, silhouettes)):
-            self._sdf[i, :cam.height + 2, :cam.width + 2] = signed_distance_image(sil, (cam.height, cam.width))
+            self._sdf[i, :cam.height + 2, :cam.width + 2] = signed_distance_image(sil, (cam.height, cam.width),
+                                                                               bool(self._open[i]))
         h = self.voxel_mm
         self._origin = self.lo - 2.0 * h  # two cells of margin: the outermost nodes are outside
         self._octree = _refine(self.field, self._origin, h, self.hi - self.lo + 4.0 * h, self.tolerance_mm)
@@ -186,7 +195,7 @@ class VisualHull:
         pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
         out = np.empty(len(pts))
         a = self._arrays
-        _field(pts, a.R, a.t, a.intrinsics, a.size, self._sdf, self.has_silhouette, int(self.options.min_views),
+        _field(pts, a.R, a.t, a.intrinsics, a.size, self._sdf, self.has_silhouette, self._open, int(self.options.min_views),
                self.lo, self.hi, out)
         return out
 
