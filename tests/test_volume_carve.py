@@ -78,3 +78,22 @@ def test_bad_inputs_are_named():
         space_carve(cams, [np.zeros((50, 50)), np.zeros((40, 50))], hull)
     with pytest.raises(ValueError, match="min_views"):
         space_carve(cams, [np.zeros((50, 50))] * 2, hull, CarveOptions(min_views=1))
+
+
+def test_carved_depth_maps_match_the_surface():
+    from colmap_bridge.volume.uses import carve_depth_maps
+
+    scene = Sphere(CENTRE, RADIUS)
+    cams, images, sils = _capture(scene, size=120)
+    hull = visual_hull(cams, sils, np.full(3, -50.0), np.full(3, 50.0), HullOptions(voxel_mm=1.5))
+    result = space_carve(cams, images, hull, CarveOptions(voxel_mm=1.5), silhouettes=sils)
+    (depth, normal), = carve_depth_maps(result, cams[:1], pixel_offset=0.5)
+    cam = cams[0]
+    u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+    rays = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3) @ np.linalg.inv(cam.K).T
+    dist = scene.first_hit(cam.centre, (rays @ cam.R) / np.linalg.norm(rays, axis=1, keepdims=True))
+    true = (dist / np.linalg.norm(rays, axis=1)).reshape(depth.shape)
+    both = np.isfinite(true) & (depth > 0)
+    assert both.sum() > 0.9 * np.isfinite(true).sum()
+    assert np.median(np.abs(depth[both] - true[both])) < 0.5 * result.voxel_mm
+    assert np.all(normal[both][:, 2] < 0)  # facing the camera

@@ -137,3 +137,23 @@ def test_bad_inputs_are_named():
         visual_hull(cams, [None, None], HI, LO)
     with pytest.raises(ValueError, match="min_views"):
         visual_hull(cams, [None, None], LO, HI, HullOptions(min_views=0))
+
+
+def test_trim_mesh_and_hull_ply(sphere_hull, tmp_path):
+    from colmap_bridge.meshio import read_mesh
+    from colmap_bridge.volume.uses import trim_mesh, write_hull_mesh
+
+    cams, hull = sphere_hull
+    # a mesh of the sphere plus a floating bubble well outside it
+    x = np.linspace(-1.2, 1.2, 25)
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    v, f = march_grid(1 - np.sqrt(X**2 + Y**2 + Z**2), np.full(3, -1.2), x[1] - x[0])
+    sphere_v = CENTRE + v * (RADIUS - 0.5)
+    bubble_v = CENTRE + np.array([0.0, 0.0, 58.0]) + v * 5.0
+    verts = np.vstack([sphere_v, bubble_v])
+    faces = np.vstack([f, f + len(v)])
+    tv, tf = trim_mesh(hull, verts, faces, tolerance_mm=2.0)
+    assert len(tf) == len(f) and np.allclose(tv, sphere_v)
+    path = write_hull_mesh(tmp_path / "hull.ply", hull)
+    hv, hf = read_mesh(path)
+    assert edges_shared_twice(hf) and len(hv) == len(hull.mesh()[0])
