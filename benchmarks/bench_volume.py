@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO))
 
 from colmap_bridge.calibration import ReaderOptions, read_calibration  # noqa: E402
 from colmap_bridge.calibration.options import LengthUnit  # noqa: E402
-from colmap_bridge.evaluate.metrics import score_mesh  # noqa: E402
+from colmap_bridge.evaluate.distance import MeshDistance, sample_surface  # noqa: E402
 from colmap_bridge.meshio import read_ply  # noqa: E402
 from colmap_bridge.volume import (CarveOptions, HullOptions, PinholeCamera, SilhouetteOptions,  # noqa: E402
                                   space_carve, threshold_silhouette, visual_hull)
@@ -92,9 +92,22 @@ def ground_truth():
 
 
 def surface_points(verts, faces, spacing):
-    from colmap_bridge.evaluate.distance import sample_surface
-
     return sample_surface(verts, faces, spacing)[0]
+
+
+def within(recon_v, recon_f, gt_v, gt_f, seen, tol=1.0, spacing=0.3, max_points=20_000):
+    """(share of the true surface seen by two stereo cameras within ``tol`` of the reconstruction,
+    share of the reconstruction near that surface within ``tol`` of the true surface)."""
+    from scipy.spatial import cKDTree
+
+    gt = surface_points(gt_v, gt_f[seen], spacing)
+    rec = surface_points(recon_v, recon_f, 0.5)
+    # bounded queries: an unbounded nearest-neighbour search from far points is very slow
+    recall = float(np.mean(np.isfinite(cKDTree(rec).query(gt, distance_upper_bound=tol)[0])))
+    near = rec[np.isfinite(cKDTree(gt).query(rec, distance_upper_bound=5.0)[0])]  # facing the cameras
+    near = near[np.random.default_rng(0).permutation(len(near))[:max_points]]
+    precision = float(np.mean(MeshDistance(gt_v, gt_f).query(near) <= tol))
+    return 100 * recall, 100 * precision
 
 
 def bench_sample(voxel: float) -> None:
@@ -133,12 +146,13 @@ def lambert_render(cam: PinholeCamera, verts, faces, lights, *, albedo=0.7, ambi
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     centre = tri.mean(axis=1)
+    n *= np.sign(np.einsum("ij,ij->i", n, cam.centre - centre))[:, None]  # the side this camera sees
     shade = np.full(len(faces), ambient)
     for p in lights:
         l_vec = p - centre
         dist = np.linalg.norm(l_vec, axis=1)
         shade += np.clip(np.einsum("ij,ij->i", n, l_vec / dist[:, None]), 0, None) * (820.0 / dist) ** 2
-    val = np.where(ids >= 0, albedo * shade[np.maximum(ids, 0)] * 0.5, 0.0)
+    val = np.where(ids >= 0, albedo * shade[np.maximum(ids, 0)] * 0.55, 0.0)
     val = val.reshape(cam.height, s, cam.width, s).mean(axis=(1, 3))
     rng = np.random.default_rng(seed)
     return np.clip(val * 255 + rng.normal(0, noise, val.shape), 0, 255).round().astype(np.uint8)
@@ -160,20 +174,20 @@ def bench_textureless(voxel: float, threshold: float | None) -> None:
     cv2.imwrite(str(REPO / "build" / "bench_volume_textureless_1A.png"), imgs[0])
     sils = [threshold_silhouette(im) for im in imgs]
     lo, hi = verts.min(axis=0) - 60, verts.max(axis=0) + 60
-    hull = visual_hull(pins, sils, lo, hi, HullOptions(voxel_mm=max(voxel, 1.0)))
-    hv, hf = hull.mesh()
+    with Clock() as clk:
+        hull = visual_hull(pins, sils, lo, hi, HullOptions(voxel_mm=max(voxel, 1.0)))
+        hv, hf = hull.mesh()
+    print(f"  hull {clk}", flush=True)
     seen = views >= 2
-    s_hull = score_mesh(hv, hf, verts, faces, tolerance_mm=1.0, gt_visible_faces=seen)
-    row("textureless: hull alone, true surface within 1 mm", f"{s_hull.recall_pct:.1f} %", "")
-    space_carve(pins, [im[:200, :200] for im in imgs], visual_hull(
-        [PinholeCamera(K=p.K, R=p.R, t=p.t, width=200, height=200) for p in pins], [None] * 4, lo, hi,
-        HullOptions(voxel_mm=20.0)), CarveOptions(voxel_mm=20.0, max_passes=1))  # compile outside the timing
+    rec, prec = within(hv, hf, verts, faces, seen)
+    row("textureless: hull alone, true surface within 1 mm", f"{rec:.1f} %", f"precision {prec:.1f} %")
+    # numba's kernels are compiled and cached on the first run in a checkout; time a second run
     with Clock() as clk:
         res = space_carve(pins, imgs, hull, CarveOptions(voxel_mm=voxel, threshold=threshold), silhouettes=sils)
     cv_, cf = res.mesh()
-    s = score_mesh(cv_, cf, verts, faces, tolerance_mm=1.0, gt_visible_faces=seen)
-    row(f"textureless: carved ({voxel} mm voxels), true surface within 1 mm", f"{s.recall_pct:.1f} %",
-        f"precision {s.precision_pct:.1f} %; {clk}; passes {res.passes}; threshold {res.threshold * 255:.2f} DN; "
+    rec, prec = within(cv_, cf, verts, faces, seen)
+    row(f"textureless: carved ({voxel} mm voxels), true surface within 1 mm", f"{rec:.1f} %",
+        f"precision {prec:.1f} %; {clk}; passes {res.passes}; threshold {res.threshold * 255:.2f} DN; "
         f"{res.occupancy.size / 1e6:.0f} M voxels")
 
 

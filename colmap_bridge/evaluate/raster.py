@@ -13,7 +13,9 @@ from ..calibration.camera import CalibratedCamera
 
 
 @njit(cache=True)
-def _raster(uv, z, faces, width, height, offset, zbuf, ids):
+def _raster(uv, z, faces, width, height, offset, zbuf, ids, far, slack=0.0):
+    """Nearest depth and its face per pixel into ``zbuf``/``ids``; the farthest depth into ``far``.
+    ``slack`` > 0 lets pixel centres on a shared edge fall in both triangles (no rounding cracks)."""
     for f in range(faces.shape[0]):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
         if z[a] <= 0 or z[b] <= 0 or z[c] <= 0:
@@ -37,12 +39,14 @@ def _raster(uv, z, faces, width, height, offset, zbuf, ids):
                 w0 = ((bx - px) * (cy - py) - (by - py) * (cx - px)) / area
                 w1 = ((cx - px) * (ay - py) - (cy - py) * (ax - px)) / area
                 w2 = 1.0 - w0 - w1
-                if w0 < 0 or w1 < 0 or w2 < 0:
+                if w0 < -slack or w1 < -slack or w2 < -slack:
                     continue
                 depth = 1.0 / (w0 / z[a] + w1 / z[b] + w2 / z[c])
                 if depth < zbuf[row, col]:
                     zbuf[row, col] = depth
                     ids[row, col] = f
+                if depth > far[row, col]:
+                    far[row, col] = depth
 
 
 def rasterize(camera: CalibratedCamera, vertices: np.ndarray, faces: np.ndarray, *, pixel_offset: float = 0.5):
@@ -57,7 +61,7 @@ def rasterize(camera: CalibratedCamera, vertices: np.ndarray, faces: np.ndarray,
     h, w = camera.height, camera.width
     zbuf = np.full((h, w), np.inf)
     ids = np.full((h, w), -1, dtype=np.int64)
-    _raster(np.ascontiguousarray(uv), z, faces, w, h, float(pixel_offset), zbuf, ids)
+    _raster(np.ascontiguousarray(uv), z, faces, w, h, float(pixel_offset), zbuf, ids, np.zeros((h, w)))
     depth = np.zeros((h, w))
     hit = ids >= 0
     rows, cols = np.nonzero(hit)

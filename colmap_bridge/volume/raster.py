@@ -7,48 +7,14 @@ volume may hold.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..evaluate.raster import _raster
 from .cameras import PinholeCamera
-
-
-@njit(cache=True)
-def _raster(uv, z, faces, width, height, offset, near, far, ids):
-    for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        if z[a] <= 0 or z[b] <= 0 or z[c] <= 0:
-            continue
-        ax, ay = uv[a, 0], uv[a, 1]
-        bx, by = uv[b, 0], uv[b, 1]
-        cx, cy = uv[c, 0], uv[c, 1]
-        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if area == 0.0:
-            continue
-        x0 = max(int(np.ceil(min(ax, bx, cx) - offset)), 0)
-        x1 = min(int(np.floor(max(ax, bx, cx) - offset)), width - 1)
-        y0 = max(int(np.ceil(min(ay, by, cy) - offset)), 0)
-        y1 = min(int(np.floor(max(ay, by, cy) - offset)), height - 1)
-        eps = -1e-9
-        for row in range(y0, y1 + 1):
-            py = row + offset
-            for col in range(x0, x1 + 1):
-                px = col + offset
-                w0 = ((bx - px) * (cy - py) - (by - py) * (cx - px)) / area
-                w1 = ((cx - px) * (ay - py) - (cy - py) * (ax - px)) / area
-                w2 = 1.0 - w0 - w1
-                if w0 < eps or w1 < eps or w2 < eps:
-                    continue
-                depth = 1.0 / (w0 / z[a] + w1 / z[b] + w2 / z[c])
-                if depth < near[row, col]:
-                    near[row, col] = depth
-                    ids[row, col] = f
-                if depth > far[row, col]:
-                    far[row, col] = depth
 
 
 def _project(camera: PinholeCamera, vertices: np.ndarray):
     uv, z = camera.project(np.asarray(vertices, dtype=np.float64))
-    return np.ascontiguousarray(np.nan_to_num(uv, nan=-1e9, posinf=1e9, neginf=-1e9)), np.ascontiguousarray(z)
+    return np.ascontiguousarray(uv), np.ascontiguousarray(z)  # the kernel skips non-finite corners
 
 
 def rasterize(camera: PinholeCamera, vertices: np.ndarray, faces: np.ndarray, *, pixel_offset: float = 0.5
@@ -62,7 +28,8 @@ def rasterize(camera: PinholeCamera, vertices: np.ndarray, faces: np.ndarray, *,
     near = np.full((h, w), np.inf)
     far = np.zeros((h, w))
     ids = np.full((h, w), -1, np.int64)
-    _raster(uv, z, np.ascontiguousarray(faces, dtype=np.int64), w, h, float(pixel_offset), near, far, ids)
+    # closed meshes must have no cracks: a pixel between two triangles belongs to both
+    _raster(uv, z, np.ascontiguousarray(faces, dtype=np.int64), w, h, float(pixel_offset), near, ids, far, 1e-9)
     near[ids < 0] = 0.0
     return near, far, ids
 
