@@ -207,7 +207,7 @@ def read_dino(root: Path):
 DINO_BOX = (np.array([-0.061897, -0.018874, -0.057845]) * 1000, np.array([0.010897, 0.068227, 0.015495]) * 1000)
 
 
-def bench_dino(root: Path, voxel: float) -> None:
+def bench_dino(root: Path, voxel: float, kappa: float) -> None:
     print(f"\n== dinoSparseRing ({root})")
     pins, imgs, names, good = read_dino(root)
     lo, hi = DINO_BOX
@@ -221,13 +221,16 @@ def bench_dino(root: Path, voxel: float) -> None:
             hv, hf = hull.mesh()
         inside = np.all((hv >= box_lo) & (hv <= box_hi), axis=1).mean()
         row(f"dino hull, {label}: surface inside box + 5 mm", f"{100 * inside:.1f} %", f"{clk}")
+        cover = [100 * np.mean(rasterize(p, hv, hf)[2][s] >= 0) for p, s in zip(pins, sils) if s is not None]
+        row(f"dino hull, {label}: good-silhouette foreground covered", f"min {min(cover):.1f} %, mean {np.mean(cover):.1f} %",
+            "(the rest: where other views' silhouettes disagree)")
         if label == "default rule":
             grey = [cv2.cvtColor(im, cv2.COLOR_BGR2RGB) for im in imgs]
             with Clock() as clk:
-                res = space_carve(pins, grey, hull, CarveOptions(voxel_mm=voxel), silhouettes=sils)
+                res = space_carve(pins, grey, hull, CarveOptions(voxel_mm=voxel, kappa=kappa), silhouettes=sils)
             cv_, cf = res.mesh()
             inside = np.all((cv_ >= box_lo) & (cv_ <= box_hi), axis=1).mean()
-            row("dino carved: surface inside box + 5 mm", f"{100 * inside:.1f} %",
+            row(f"dino carved ({voxel} mm, kappa {kappa}): surface inside box + 5 mm", f"{100 * inside:.1f} %",
                 f"{clk}; passes {res.passes}; threshold {res.threshold * 255:.2f} DN")
             cover = []
             for pin, sil, n in zip(pins, sils, names):
@@ -246,6 +249,7 @@ def main() -> None:
     ap.add_argument("--hull-voxel", type=float, default=1.0)
     ap.add_argument("--threshold", type=float, default=None, help="carving colour threshold (0..1); default from noise")
     ap.add_argument("--dino", type=Path, default=DINO)
+    ap.add_argument("--kappa", type=float, nargs="+", default=[1.0, 1.5], help="carving kappa values for the dino")
     args = ap.parse_args()
     (REPO / "build").mkdir(exist_ok=True)
     import numba
@@ -257,7 +261,8 @@ def main() -> None:
     if "textureless" in parts:
         bench_textureless(args.voxel, args.threshold)
     if "dino" in parts and args.dino.is_dir():
-        bench_dino(args.dino, args.voxel)
+        for kappa in args.kappa:
+            bench_dino(args.dino, args.voxel, kappa)
     print("\n| measure | value | notes |\n|---|---|---|")
     for r in ROWS:
         print(f"| {r[0]} | {r[1]} | {r[2]} |")

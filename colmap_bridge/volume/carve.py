@@ -43,7 +43,7 @@ DOMINANCE = 0.7
 class CarveOptions:
     voxel_mm: float | None = None  # None: 1.5 pixel footprints at the hull's centre
     threshold: float | None = None  # colour spread (0..1 of full scale) always allowed; None: 3x the noise
-    kappa: float = 1.0  # how much of the footprints' own spread is allowed on top
+    kappa: float = 1.0  # how much of the footprints' own spread is allowed on top (see bench_volume)
     min_views: int = 2  # a voxel is judged only when at least this many cameras see it
     max_passes: int = 6
     converged_fraction: float = 1e-4  # stop when a pass removes fewer than this share of the voxels
