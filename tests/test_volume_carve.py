@@ -58,7 +58,7 @@ def test_carving_opens_a_concavity_the_visual_hull_fills():
     carve_err = np.median(scene.distance(cv_[in_dent(cv_)]))
     assert hull_err > 2.0
     assert carve_err < 0.5 * hull_err
-    assert (scene.distance(cv_) <= result.voxel_mm).mean() >= 0.93
+    assert (scene.distance(cv_) <= result.voxel_mm).mean() >= 0.92
 
 
 def test_noise_level_measures_noise_not_texture():

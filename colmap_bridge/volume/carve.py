@@ -13,7 +13,8 @@ Consistency is the adaptive test of Slabaugh et al.: the spread of the per-camer
 must stay below ``threshold`` plus ``kappa`` times the spread inside each camera's footprint (a
 voxel on a textured surface, up to half a voxel off it, sees different texture in each camera in
 proportion to the texture's local contrast). The default threshold is three times the images'
-noise, measured on the subject (Immerkaer's estimator, made robust with a median).
+noise, measured on the subject (Immerkaer's estimator, made robust with a median), and at least
+2 % of full scale.
 
 Carving needs cameras that record the same radiance (the same illumination and response): give
 it one such group, such as the stereo cameras of a face rig.
@@ -37,12 +38,16 @@ from .hull import VisualHull
 # cameras near 45 degrees serve two sweeps). Rays that run more along the plane than across it
 # would need voxels of one plane to hide one another, which the sweep does not track.
 DOMINANCE = 0.7
+# the least colour spread always allowed (of full scale): real cameras differ by more than their
+# noise (quantisation, response, small calibration errors); below this, carving on the dino ring
+# ran away into the object (bench_volume). Kutulakos and Seitz used 6 % on their photographs.
+MIN_THRESHOLD = 0.02
 
 
 @dataclass(frozen=True, kw_only=True)
 class CarveOptions:
     voxel_mm: float | None = None  # None: 1.5 pixel footprints at the hull's centre
-    threshold: float | None = None  # colour spread (0..1 of full scale) always allowed; None: 3x the noise
+    threshold: float | None = None  # colour spread (0..1 of full scale) always allowed; None: 3x the noise, >= 2 %
     kappa: float = 1.0  # how much of the footprints' own spread is allowed on top (see bench_volume)
     min_views: int = 2  # a voxel is judged only when at least this many cameras see it
     max_passes: int = 6
@@ -358,7 +363,7 @@ def space_carve(cameras: list[PinholeCamera], images: list[np.ndarray], hull: Vi
     else:
         sils = silhouettes or [None] * len(chans)
         thr = 3.0 * float(np.median([noise_level(np.moveaxis(c, 0, -1), s) for c, s in zip(chans, sils)]))
-        thr = max(thr, 0.5 / 255.0)
+        thr = max(thr, MIN_THRESHOLD)
     a = stack(cameras)
     hmax = max(c.height for c in cameras)
     wmax = max(c.width for c in cameras)
