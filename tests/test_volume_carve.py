@@ -5,7 +5,7 @@ import pytest
 from colmap_bridge.volume import CarveOptions, HullOptions, space_carve, visual_hull
 from colmap_bridge.volume.carve import noise_level
 from colmap_bridge.volume.marching import edges_shared_twice
-from tests.volume_scenes import Sphere, ring
+from tests.fixtures.volume_scenes import Sphere, ring
 
 CENTRE = np.array([3.0, -2.0, 1.0])
 RADIUS = 40.0

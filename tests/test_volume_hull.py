@@ -5,7 +5,7 @@ import pytest
 
 from colmap_bridge.volume import HullOptions, visual_hull
 from colmap_bridge.volume.marching import edges_shared_twice, march_grid
-from tests.volume_scenes import Sphere, exact_hull_field, ring
+from tests.fixtures.volume_scenes import Sphere, exact_hull_field, ring
 
 CENTRE = np.array([3.0, -2.0, 1.0])
 RADIUS = 40.0
