@@ -1,0 +1,39 @@
+"""The volume stages on a dense workspace: the hull of the small synthetic capture and its depth bounds."""
+import shutil
+
+import numpy as np
+
+from colmap_bridge.workspace import DenseWorkspace
+from colmap_bridge.volume import HullOptions
+from colmap_bridge.volume.workspace import pinhole, read_depth_bounds, workspace_hull, write_depth_bounds
+from samples.synthetic import Ellipsoid
+
+
+def test_workspace_hull_holds_the_subject_and_bounds_each_pixel(small_workspace, tmp_path):
+    ws = DenseWorkspace(shutil.copytree(small_workspace.workspace, tmp_path / "ws"))  # the fixture is shared
+    names = ws.stereo_images
+    hull, sils = workspace_hull(ws, names, options=HullOptions(voxel_mm=2.0))
+    assert all(s is not None and s.any() for s in sils.values())
+    scene = Ellipsoid()
+    d = np.random.default_rng(0).normal(size=(20_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    surface = np.asarray(scene.centre) + d * np.asarray(scene.axes)
+    front = surface[surface[:, 2] > 20]  # what the rig sees (the working box comes from its sparse points)
+    assert hull.field(front).min() >= -hull.voxel_mm
+    write_depth_bounds(ws, hull, names[:1], max_image_size=320)
+    near, far = read_depth_bounds(ws, names[0])
+    view = ws.matching_view(names[0], 320)
+    assert near.shape == (view.height, view.width)
+    # the ray through each pixel (dense maps' convention: integer pixel coordinates) hits the subject
+    # inside its bounds
+    cam = pinhole(view)
+    rows, cols = np.mgrid[0:view.height, 0:view.width]
+    rays = np.stack([cols, rows, np.ones_like(cols)], -1).reshape(-1, 3).astype(float) @ np.linalg.inv(view.K).T
+    t = scene.intersect(cam.centre, rays @ cam.R)
+    depth = t.reshape(near.shape)  # rays have z = 1
+    hit = np.isfinite(depth)
+    assert hit.sum() > 1000
+    assert np.all(near[hit] <= depth[hit]) and np.all(depth[hit] <= far[hit])
+    # a bound, and tighter than the subject's depth (a 190 mm deep ellipsoid) on most pixels
+    assert np.median((far - near)[hit]) < 190
+    assert read_depth_bounds(ws, names[1]) is None
