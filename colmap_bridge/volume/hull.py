@@ -19,7 +19,7 @@ use the field or that mesh directly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field as dc_field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
