@@ -23,35 +23,47 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from blender_addon.geometry import clean_mesh, fill_holes, find_boundary_loops, shapes, smooth  # noqa: E402
-from samples.holes import hole_metrics, large_scan_with_holes, noisy_sphere, punched_face_scan, sphere_rms  # noqa: E402
+from samples.holes import (fill_truth, hole_metrics, large_scan_with_holes, noisy_sphere,  # noqa: E402
+                          poisson_face_scan, punched_face_scan, sphere_rms)
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--skip-large", action="store_true", help="skip the 200k-triangle timing")
     args = parser.parse_args()
 
-    print("1. ground-truth face scan with punched holes")
-    v0, f0, punched, centres, diameters = punched_face_scan()
-    t = time.perf_counter()
-    v, f, report = fill_holes(v0, punched)
-    elapsed = time.perf_counter() - t
-    loops_left = find_boundary_loops(f, len(v))
-    print(f"   scan: {len(v0)} vertices, {len(f0)} triangles; {report.summary().splitlines()[0]}")
-    print(f"   boundary loops after filling: {len(loops_left)} (outer border); fill time {elapsed:.2f} s")
-    rows = hole_metrics(v0, f0, punched, v, f, report, centres, diameters)
-    print("   diameter  new tris  mean dist  max dist  minangle>=20  edge/boundary")
-    for r in rows:
-        if not r["filled"]:
-            print(f"   {r['diameter']:5.1f} mm   NOT FILLED")
-            continue
-        print(f"   {r['diameter']:5.1f} mm  {r['new_faces']:8d}  {r['mean_distance']:7.4f} mm {r['max_distance']:6.3f} mm"
-              f"  {100 * r['min_angle_ge_20']:10.1f} %  {r['ratio_min']:.2f}-{r['ratio_max']:.2f}")
-    filled = [r for r in rows if r["filled"]]
-    angles = np.concatenate([r["angles"] for r in filled])
-    ratios = np.concatenate([r["ratios"] for r in filled])
-    worst = max(r["mean_distance"] for r in filled if r["diameter"] <= 10)
-    print(f"   all new triangles: {100 * (angles >= 20).mean():.1f} % with smallest angle >= 20 deg; "
-          f"edge ratio {ratios.min():.2f}-{ratios.max():.2f}; worst mean distance (<= 10 mm holes) {worst:.4f} mm")
+    import os
+
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    for scan in ("grid", "poisson"):
+        what = {"grid": "the sample's true mesh (regular grid)",
+                "poisson": "a Poisson mesh of the true surface (uneven triangles, as a reconstruction's)"}[scan]
+        print(f"1. {what}, holes punched 2-15 mm")
+        v0, f0, punched, centres, diameters = punched_face_scan(scan)
+        t, c = time.perf_counter(), time.process_time()
+        v, f, report = fill_holes(v0, punched)
+        elapsed, cpu = time.perf_counter() - t, time.process_time() - c
+        loops_left = find_boundary_loops(f, len(v))
+        print(f"   scan: {len(v0)} vertices, {len(f0)} triangles; {report.summary().splitlines()[0]}")
+        print(f"   boundary loops after filling: {len(loops_left)} (outer border); fill time {elapsed:.2f} s wall, "
+              f"{cpu:.2f} s CPU; patches: {sum(h.method == 'planar' for h in report.filled)} planar, "
+              f"{sum(h.method == 'spatial' for h in report.filled)} spatial")
+        rows = hole_metrics(v0, f0, punched, v, f, report, centres, diameters)
+        truth_rows, totals = fill_truth(v, f, punched, report, centres, diameters)
+        print("   diameter  new tris  to scan: mean   max   | to true surface: signed  |fill|  |scan around|  ratio"
+              "  tris<20deg  min angle")
+        for r, tr in zip(rows, truth_rows):
+            if not r["filled"]:
+                print(f"   {r['diameter']:5.1f} mm   NOT FILLED")
+                continue
+            print(f"   {r['diameter']:5.1f} mm  {r['new_faces']:8d}  {r['mean_distance']:7.4f} {r['max_distance']:6.3f} mm"
+                  f"  {tr['fill_signed']:+8.4f} {tr['fill_abs']:7.4f} {tr['ring_abs']:8.4f} mm  {tr['ratio']:6.2f}"
+                  f"  {100 * tr['under_20']:7.1f} %  {tr['min_angle']:6.1f} deg")
+        print(f"   all fills against the true surface: mean signed {totals['fill_signed']:+.4f} mm (target within "
+              f"+-0.01; {100 * totals['inside']:.0f} % of fill points inside), mean |error| {totals['fill_abs']:.4f} mm "
+              f"= {totals['ratio']:.2f} x the scan's around the holes ({totals['ring_abs']:.4f} mm; target <= 1.5)")
+        print(f"   new triangles: {100 * totals['all_ge_20']:.1f} % with every angle >= 20 deg (target >= 99 %), "
+              f"smallest angle {totals['min_angle']:.1f} deg (target >= 10)")
 
     print("2. Taubin smoothing of a noisy icosphere (radius 50 mm, noise 0.5 mm along normals)")
     clean, noisy, faces = noisy_sphere()

@@ -1,6 +1,7 @@
 """Hole-filling and smoothing scenarios with known answers, shared by tests/test_holes*.py,
 tests/test_smoothing.py and benchmarks/bench_holes.py: the sample's ground-truth head cropped to an
-open face scan with round holes punched in it, a noisy icosphere, a large scan with many holes."""
+open face scan (its regular grid, or a Poisson mesh of the same surface) with round holes punched in
+it, the true surface to score fills against, a noisy icosphere, a large scan with many holes."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -38,15 +39,66 @@ def face_scan(resolution: int = 1, front_z: float = FRONT_Z_MM):
     return vertices, faces
 
 
+def poisson_face_scan(front_z: float = FRONT_Z_MM, depth: int = 8, noise_mm: float = 0.02, seed: int = 5):
+    """The generator's face as a reconstruction would mesh it: oriented points on the true surface
+    (with noise along the normal) through Poisson (pycolmap), marching-cubes triangles of uneven
+    shape, cropped to the front like :func:`face_scan`. Cached under build/test-cache."""
+    import hashlib
+
+    from samples.generator.subjects import face
+
+    cache = REPO / "build" / "test-cache"
+    code = (REPO / "samples" / "generator" / "subjects.py").read_bytes() + f"{front_z}-{depth}-{noise_mm}-{seed}".encode()
+    path = cache / f"poisson_face-{hashlib.sha256(code).hexdigest()[:12]}.npz"
+    if path.is_file():
+        z = np.load(path)
+        return z["vertices"], z["faces"]
+    import tempfile
+
+    import pycolmap
+    from colmap_bridge.meshio import read_ply, write_ply
+
+    v, f = face(2)
+    n = -topology.face_normals(v, f, unit=False)  # the generator's triangles wind inwards
+    normals = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(normals, f[:, k], n)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    keep = v[:, 2] > front_z - 15.0
+    rng = np.random.default_rng(seed)
+    points = v[keep] + normals[keep] * rng.normal(0.0, noise_mm, (int(keep.sum()), 1))
+    options = pycolmap.PoissonMeshingOptions()
+    options.depth, options.trim, options.color = depth, 0, 0
+    with tempfile.TemporaryDirectory() as tmp:
+        cloud, mesh = Path(tmp) / "points.ply", Path(tmp) / "mesh.ply"
+        write_ply(cloud, points.astype("f4"), vertex_props={f"n{c}": normals[keep][:, i].astype("f4")
+                                                            for i, c in enumerate("xyz")})
+        pycolmap.poisson_meshing(str(cloud), str(mesh), options)
+        ply = read_ply(mesh)
+    pv = np.stack([ply["vertex"][c] for c in "xyz"], axis=1).astype(np.float64)
+    pf = ply["face"]["vertex_indices"].astype(np.int64)
+    pf = pf[pv[pf].mean(axis=1)[:, 2] > front_z]
+    label = topology.face_components(pf, len(pv))
+    pf = pf[label == np.argmax(np.bincount(label))]
+    pv, pf, _ = topology.remove_unused_vertices(pv, pf)
+    cache.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".tmp-{path.name}")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, vertices=pv, faces=pf)
+    tmp.replace(path)
+    return pv, pf
+
+
 def surface_point(vertices: np.ndarray, x: float, y: float) -> np.ndarray:
     """The frontmost scan vertex nearest to (x, y)."""
     d = (vertices[:, 0] - x) ** 2 + (vertices[:, 1] - y) ** 2 - 1e-6 * vertices[:, 2]
     return vertices[np.argmin(d)]
 
 
-def punched_face_scan():
-    """(vertices, faces, punched faces, centres (h, 3), diameters (h,)) for SITES."""
-    vertices, faces = face_scan()
+def punched_face_scan(scan: str = "grid"):
+    """(vertices, faces, punched faces, centres (h, 3), diameters (h,)) for SITES; ``scan`` "grid" is
+    the sample's true mesh (a regular grid), "poisson" :func:`poisson_face_scan`."""
+    vertices, faces = face_scan() if scan == "grid" else poisson_face_scan()
     centres = np.array([surface_point(vertices, x, y) for (x, y), _ in SITES])
     diameters = np.array([d for _, d in SITES])
     return vertices, faces, punch_holes(vertices, faces, centres, diameters), centres, diameters
@@ -84,6 +136,88 @@ def hole_metrics(original_vertices, original_faces, punched_faces, vertices, fac
                      "ratio_min": float(ratio.min()) if len(ratio) else 1.0,
                      "ratio_max": float(ratio.max()) if len(ratio) else 1.0})
     return rows
+
+
+TRUE_RESOLUTION = 4  # the generator's analytic surface, as a mesh 4x finer: chord error 16x below the scan's
+RING_MM = 4.0  # the scan around a hole that its fill is compared with: this wide a band outside the hole
+
+
+class TrueSurface:
+    """Signed distances (mm, positive outside) to the subject's analytic surface near some points,
+    standing in as the generator's face at TRUE_RESOLUTION (its triangles 4x smaller than the
+    scan's). Only the triangles within ``reach`` of a centre are kept: a KD-tree over their
+    centroids gives candidates, the exact closest point on each candidate decides."""
+
+    def __init__(self, centres: np.ndarray, reach: float, resolution: int = TRUE_RESOLUTION):
+        from scipy.spatial import cKDTree
+
+        from samples.generator.subjects import face
+
+        v, f = face(resolution)
+        centroid = v[f].mean(axis=1)
+        near = np.zeros(len(f), bool)
+        for c in np.asarray(centres, dtype=np.float64).reshape(-1, 3):
+            near |= np.einsum("ij,ij->i", centroid - c, centroid - c) < reach * reach
+        self.vertices, self.faces = v, f[near]
+        outward = 1.0 if shapes.signed_volume(v, f) > 0 else -1.0  # the generator winds its triangles inwards
+        self.normals = outward * topology.face_normals(v, self.faces)
+        self.tree = cKDTree(centroid[near])
+
+    def signed(self, points: np.ndarray, k: int = 12) -> np.ndarray:
+        from colmap_bridge.evaluate.distance import closest_on_triangles
+
+        points = np.asarray(points, dtype=np.float64)
+        _, idx = self.tree.query(points, k=k)
+        tri = self.faces[idx.ravel()]
+        p = np.repeat(points, k, axis=0)
+        q = closest_on_triangles(p, self.vertices[tri[:, 0]], self.vertices[tri[:, 1]], self.vertices[tri[:, 2]])
+        d = np.linalg.norm(p - q, axis=1).reshape(-1, k)
+        best = np.argmin(d, axis=1)
+        rows = np.arange(len(points))
+        side = np.sign(np.einsum("ij,ij->i", points - q.reshape(-1, k, 3)[rows, best],
+                                 self.normals[idx[rows, best]]))
+        return d[rows, best] * np.where(side == 0, 1.0, side)
+
+
+def fill_truth(vertices, faces, punched_faces, report, centres, diameters, truth: TrueSurface | None = None,
+               spacing_mm: float = 0.1):
+    """Fills against the true surface: per site, the signed distance of the fill's surface samples,
+    the unsigned distance of the scan's own surface in a RING_MM band around the hole (what the
+    fill should match), and every new triangle's smallest angle (deg). Returns (rows, totals)."""
+    truth = truth or TrueSurface(centres, 0.5 * float(np.max(diameters)) + RING_MM + 3.0)
+    new_of_site = {k: [] for k in range(len(centres))}
+    for h in report.filled:
+        new = faces[h.first_face:h.first_face + h.new_faces]
+        k = int(np.argmin(np.linalg.norm(centres - vertices[new].mean(axis=(0, 1)), axis=1)))
+        new_of_site[k].append(new)
+    centroid = vertices[punched_faces].mean(axis=1)
+    rows, fill_all, ring_all, angles_all = [], [], [], []
+    for k, (c, dia) in enumerate(zip(centres, diameters)):
+        if not new_of_site[k]:
+            rows.append({"diameter": float(dia), "filled": False})
+            continue
+        new = np.vstack(new_of_site[k])
+        fill_points, _ = sample_surface(vertices, new, spacing_mm)
+        dist = np.linalg.norm(centroid - c, axis=1)
+        ring = punched_faces[(dist > 0.5 * dia) & (dist < 0.5 * dia + RING_MM)]
+        ring_points, _ = sample_surface(vertices, ring, spacing_mm)
+        fill_d, ring_d = truth.signed(fill_points), truth.signed(ring_points)
+        angles = topology.triangle_min_angles(vertices, new)
+        fill_all.append(fill_d)
+        ring_all.append(ring_d)
+        angles_all.append(angles)
+        rows.append({"diameter": float(dia), "filled": True, "new_faces": len(new),
+                     "fill_signed": float(fill_d.mean()), "fill_abs": float(np.abs(fill_d).mean()),
+                     "ring_abs": float(np.abs(ring_d).mean()),
+                     "ratio": float(np.abs(fill_d).mean() / max(np.abs(ring_d).mean(), 1e-12)),
+                     "under_20": float((angles < 20).mean()), "min_angle": float(angles.min())})
+    fill_d, ring_d, angles = np.concatenate(fill_all), np.concatenate(ring_all), np.concatenate(angles_all)
+    totals = {"fill_signed": float(fill_d.mean()), "fill_abs": float(np.abs(fill_d).mean()),
+              "inside": float((fill_d < 0).mean()), "ring_abs": float(np.abs(ring_d).mean()),
+              "ratio": float(np.abs(fill_d).mean() / np.abs(ring_d).mean()),
+              "all_ge_20": float((angles >= 20).mean()), "min_angle": float(angles.min()),
+              "new_faces": int(len(angles))}
+    return rows, totals
 
 
 def noisy_sphere(radius: float = 50.0, noise_mm: float = 0.5, subdivisions: int = 4, seed: int = 1):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from samples.holes import hole_metrics, punched_face_scan
+from samples.holes import TrueSurface, fill_truth, hole_metrics, punched_face_scan
 from blender_addon.geometry import HoleOptions, fill_holes, find_boundary_loops, loop_stats
 
 
@@ -78,3 +78,36 @@ def test_size_limits_skip_holes_with_a_reason(filled_scan):
     assert f"{len(skipped)} skipped" in report.summary() and "wider than 9 mm" in report.summary()
     _, _, by_edges = fill_holes(v0, punched, HoleOptions(max_edges=20))
     assert all(h.stats.edge_count > 20 for h in by_edges.skipped) and by_edges.skipped
+
+
+@pytest.fixture(scope="session")
+def truth_of_sites():
+    _, _, _, centres, diameters = punched_face_scan()
+    return TrueSurface(centres, 0.5 * float(np.max(diameters)) + 7.0)
+
+
+def test_fills_follow_the_true_surface_without_sagging(filled_scan, truth_of_sites):
+    """Against the generator's analytic surface (a 4x finer mesh of it): the fill neither sinks nor
+    bulges on average and is about as close to the surface as the scan around it (issue 20)."""
+    v0, f0, punched, v, f, report, _ = filled_scan
+    _, _, _, centres, diameters = punched_face_scan()
+    rows, totals = fill_truth(v, f, punched, report, centres, diameters, truth_of_sites)
+    print(totals)
+    assert all(h.method == "planar" for h in report.filled)
+    assert abs(totals["fill_signed"]) <= 0.01, totals  # the 3D bi-Laplacian fairing sank by 0.024 mm
+    assert totals["ratio"] <= 1.5, totals  # it was 2.9 x the scan's own error
+    assert totals["all_ge_20"] >= 0.99 and totals["min_angle"] >= 20, totals
+
+
+def test_fills_of_a_poisson_scan_follow_the_true_surface():
+    """The same sites punched into a Poisson (marching-cubes) mesh of the surface, triangles as uneven
+    as a reconstruction's. Its rim has edges of 0.05 mm beside 1 mm ones, which a fill may not split:
+    the angle figures there stay below the regular scan's (see benchmarks/bench_holes.py)."""
+    v0, f0, punched, centres, diameters = punched_face_scan("poisson")
+    v, f, report = fill_holes(v0, punched)
+    rows, totals = fill_truth(v, f, punched, report, centres, diameters)
+    print(totals)
+    assert len(report.filled) == len(centres) and len(find_boundary_loops(f, len(v))) == 1
+    assert abs(totals["fill_signed"]) <= 0.01, totals  # was -0.029 mm
+    assert totals["ratio"] <= 1.6, totals  # was 4.1
+    assert totals["all_ge_20"] >= 0.95 and totals["min_angle"] > 0.1, totals

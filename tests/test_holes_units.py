@@ -95,15 +95,24 @@ def test_bi_laplacian_fairing_follows_curvature_better_than_laplacian():
     stays closer to the sphere than the membrane (C0) one."""
     v, f = shapes.icosphere(4, 50.0)
     punched = punch_holes(v, f, [[0, 0, 50.0]], [40.0])
-    errors = {}
-    for order in (1, 2):
+    errors, signed = {}, {}
+    for planar in (True, False):
+        for order in (1, 2):
+            for weights in ("uniform", "cotangent"):
+                options = HoleOptions(outer_border="none", fairing_order=order, fairing_weights=weights,
+                                      max_diameter_mm=100, planar=planar)
+                out_v, out_f, report = fill_holes(v, punched, options)
+                assert len(report.filled) == 1 and find_boundary_loops(out_f, len(out_v)) == []
+                assert report.filled[0].method == ("planar" if planar else "spatial")
+                r = np.linalg.norm(out_v[len(v):], axis=1) - 50.0
+                errors[planar, order, weights], signed[planar, order, weights] = np.abs(r).mean(), r.mean()
+    for planar in (True, False):
         for weights in ("uniform", "cotangent"):
-            options = HoleOptions(outer_border="none", fairing_order=order, fairing_weights=weights, max_diameter_mm=100)
-            out_v, out_f, report = fill_holes(v, punched, options)
-            assert len(report.filled) == 1 and find_boundary_loops(out_f, len(out_v)) == []
-            errors[order, weights] = np.abs(np.linalg.norm(out_v[len(v):], axis=1) - 50.0).mean()
-    for weights in ("uniform", "cotangent"):
-        assert errors[2, weights] < 0.3 and errors[2, weights] < 0.25 * errors[1, weights], errors
+            assert errors[planar, 2, weights] < 0.3, errors
+            assert errors[planar, 2, weights] < 0.25 * errors[planar, 1, weights], errors
+    # a 40 mm cap of a 50 mm sphere: the 3D fairing sinks into it, the thin plate over the plane
+    # bulges a little (the sphere's quartic term); both stay within 0.1 mm on average
+    assert signed[False, 2, "cotangent"] < 0 < signed[True, 2, "cotangent"] < 0.1, signed
 
 
 def test_each_island_keeps_its_own_border():

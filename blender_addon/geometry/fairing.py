@@ -84,6 +84,51 @@ def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int =
     return vertices, iterations
 
 
+def fair_heights(uv: np.ndarray, heights: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int = 2,
+                 tol: float = 1e-10, max_iterations: int = 5000) -> tuple[np.ndarray, int]:
+    """Heights (n,) over a planar mesh (uv (n,2), faces (m,3)) where the ``free`` vertices solve the
+    thin-plate equation L M^-1 L h = 0 (``order`` 2; 1: the membrane, L h = 0) and the others keep theirs.
+
+    L is the cotangent Laplacian of the planar mesh and M its lumped (barycentric) area: the
+    discrete Laplace operator of the plane, under which quadratic height functions have a
+    constant Laplacian and so are reproduced, up to the discretisation, from the fixed heights.
+    The faces must include every face touching a free vertex or a vertex next to one.
+    Returns (heights, CG iterations).
+    """
+    heights = np.array(heights, dtype=np.float64)
+    free = np.unique(np.asarray(free, dtype=np.int64))
+    faces = np.asarray(faces, dtype=np.int64)
+    if len(free) == 0 or len(faces) == 0:
+        return heights, 0
+    used, local_faces = np.unique(faces.ravel(), return_inverse=True)
+    local_faces = local_faces.reshape(-1, 3)
+    n = len(used)
+    free_local = np.searchsorted(used, free)
+    if np.any(free_local >= n) or np.any(used[np.minimum(free_local, n - 1)] != free):
+        raise ValueError("every free vertex must belong to one of the given faces")
+    flat = np.hstack([np.asarray(uv, dtype=np.float64)[used], np.zeros((n, 1))])
+    edges, w = cotangent_weights(flat, local_faces)
+    rows = np.concatenate([edges[:, 0], edges[:, 1]])
+    cols = np.concatenate([edges[:, 1], edges[:, 0]])
+    ww = np.concatenate([w, w])
+    deg = np.bincount(rows, weights=ww, minlength=n)
+    K = CooMatrix.build(np.concatenate([rows, np.arange(n)]), np.concatenate([cols, np.arange(n)]),
+                        np.concatenate([ww, -deg]), (n, n))
+    area = topology.face_areas(flat, local_faces)
+    mass = np.bincount(local_faces.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
+    M = K.scale_rows(-np.ones(n)) if order == 1 else K @ K.scale_rows(1.0 / np.maximum(mass, 1e-300))
+    is_free = np.zeros(n, bool)
+    is_free[free_local] = True
+    fixed_local = np.nonzero(~is_free)[0]
+    h = heights[used]
+    A = M.select(free_local, free_local)
+    b = -M.select(free_local, fixed_local)(h[fixed_local])
+    x0 = np.full((len(free_local), 1), float(h[fixed_local].mean()) if len(fixed_local) else 0.0)
+    u, iterations = conjugate_gradient(A, b, x0, 1.0 / A.diagonal(), tol, max_iterations)
+    heights[free] = u.ravel()
+    return heights, iterations
+
+
 def harmonic_fill(values: np.ndarray, faces: np.ndarray, free: np.ndarray) -> np.ndarray:
     """Per-vertex values (n, c) (colours, weights) for the ``free`` vertices, interpolated from
     the fixed vertices of ``faces`` by the graph Laplace equation: each free value is the mean of

@@ -17,8 +17,11 @@ from ..progress import Progress, checked
 from . import topology
 from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .fairing import WEIGHTS, fair
-from .refine import DENSITY, improve_patches, refine_patches, tangential_relaxation
+from .height_patch import height_problem, hole_frame, is_height_field, lift
+from .refine import DENSITY, _rekey, delaunay_flips, improve_patches, refine_patches, tangential_relaxation
 from .triangulate import triangulate_holes
+
+PLANAR_RELAXATION_ROUNDS = 4  # in-plane smoothing and Delaunay swaps after the planar remeshing
 
 
 class OuterBorder(str, Enum):
@@ -43,8 +46,11 @@ class HoleOptions:
     refine: bool = True
     density: float = DENSITY
     fairing_order: int = 2  # 0 none, 1 Laplacian (C0), 2 bi-Laplacian (C1)
-    fairing_weights: str = "cotangent"  # or "uniform"
+    fairing_weights: str = "cotangent"  # or "uniform" (spatial patches; planar ones use the plane's cotangents)
     quality_rounds: int = 2  # remesh-and-fair rounds after the first fairing
+    # patch holes whose surroundings are a height field in their plane (most scan holes; the
+    # others are patched in space)
+    planar: bool = True
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
     def __post_init__(self):
@@ -68,6 +74,7 @@ class HoleRecord:
     stats: LoopStats
     filled: bool = False
     reason: str = ""  # why it was skipped
+    method: str = ""  # "planar" (a height field over its plane) or "spatial"
     # the hole's new vertices and faces are the ranges [first, first + count) of the output arrays
     first_vertex: int = 0
     new_vertices: int = 0
@@ -224,47 +231,43 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
 
     step(0.1, f"triangulating {len(todo)} holes")
     index = _MeshIndex(vertices, faces)
-    # one batch of patches: each hole gets its own copy of its loop vertices
-    points, sigma, patch_faces, locked, global_of_loop, hole_of_vertex = [], [], [], [], [], []
-    offset = 0
-    chords = [index.existing_chords(loop) for _, loop in todo]
-    triangulations = triangulate_holes([(vertices[loop], index.outside_normals(loop), c)
-                                        for (_, loop), c in zip(todo, chords)], options.max_triangulation_loop)
-    for h, ((record, loop), tris) in enumerate(zip(todo, triangulations)):
-        points.append(vertices[loop])
-        target = index.mean_edge[loop]
-        if options.maxedgelen is not None:
-            target = np.minimum(target, options.maxedgelen)
-        sigma.append(target)
-        patch_faces.append(tris + offset)
-        i, k = np.nonzero(np.triu(chords[h]))
-        locked.append(np.stack([i, k], 1) + offset)
-        global_of_loop.append(loop)
-        hole_of_vertex.append(np.full(len(loop), h))
-        offset += len(loop)
-    n_loop = offset
-    points, sigma = np.vstack(points), np.concatenate(sigma)
+    in_any_loop = np.zeros(n, bool)
+    for _, loop in todo:
+        in_any_loop[loop] = True
+    near_faces = faces[in_any_loop[faces].any(axis=1)]
+    frames, planar = [], []
+    for _, loop in todo:
+        ring = _faces_touching(near_faces, loop, n)
+        frame = hole_frame(vertices, loop, ring)
+        frames.append(frame)
+        planar.append(options.planar and is_height_field(frame, vertices, loop, ring))
+    batches = []
+    for kind in (True, False):
+        members = [h for h in range(len(todo)) if planar[h] == kind]
+        if members:
+            batches.append((members, _patch_batch(vertices, faces, index, [todo[h][1] for h in members],
+                                                  [frames[h] for h in members] if kind else None, options, step,
+                                                  report)))
+    # loop copies of every batch first, then every batch's new vertices
+    n_loop = sum(len(b.loop_vertices) for _, b in batches)
+    points = [b.points[:len(b.loop_vertices)] for _, b in batches] + [b.points[len(b.loop_vertices):]
+                                                                     for _, b in batches]
+    points = np.vstack(points)
+    patch_faces, global_of_loop, hole_of_vertex = [], [], []
+    loop_at, new_at = 0, n_loop
+    for members, b in batches:
+        k = len(b.loop_vertices)
+        remap = np.concatenate([loop_at + np.arange(k), new_at + np.arange(len(b.points) - k)])
+        patch_faces.append(remap[b.faces])
+        global_of_loop.append(b.loop_vertices)
+        hole_of_vertex.append(np.asarray(members)[b.hole_of_loop_vertex])
+        loop_at += k
+        new_at += len(b.points) - k
     patch_faces = np.vstack(patch_faces)
-    locked = np.vstack(locked)
     global_of_loop = np.concatenate(global_of_loop)
     hole_of_vertex = np.concatenate(hole_of_vertex)
-    locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], n_loop)
-    step(0.3, "refining patches")
-    if options.refine:
-        points, sigma, patch_faces = refine_patches(points, sigma, patch_faces, locked_keys, options.density)
-    if options.fairing_order and len(points) > n_loop:
-        in_loop = np.zeros(n, bool)
-        in_loop[global_of_loop] = True
-        ring_faces = faces[in_loop[faces].any(axis=1)]
-        fairing = _PatchFairing(vertices, ring_faces, global_of_loop, options.fairing_order, options.fairing_weights)
-        step(0.5, "fairing patches")
-        points, report.fairing_iterations = fairing(points, patch_faces)
-        for _ in range(options.quality_rounds if options.refine else 0):
-            # remesh on the faired shape, whose edges decide the final triangle quality, and fair again
-            points, sigma, patch_faces = improve_patches(points, sigma, patch_faces, n_loop, locked_keys)
-            points, its = fairing(points, patch_faces)
-            report.fairing_iterations += its
-            points = tangential_relaxation(points, patch_faces, n_loop)
+    for h, (record, _) in enumerate(todo):
+        record.method = "planar" if planar[h] else "spatial"
     step(0.95, "writing patches")
     n_new = len(points) - n_loop
     to_global = np.concatenate([global_of_loop, n + np.arange(n_new)])
@@ -286,6 +289,97 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
         record.new_faces, record.first_face = int(counts_f[h]), int(first_f[h])
         record.new_vertices, record.first_vertex = int(counts_v[h]), int(first_v[h])
     return new_vertices, np.vstack([faces, new_faces]), report
+
+
+def _faces_touching(faces: np.ndarray, loop: np.ndarray, n: int) -> np.ndarray:
+    mark = np.zeros(n, bool)
+    mark[loop] = True
+    return faces[mark[faces].any(axis=1)]
+
+
+@dataclass
+class _Batch:
+    """Patches of some holes: points (p,3) world, loop copies first (loop_vertices (k,) their mesh
+    vertices), faces (f,3) into points, hole_of_loop_vertex (k,) index into the batch's holes."""
+
+    points: np.ndarray
+    faces: np.ndarray
+    loop_vertices: np.ndarray
+    hole_of_loop_vertex: np.ndarray
+
+
+def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: HoleOptions, step,
+                 report: HoleReport) -> _Batch:
+    """Triangulate, refine and shape the patches of ``loops``: in each hole's plane when ``frames``
+    are given (:mod:`.height_patch`), else in space (refinement and fairing of 3D positions)."""
+    n = len(vertices)
+    points, sigma, patch_faces, locked, hole_of_vertex = [], [], [], [], []
+    offset = 0
+    chords = [index.existing_chords(loop) for loop in loops]
+    if frames is not None:
+        # in the plane every face around the hole faces +height: the triangulation's dihedral term
+        # then only keeps new triangles from folding over
+        inputs = [(frame.to_plane(vertices[loop]) * [1.0, 1.0, 0.0], np.tile([0.0, 0.0, 1.0], (len(loop), 1)), c)
+                  for loop, frame, c in zip(loops, frames, chords)]
+    else:
+        inputs = [(vertices[loop], index.outside_normals(loop), c) for loop, c in zip(loops, chords)]
+    triangulations = triangulate_holes(inputs, options.max_triangulation_loop)
+    for h, (loop, tris) in enumerate(zip(loops, triangulations)):
+        points.append(inputs[h][0])
+        target = index.mean_edge[loop]
+        if options.maxedgelen is not None:
+            target = np.minimum(target, options.maxedgelen)
+        sigma.append(target)
+        patch_faces.append(tris + offset)
+        i, k = np.nonzero(np.triu(chords[h]))
+        locked.append(np.stack([i, k], 1) + offset)
+        hole_of_vertex.append(np.full(len(loop), h))
+        offset += len(loop)
+    n_loop = offset
+    points, sigma = np.vstack(points), np.concatenate(sigma)
+    patch_faces, locked = np.vstack(patch_faces), np.vstack(locked)
+    global_of_loop, hole_of_vertex = np.concatenate(loops), np.concatenate(hole_of_vertex)
+    locked_keys = topology.edge_keys(locked[:, 0], locked[:, 1], n_loop)
+    step(0.3, "refining patches")
+    if options.refine:
+        points, sigma, patch_faces = refine_patches(points, sigma, patch_faces, locked_keys, options.density)
+    if frames is not None:
+        if options.refine:
+            for _ in range(options.quality_rounds):
+                points, sigma, patch_faces = improve_patches(points, sigma, patch_faces, n_loop, locked_keys,
+                                                             planar=True)
+            for _ in range(PLANAR_RELAXATION_ROUNDS):
+                points = tangential_relaxation(points, patch_faces, n_loop)
+                patch_faces, _ = delaunay_flips(points, patch_faces, _rekey(locked_keys, n_loop, len(points)))
+        if options.fairing_order and len(points) > n_loop:
+            step(0.5, "fairing patches")
+            problem = height_problem(vertices, faces, loops, frames)
+            points, its = lift(problem, points, patch_faces, options.fairing_order)
+            report.fairing_iterations += its
+        # each point in its hole's frame: back to the world
+        face_hole, new_hole = _hole_of_patch_elements(patch_faces, hole_of_vertex, len(points))
+        owner = np.concatenate([hole_of_vertex, new_hole])
+        world = np.empty_like(points)
+        for h, frame in enumerate(frames):
+            at = owner == h
+            world[at] = frame.to_world(points[at])
+        world[:n_loop] = vertices[global_of_loop]  # exactly the mesh's own loop vertices
+        points = world
+    elif options.fairing_order and len(points) > n_loop:
+        in_loop = np.zeros(n, bool)
+        in_loop[global_of_loop] = True
+        ring_faces = faces[in_loop[faces].any(axis=1)]
+        fairing = _PatchFairing(vertices, ring_faces, global_of_loop, options.fairing_order, options.fairing_weights)
+        step(0.5, "fairing patches")
+        points, its = fairing(points, patch_faces)
+        report.fairing_iterations += its
+        for _ in range(options.quality_rounds if options.refine else 0):
+            # remesh on the faired shape, whose edges decide the final triangle quality, and fair again
+            points, sigma, patch_faces = improve_patches(points, sigma, patch_faces, n_loop, locked_keys)
+            points, its = fairing(points, patch_faces)
+            report.fairing_iterations += its
+            points = tangential_relaxation(points, patch_faces, n_loop)
+    return _Batch(points=points, faces=patch_faces, loop_vertices=global_of_loop, hole_of_loop_vertex=hole_of_vertex)
 
 
 class _PatchFairing:

@@ -168,7 +168,7 @@ def _rekey(keys: np.ndarray | None, n_old: int, n_new: int) -> np.ndarray | None
 
 def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray, n_fixed: int,
                          limit: float = 0.55, locked_keys: np.ndarray | None = None, max_passes: int = 10,
-                         low_valence_limit: float = 0.9):
+                         low_valence_limit: float = 0.9, planar: bool = False):
     """Collapse interior edges shorter than ``limit`` times their ends' mean sigma (or than
     ``low_valence_limit`` times it when a free end has valence 3 or 4).
 
@@ -178,6 +178,8 @@ def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarra
     stays a manifold disc) and when no locked edge would be created. Each pass collapses edges
     far enough apart that no face is touched twice. Returns (points, sigma, faces); vertices that
     disappear are dropped and the rest renumbered (fixed vertices keep their indices).
+    ``planar``: the points lie in the z = 0 plane, faces counter-clockwise; a collapse that would
+    turn a face over (or flatten it) there is not made.
     """
     points = np.array(points, dtype=np.float64)
     sigma = np.array(sigma, dtype=np.float64)
@@ -236,6 +238,11 @@ def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarra
         np.maximum.at(region, faces.ravel(), np.repeat(fp, 3))
         sel = (region[src] == priority) & (region[dst] == priority)
         src, dst, both_free = src[sel], dst[sel], both_free[sel]
+        if planar:
+            keep = _collapses_keep_orientation(points, faces, src, dst, both_free)
+            src, dst, both_free = src[keep], dst[keep], both_free[keep]
+            if len(src) == 0:
+                break
         points[dst[both_free]] = 0.5 * (points[dst[both_free]] + points[src[both_free]])
         target = np.arange(n)
         target[src] = dst
@@ -250,16 +257,46 @@ def collapse_short_edges(points: np.ndarray, sigma: np.ndarray, faces: np.ndarra
     return points[used], sigma[used], remap[faces]
 
 
+def _collapses_keep_orientation(points: np.ndarray, faces: np.ndarray, src: np.ndarray, dst: np.ndarray,
+                                moved: np.ndarray) -> np.ndarray:
+    """(c,) bool: which of these independent collapses (src onto dst; onto their midpoint where
+    ``moved``) leave every surviving face counter-clockwise in the z = 0 plane."""
+    n = len(points)
+    new_xy = points[:, :2].copy()
+    new_xy[dst[moved]] = 0.5 * (points[dst[moved], :2] + points[src[moved], :2])
+    new_xy[src] = new_xy[dst]
+    target = np.arange(n)
+    target[src] = dst
+    after = target[faces]
+    alive = (after[:, 0] != after[:, 1]) & (after[:, 1] != after[:, 2]) & (after[:, 2] != after[:, 0])
+    owner = np.full(n, -1, np.int64)
+    owner[src] = np.arange(len(src))
+    owner[dst[moved]] = np.nonzero(moved)[0]
+    touched = owner[faces].max(axis=1)
+    p = new_xy[after]
+    area2 = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0])
+    q = points[faces][:, :, :2]
+    before = (q[:, 1, 0] - q[:, 0, 0]) * (q[:, 2, 1] - q[:, 0, 1]) - (q[:, 1, 1] - q[:, 0, 1]) * (q[:, 2, 0] - q[:, 0, 0])
+    # a face may shrink, not vanish: keep a tenth of its old area as the least it may have
+    bad = alive & (touched >= 0) & (area2 <= 0.1 * np.abs(before))
+    keep = np.ones(len(src), bool)
+    keep[touched[bad]] = False
+    return keep
+
+
 def improve_patches(points: np.ndarray, sigma: np.ndarray, faces: np.ndarray, n_fixed: int,
-                    locked_keys: np.ndarray | None = None):
+                    locked_keys: np.ndarray | None = None, planar: bool = False):
     """Even out edge lengths after the patch took its faired shape: split too-long edges, swap to
     Delaunay, then collapse too-short edges and crowded low-valence vertices.
-    locked_keys are keyed with n = n_fixed.
+    locked_keys are keyed with n = n_fixed; ``planar``: the patch lies in the z = 0 plane (no
+    collapse may fold it there).
     """
     points, sigma, faces = split_long_edges(points, sigma, faces)
     faces, _ = delaunay_flips(points, faces, _rekey(locked_keys, n_fixed, len(points)))
     points, sigma, faces = collapse_short_edges(points, sigma, faces, n_fixed,
-                                                locked_keys=_rekey(locked_keys, n_fixed, len(points)))
+                                                locked_keys=_rekey(locked_keys, n_fixed, len(points)), planar=planar)
+    if planar:
+        faces, _ = delaunay_flips(points, faces, _rekey(locked_keys, n_fixed, len(points)))
     return points, sigma, faces
 
 
@@ -288,3 +325,4 @@ def tangential_relaxation(points: np.ndarray, faces: np.ndarray, n_fixed: int, i
         ok = free & (weight > 0)
         points[ok] += step * move[ok]
     return points
+
