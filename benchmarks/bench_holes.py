@@ -77,6 +77,19 @@ def main() -> None:
               f"(reduction {100 * reduction:.1f} %), volume change {100 * volume:+.3f} % "
               f"(vs clean {100 * (shapes.signed_volume(out, faces) / v_clean - 1):+.3f} %)")
 
+    from blender_addon.geometry.smoothing import vertex_normals
+
+    print("   on a clean Poisson mesh of the true face: how far vertices slide along the surface (target <= 0.05 mm)")
+    pv, pf = poisson_face_scan()
+    pn = vertex_normals(pv, pf)
+    for preset in (0, 2):
+        for normal_only in (True, False):
+            out, _ = smooth(pv, pf, preset=preset, normal_only=normal_only)
+            d = out - pv
+            slide = np.linalg.norm(d - pn * np.einsum("ij,ij->i", d, pn)[:, None], axis=1)
+            label = "along normals" if normal_only else "umbrella (old)"
+            print(f"   preset {preset} {label:15s} tangential drift mean {slide.mean():.4f} mm, max {slide.max():.4f} mm")
+
     if args.skip_large:
         return
     print("3. large scan with 50 holes (timings measured on a shared, loaded 2-core machine)")

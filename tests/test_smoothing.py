@@ -83,3 +83,35 @@ def test_meshes_without_faces_pass_through():
     for preset in (0, 2):
         out, report = smooth(v, np.zeros((0, 3), int), preset=preset)
         assert np.array_equal(out, v) and report.vertices_moved == 0
+
+
+def _tangential(before: np.ndarray, after: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    d = after - before
+    return np.linalg.norm(d - normals * np.einsum("ij,ij->i", d, normals)[:, None], axis=1)
+
+
+def test_smoothing_a_clean_scan_does_not_slide_its_vertices():
+    """A Poisson mesh of the true face (uneven triangles): the umbrella operator's tangential part
+    slid vertices 0.2 mm on average (up to 0.5 mm) along the surface; moving along normals only keeps
+    every vertex, and the colour and UVs it carries, at its surface point (issue 20)."""
+    from benchmarks.bench_holes import poisson_face_scan
+    from blender_addon.geometry.smoothing import vertex_normals
+
+    v, f = poisson_face_scan()
+    n = vertex_normals(v, f)
+    for preset in (0, 2):
+        out, _ = smooth(v, f, preset=preset)
+        drift = _tangential(v, out, n)
+        assert drift.mean() <= 0.005 and drift.max() <= 0.05, (preset, drift.mean(), drift.max())
+        sliding, _ = smooth(v, f, preset=preset, normal_only=False)
+        assert _tangential(v, sliding, n).mean() > 0.1  # what the check would catch
+
+
+def test_noise_is_removed_along_the_normal(sphere):
+    clean, noisy, faces = sphere
+    radial = clean / np.linalg.norm(clean, axis=1, keepdims=True)
+    for preset in (0, 2):
+        out, _ = smooth(noisy, faces, preset=preset)
+        assert sphere_rms(out, 50.0) <= 0.5 * sphere_rms(noisy, 50.0)
+        # each vertex stays on its own ray from the centre: where its colour was sampled
+        assert (_tangential(noisy, out, radial).mean()) <= 0.05

@@ -8,7 +8,9 @@ Presets (legacy ``ftype``):
        noise while keeping creases such as the lip line, then 10 Taubin iterations.
 
 Boundary vertices stay fixed by default: on an open scan, moving them would pull the outer
-border inwards.
+border inwards. Vertices move along their normal only (``normal_only``): noise lies across the
+surface, and the umbrella operator's tangential part would slide each vertex along it (towards
+its neighbours' centre), dragging what belongs to the vertex (colours, UVs) with it.
 """
 from __future__ import annotations
 
@@ -38,6 +40,7 @@ class SmoothOptions:
     normal_iterations: int = 8  # bilateral: normal filtering passes
     normal_sigma: float = 0.35  # bilateral: range sigma on |n_i - n_j|
     then_taubin: int = 0  # extra Taubin iterations after bilateral filtering
+    normal_only: bool = True  # move vertices along their normals only (no sliding along the surface)
 
     def __post_init__(self):
         self.method = Method(self.method)
@@ -88,18 +91,37 @@ def _movable(faces: np.ndarray, n: int, fix_boundary: bool) -> np.ndarray:
     return movable
 
 
-def laplacian_steps(vertices: np.ndarray, lap: GraphLaplacian, steps, movable: np.ndarray) -> np.ndarray:
-    """x += step * (mean of neighbours - x) for each step in turn, only where movable."""
+def vertex_normals(x: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n,3) unit area-weighted vertex normals (zero for vertices without faces)."""
+    cross = topology.face_normals(x, faces, unit=False)
+    acc = np.stack([np.bincount(faces.ravel(), weights=np.repeat(cross[:, c], 3), minlength=len(x))
+                    for c in range(3)], axis=1)
+    length = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.divide(acc, length, out=np.zeros_like(acc), where=length > 0)
+
+
+def along_normals(move: np.ndarray, normals: np.ndarray | None) -> np.ndarray:
+    """The part of each move (n,3) along its vertex's normal (all of it when normals is None)."""
+    if normals is None:
+        return move
+    return normals * np.einsum("ij,ij->i", move, normals)[:, None]
+
+
+def laplacian_steps(vertices: np.ndarray, lap: GraphLaplacian, steps, movable: np.ndarray,
+                    faces: np.ndarray | None = None) -> np.ndarray:
+    """x += step * (mean of neighbours - x) for each step in turn, only where movable; with
+    ``faces`` only the move's component along the current vertex normal."""
     x = vertices.copy()
     for step in steps:
-        x[movable] += step * lap.umbrella(x)[movable]
+        move = along_normals(lap.umbrella(x), None if faces is None else vertex_normals(x, faces))
+        x[movable] += step * move[movable]
     return x
 
 
 def bilateral_normal_filter(vertices: np.ndarray, faces: np.ndarray, movable: np.ndarray, normal_iterations: int,
-                            vertex_iterations: int, normal_sigma: float) -> np.ndarray:
+                            vertex_iterations: int, normal_sigma: float, normal_only: bool = True) -> np.ndarray:
     """Bilateral filtering of face normals over edge neighbours, then vertices moved to fit
-    the filtered normals (Zheng et al. 2011)."""
+    the filtered normals (Zheng et al. 2011), along their vertex normals with ``normal_only``."""
     n = len(vertices)
     x = vertices.copy()
     h1, h2 = topology.edge_groups(faces, n).pairs()
@@ -129,6 +151,7 @@ def bilateral_normal_filter(vertices: np.ndarray, faces: np.ndarray, movable: np
         face_c = np.repeat(centre, 3, axis=0)
         pull = face_n * np.einsum("ij,ij->i", face_n, face_c - corner_x)[:, None]
         move = np.stack([np.bincount(corner, weights=pull[:, c], minlength=n) for c in range(3)], 1) / valence[:, None]
+        move = along_normals(move, vertex_normals(x, faces) if normal_only else None)
         x[movable] += move[movable]
     return x
 
@@ -156,15 +179,16 @@ def smooth(vertices, faces, preset: int | None = None, method: str | None = None
     lap = GraphLaplacian.from_edges(n, topology.unique_edges(faces))
     x = x0
     taubin_steps = lambda count: [options.lam, options.mu] * count  # noqa: E731
+    along = faces if options.normal_only else None
     if options.method is Method.LAPLACIAN:
-        x = laplacian_steps(x, lap, [options.lam] * options.iterations, movable)
+        x = laplacian_steps(x, lap, [options.lam] * options.iterations, movable, along)
     elif options.method is Method.TAUBIN:
-        x = laplacian_steps(x, lap, taubin_steps(options.iterations), movable)
+        x = laplacian_steps(x, lap, taubin_steps(options.iterations), movable, along)
     else:
         x = bilateral_normal_filter(x, faces, movable, options.normal_iterations, options.iterations,
-                                    options.normal_sigma)
+                                    options.normal_sigma, options.normal_only)
         if options.then_taubin:
-            x = laplacian_steps(x, lap, taubin_steps(options.then_taubin), movable)
+            x = laplacian_steps(x, lap, taubin_steps(options.then_taubin), movable, along)
     moved = np.linalg.norm(x - x0, axis=1)
     report = SmoothReport(method=options.method.value, iterations=options.iterations,
                           vertices_moved=int((moved > 0).sum()),
