@@ -205,8 +205,31 @@ def _load_targets(args: argparse.Namespace) -> list:
     return [bpy.data.objects[name] for name in names]
 
 
-def _run_mesh_step(args: argparse.Namespace, work) -> int:
-    """Check everything, load, ``work(objects) -> StepRun``, then write the output and the report."""
+def _run_ply_step(args: argparse.Namespace, step: str, work) -> int:
+    """A .ply to a .ply without Blender: ``work(vertices_mm, faces) -> (vertices, faces, source,
+    moved, report)``; the output keeps every vertex property of the input (see io.ply_mesh)."""
+    from .blender.mesh_steps import StepRun
+    from .export.atomic import write_bytes
+    from .io.ply_mesh import carry, ply_mesh_bytes, read_ply_mesh
+
+    mesh = read_ply_mesh(args.input)
+    out_v, out_f, source, moved, report = work(mesh.positions, mesh.faces)
+    result = carry(mesh, out_v, out_f, source, moved=moved)
+    saved = write_bytes(args.output.resolve(), ply_mesh_bytes(result, (f"colmap-bridge {args.command}",)))
+    run = StepRun(step)
+    run.add(args.input.stem, 1.0, report)
+    if args.report:
+        write_json(args.report, run.document(input=str(args.input.resolve()), output=str(saved)))
+    for line in run.lines():
+        print(line)
+    print(f"{args.command}: {args.input.name} ({len(mesh.vertex)} vertices) -> {saved} ({len(out_v)} vertices, "
+          f"properties kept: {', '.join(mesh.vertex.dtype.names)})")
+    return 0
+
+
+def _run_mesh_step(args: argparse.Namespace, work, step: str | None = None, arrays=None) -> int:
+    """Check everything, load, ``work(objects) -> StepRun``, then write the output and the report.
+    A .ply to a .ply runs ``arrays`` on the file's own data instead (:func:`_run_ply_step`)."""
     import bpy
 
     from .blender.blend_files import save_blend
@@ -214,6 +237,11 @@ def _run_mesh_step(args: argparse.Namespace, work) -> int:
     from .blender.mesh_steps import store_reports
 
     _check_paths(args)
+    if arrays is not None and args.input.suffix.lower() == args.output.suffix.lower() == ".ply" and not args.object:
+        from .io.ply_mesh import direct_step_possible
+
+        if direct_step_possible(args.input):
+            return _run_ply_step(args, step, arrays)
     objects = _load_targets(args)
     run = work(objects)  # SceneError for e.g. a non-uniform object scale
     store_reports(run)
@@ -248,7 +276,15 @@ def run_clean(args: argparse.Namespace) -> int:
     from .geometry import CleanupOptions
 
     options = CleanupOptions(merge_distance_mm=args.merge_distance, min_island_faces=args.min_island_faces)
-    return _run_mesh_step(args, lambda objects: clean_objects(objects, options, console))
+
+    def arrays(vertices, faces):
+        from .geometry import clean_mesh
+        from .geometry.cleanup import source_vertices
+
+        out_v, out_f, report = clean_mesh(vertices, faces, options)
+        return out_v, out_f, source_vertices(vertices, out_v), False, report
+
+    return _run_mesh_step(args, lambda objects: clean_objects(objects, options, console), "clean", arrays)
 
 
 def _configure_fill_holes(parser: argparse.ArgumentParser) -> None:
@@ -276,7 +312,17 @@ def run_fill_holes(args: argparse.Namespace) -> int:
 
     options = HoleOptions(max_diameter_mm=args.max_diameter, max_edges=args.max_edges, maxedgelen=args.maxedgelen,
                           outer_border=args.outer_border, fairing_order=args.fairing_order)
-    return _run_mesh_step(args, lambda objects: FillHolesJob(objects, options).run(console).apply())
+    def arrays(vertices, faces):
+        import numpy as np
+
+        from .geometry import fill_holes
+
+        out_v, out_f, report = fill_holes(vertices, faces, options, progress=console)
+        source = np.concatenate([np.arange(len(vertices)), np.full(len(out_v) - len(vertices), -1)])
+        return out_v, out_f, source, False, report
+
+    return _run_mesh_step(args, lambda objects: FillHolesJob(objects, options).run(console).apply(), "fill_holes",
+                          arrays)
 
 
 def _configure_smooth(parser: argparse.ArgumentParser) -> None:
@@ -298,7 +344,17 @@ def run_smooth(args: argparse.Namespace) -> int:
     from .options import SmoothSettings
 
     settings = SmoothSettings(preset=args.preset, method=args.method, iterations=args.iterations)
-    return _run_mesh_step(args, lambda objects: smooth_objects(objects, settings, console))
+
+    def arrays(vertices, faces):
+        import numpy as np
+
+        from .geometry import smooth
+
+        out_v, report = smooth(vertices, faces, preset=settings.preset, method=settings.method,
+                               iterations=settings.iterations)
+        return out_v, faces, np.arange(len(vertices)), True, report
+
+    return _run_mesh_step(args, lambda objects: smooth_objects(objects, settings, console), "smooth", arrays)
 
 
 # --- texture: bake, export, process ----------------------------------------------------------

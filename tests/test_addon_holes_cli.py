@@ -69,8 +69,7 @@ def test_fill_holes_on_a_ply_writes_the_filled_mesh_in_mm(scan, scan_ply, tmp_pa
     vertex = read_ply(out)["vertex"]
     red = np.asarray(vertex["red"])
     given = (128 + 100 * np.tanh(v[:, 0] / 50.0)).astype(np.uint8)
-    # Blender's own PLY import + export (float colours in between) moves some values by one level
-    assert np.abs(red[:len(v)].astype(int) - given).max() <= 1
+    assert np.array_equal(red[:len(v)], given)  # a .ply to a .ply keeps the file's own values
     assert red[len(v):].min() > 20
     assert sorted(p.name for p in tmp_path.iterdir()) == ["filled.ply", "report.json"]  # no temporary files
 
@@ -86,6 +85,59 @@ def test_smooth_on_a_ply_keeps_faces_and_border(scan, scan_ply, tmp_path):
     moved = np.linalg.norm(out_v - v, axis=1)
     assert moved[border].max() < 1e-3 and 0.001 < moved.mean() < 0.5  # mm
     assert "smoothing (bilateral" in done.stdout
+
+
+@pytest.fixture(scope="module")
+def double_ply(scan, tmp_path_factory):
+    """The punched scan as a scanner might write it: double coordinates, float normals, RGB colours."""
+    _, _, v, f = scan
+    path = tmp_path_factory.mktemp("double") / "scan.ply"
+    normals = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(normals, f[:, k], np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]))
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    shade = (128 + 100 * np.tanh(v[:, 0] / 50.0)).astype(np.uint8)
+    # a millionth of a millimetre below float32's resolution at 100 mm
+    v = v + 1e-6 * np.sin(np.arange(len(v)))[:, None]
+    write_ply(path, v, f, vertex_props={"nx": normals[:, 0].astype("f4"), "ny": normals[:, 1].astype("f4"),
+                                        "nz": normals[:, 2].astype("f4"), "red": shade,
+                                        "green": np.full(len(v), 90, np.uint8), "blue": (255 - shade).astype(np.uint8)})
+    return path, v, f, normals
+
+
+@pytest.mark.parametrize("step", ["fill-holes", "smooth", "clean"])
+def test_mesh_steps_keep_the_plys_vertex_properties(step, double_ply, tmp_path):
+    """Each step writes the input's vertex layout (double positions, normals, colours, no alpha): kept
+    vertices bit for bit, moved or new ones with recomputed normals and rim colours (issue 20)."""
+    from plyfile import PlyData
+
+    path, v, f, normals = double_ply
+    out = tmp_path / "out.ply"
+    done = run(step, path, "-o", out)
+    assert done.returncode == 0, done.stderr
+    given, got = PlyData.read(str(path))["vertex"], PlyData.read(str(out))["vertex"]
+    assert [(p.name, p.val_dtype) for p in got.properties] == [(p.name, p.val_dtype) for p in given.properties]
+    xyz = np.stack([got[c] for c in "xyz"], axis=1)
+    n_out = np.stack([got[c] for c in ("nx", "ny", "nz")], axis=1).astype(np.float64)
+    faces = np.stack(PlyData.read(str(out))["face"]["vertex_indices"])
+    assert xyz.dtype == np.float64 and np.allclose(np.linalg.norm(n_out[np.unique(faces)], axis=1), 1, atol=1e-5)
+    if step == "fill-holes":
+        assert np.array_equal(xyz[:len(v)], v)  # bit for bit, not rounded through float32
+        assert np.array_equal(n_out[:len(v)], normals.astype("f4"))
+        assert np.array_equal(got["red"][:len(v)], given["red"]) and got["red"][len(v):].min() > 20
+        # new normals point like the old ones next to them
+        from scipy.spatial import cKDTree
+
+        used = np.unique(f)
+        _, nearest = cKDTree(v[used]).query(xyz[len(v):])
+        assert np.einsum("ij,ij->i", n_out[len(v):], normals[used[nearest]]).min() > 0.8
+        assert len(faces) > len(f) and holes_left(xyz, faces) == 0
+    elif step == "smooth":
+        assert np.array_equal(faces, f) and 0 < np.linalg.norm(xyz - v, axis=1).max() < 0.5
+        assert np.einsum("ij,ij->i", n_out, normals).min() > 0.9  # recomputed, same side
+    else:
+        used = np.unique(faces)
+        assert len(faces) <= len(f) and np.isin(xyz[used].view([("", np.float64)] * 3), v.view([("", np.float64)] * 3)).all()
 
 
 def test_fill_holes_and_clean_on_a_blend(scan, scan_blend, tmp_path, capsys):

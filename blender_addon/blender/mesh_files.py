@@ -21,7 +21,9 @@ def load_ply_scene(context: bpy.types.Context, path: Path) -> bpy.types.Object:
 
 def export_ply(context: bpy.types.Context, obj: bpy.types.Object, path: Path, mm_per_unit: float) -> Path:
     """Write `obj`'s mesh to `path` atomically in millimetres, in its own (local) axes, with its
-    vertex colours. The object's transform is restored afterwards."""
+    normals and vertex colours (Blender's exporter: float32 positions; a .ply read into a step keeps
+    its own layout only on the direct .ply -> .ply path of the CLI). The object's transform is
+    restored afterwards."""
     kept_basis, kept_selection = obj.matrix_basis.copy(), obj.select_get()
     others = [o for o in context.view_layer.objects if o.select_get() and o is not obj]
     try:
@@ -33,7 +35,7 @@ def export_ply(context: bpy.types.Context, obj: bpy.types.Object, path: Path, mm
 
         def write(temporary: Path) -> None:
             result = bpy.ops.wm.ply_export(filepath=str(temporary), check_existing=False, export_selected_objects=True,
-                                           apply_modifiers=False, export_uv=False, export_normals=False,
+                                           apply_modifiers=False, export_uv=False, export_normals=True,
                                            export_attributes=False, export_colors='SRGB', ascii_format=False,
                                            forward_axis='Y', up_axis='Z', global_scale=1.0)
             if 'FINISHED' not in result:

@@ -16,6 +16,7 @@ import numpy as np
 from ..geometry import (CleanupOptions, CleanupReport, HoleOptions, HoleReport, SmoothReport, clean_mesh,
                         fill_holes, smooth)
 from ..errors import SceneError
+from ..geometry.cleanup import source_vertices
 from ..geometry.fairing import harmonic_fill
 from .mesh_arrays import arrays_from_mesh, replace_geometry
 
@@ -105,17 +106,6 @@ def fill_holes_object(obj: bpy.types.Object, options: HoleOptions | None = None,
     return report
 
 
-def _source_vertices(before: np.ndarray, after: np.ndarray) -> np.ndarray:
-    """For each vertex of `after`, a vertex of `before` at exactly the same position (cleanup
-    merges onto a surviving vertex and splits by copying, so every position is an old one)."""
-    keys = np.vstack([before, after])
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
-    first = np.full(inverse.max() + 1 if len(inverse) else 0, -1, np.int64)
-    first[inverse[:len(before)][::-1]] = np.arange(len(before))[::-1]
-    return first[inverse[len(before):]]
-
-
 def clean_object(obj: bpy.types.Object, options: CleanupOptions | None = None,
                  mm_per_unit: float | None = None) -> CleanupReport:
     """Repair a mesh object's topology; its geometry is replaced by triangles. Per-vertex colours
@@ -130,7 +120,7 @@ def clean_object(obj: bpy.types.Object, options: CleanupOptions | None = None,
     out_v, out_f, report = clean_mesh(vertices, faces, options)
     replace_geometry(mesh, out_v / scale, out_f)
     if colours:
-        source = _source_vertices(vertices, out_v)
+        source = source_vertices(vertices, out_v)
         for name, data_type, values in colours:
             layer = mesh.color_attributes.get(name) or mesh.color_attributes.new(name, data_type, 'POINT')
             layer.data.foreach_set("color", np.ascontiguousarray(values[source]).ravel())

@@ -167,3 +167,15 @@ def clean_mesh(vertices, faces, options: CleanupOptions | None = None):
         vertices, faces, _ = topology.remove_unused_vertices(vertices, faces)
         report.unused_vertices_removed = before - len(vertices)
     return vertices, faces, report
+
+
+def source_vertices(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """For each vertex of ``after`` (a cleaned mesh's), a vertex of ``before`` at exactly the same
+    position: cleanup merges onto a surviving vertex and splits by copying, so every position is
+    an old one. (k,) indices into ``before``."""
+    keys = np.vstack([before, after])
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    first = np.full(inverse.max() + 1 if len(inverse) else 0, -1, np.int64)
+    first[inverse[:len(before)][::-1]] = np.arange(len(before))[::-1]
+    return first[inverse[len(before):]]
