@@ -68,7 +68,7 @@ class BakeSettings:
 class ExportSettings:
     formats: tuple[str, ...] = FORMATS
     units: str = "m"  # file units, one of FILE_UNITS_MM
-    up_axis: str = "Y"  # the file axis the world's up becomes (OBJ, PLY); glTF is always +Y up
+    up_axis: str = "Y"  # the file axis the world's up becomes, in every file (glTF's convention is Y)
     textures: tuple[str, ...] = TEXTURE_FILES
 
     def __post_init__(self):
@@ -78,10 +78,11 @@ class ExportSettings:
         _check(self.units in FILE_UNITS_MM, "units", f"{self.units!r}: expected one of {', '.join(FILE_UNITS_MM)}")
         _check(self.up_axis in UP_AXES, "up_axis", f"{self.up_axis!r}: expected one of {', '.join(UP_AXES)}")
 
-    def transform(self, capture) -> ExportTransform:
-        """Model (capture units, ``capture.up``) -> file coordinates."""
+    def transform(self, capture, front: tuple[float, float, float] | None = None) -> ExportTransform:
+        """Model (capture units, ``capture.up``) -> file coordinates; ``front``: the direction the
+        subject faces in model coordinates (``export.transform.facing_direction``)."""
         return ExportTransform(scale=capture.mm_per_unit / FILE_UNITS_MM[self.units], up=capture.up,
-                               up_axis=self.up_axis)
+                               up_axis=self.up_axis, front=front)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -79,8 +79,19 @@ def test_bake_operator_textures_the_mesh_as_the_photos_show_it(baked, output, tr
     assert layer.name == texture_steps.UV_LAYER
     image = next(n.image for n in baked.active_material.node_tree.nodes if n.type == 'TEX_IMAGE')
     assert tuple(image.size) == (512, 512) and image.packed_file is not None
+    # the float bake and the source map travel in the .blend beside the 8-bit texture
+    linear = bpy.data.images[report["images"]["linear"]]
+    assert linear.is_float and linear.packed_file is not None and tuple(linear.size) == (512, 512)
+    source_image = bpy.data.images[report["images"]["source"]]
+    assert source_image.colorspace_settings.name == "Non-Color" and source_image.packed_file is not None
+    assert report["quality"]["source_map"]["legend"]["2"] == "2C"
     # independent check: the texture read back from Blender, re-projected into each camera
-    atlas, texture = texture_steps.baked_texture(baked)
+    read_back = texture_steps.baked_texture(baked)
+    atlas, texture = read_back.atlas, read_back.linear
+    assert set(np.unique(read_back.source)) <= {0, 1, 2, 255} and (read_back.source == 255).any()
+    png = texture_steps._pixels(image)[..., :3]
+    assert np.abs(linear_to_srgb(texture) - png).max() <= 1 / 255  # the PNG: the float bake's rendition (half float)
+    assert len(np.unique(texture[..., 0])) > 1000  # and the float bake is not the PNG decoded
     v, f = truth
     cams = load_cameras(output / "frame_000" / "workspace", role="texture")
     for cam in cams:
@@ -107,10 +118,16 @@ def test_export_operator_writes_the_deliverable_in_the_chosen_units_and_axes(bak
     assert not any(p.endswith(".exr") or p.endswith(".gltf") for p in files)
     ply = PlyData.read(str(out / "models" / f"{name}.ply"))
     xyz = np.stack([ply["vertex"][k] for k in "xyz"], axis=1)
-    up = tuple(json.loads((output / "manifest.json").read_text())["up"])  # the rig's up becomes +Z
-    expected = ExportTransform(scale=1.0, up=up, up_axis="Z").points(truth[0])
+    up = np.asarray(json.loads((output / "manifest.json").read_text())["up"], float)  # the rig's up becomes +Z
+    export = json.loads((out / "metadata" / "parameters.json").read_text())["export"]
+    matrix = np.asarray(export["file_from_world"])
+    expected = (matrix @ np.c_[truth[0], np.ones(len(truth[0]))].T).T[:, :3]
     assert len(xyz) == len(truth[0]) and np.abs(xyz - expected).max() < 1e-2
-    assert json.loads((out / "metadata" / "parameters.json").read_text())["export"]["up_axis"] == "Z"
+    assert export["up_axis"] == "Z" and np.allclose(matrix[:3, :3] @ (up / np.linalg.norm(up)), [0, 0, 1])
+    # the face looks towards the cameras: in a Z-up file that is -Y (Blender's front view)
+    cams = load_cameras(output / "frame_000" / "workspace", role=None)
+    towards = np.mean([c.centre for c in cams], axis=0) - truth[0].mean(axis=0)
+    assert (matrix[:3, :3] @ (towards / np.linalg.norm(towards)))[1] < -0.9
 
 
 def test_exr_bake_keeps_float_texture_and_a_cancelled_bake_changes_nothing(output):
@@ -129,7 +146,7 @@ def test_exr_bake_keeps_float_texture_and_a_cancelled_bake_changes_nothing(outpu
                                               quality=False) == {'FINISHED'}
     image = next(n.image for n in mesh.active_material.node_tree.nodes if n.type == 'TEX_IMAGE')
     assert image.is_float and tuple(image.size) == (256, 256)
-    atlas, texture = texture_steps.baked_texture(mesh)
+    texture = texture_steps.baked_texture(mesh).linear
     assert texture.dtype == np.float32 and 0.02 < float(texture.mean()) < 0.8
 
 

@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -53,7 +54,9 @@ def two_frames(tmp_path_factory):
 def processed(two_frames, tmp_path_factory):
     before = digest(two_frames)
     out = tmp_path_factory.mktemp("deliverable") / "face"
+    clock = time.perf_counter()
     done = run("process", two_frames, "-o", out, "--frames", "000,001", "--resolution", "256", "--padding", "2")
+    done.wall = time.perf_counter() - clock
     assert done.returncode == 0, done.stderr[-3000:]
     assert digest(two_frames) == before  # inputs never modified
     return out, done
@@ -69,6 +72,7 @@ def test_process_writes_one_deliverable_per_frame_with_every_format_and_the_qual
     v, f = read_mesh(two_frames / "frame_000" / "mesh.ply")
     assert sorted(p.name for p in out.iterdir()) == ["frame_000", "frame_001"]
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]  # no temporary left
+    totals = []
     for frame in ("000", "001"):
         d = out / f"frame_{frame}"
         name = f"frame_{frame}"
@@ -83,6 +87,20 @@ def test_process_writes_one_deliverable_per_frame_with_every_format_and_the_qual
         assert bake["resolution"] == 256 and 0.5 < bake["textured_fraction"] <= 1.0
         assert set(quality["seams"]) >= {"seam_mean", "interior_mean"}
         assert quality["seams"]["seam_mean"] <= 1.5 * quality["seams"]["interior_mean"]
+        # honest timings: the atlas, the quality re-render, every step and the whole command (issue 20)
+        seconds, stages = quality["seconds"], bake["seconds"]
+        assert stages["atlas"] > 0 and stages["quality re-render"] > 0
+        assert seconds["of which atlas"] == stages["atlas"] and seconds["bake"] == stages["total"]
+        assert stages["total"] == pytest.approx(sum(v for k, v in stages.items() if k != "total"), abs=0.01)
+        parts = seconds["import"] + seconds["clean"] + seconds["fill holes"] + seconds["bake"] + seconds["export"]
+        assert parts <= seconds["total"] + 0.05 < done.wall
+        totals.append(seconds["total"])
+        # the source map beside the texture, its legend in the quality report
+        import cv2
+
+        source = cv2.imread(str(d / "textures" / f"{name}_source.png"), cv2.IMREAD_UNCHANGED)
+        assert source.shape == (256, 256) and set(np.unique(source)) <= {0, 1, 2, 255}
+        assert quality["source_map"]["legend"]["1"] == "1C"
         steps = json.loads((d / "metadata" / "mesh_steps.json").read_text())
         assert set(steps["steps"]) == {"clean", "fill_holes"}
         log = (d / "logs" / "process.log").read_text()
@@ -93,6 +111,7 @@ def test_process_writes_one_deliverable_per_frame_with_every_format_and_the_qual
         assert ply["vertex"].count == len(v) and ply["face"].count == len(f)
         assert {"red", "green", "blue"} <= set(ply["vertex"].data.dtype.names)
     assert "frame 001" in done.stdout
+    assert totals[0] < totals[1]  # the command's time so far, at each frame's export
 
 
 def test_process_glb_and_gltf_pass_the_khronos_validator(processed, validator):  # noqa: F811

@@ -45,8 +45,12 @@ def test_exr_keeps_linear_floats(tmp_path):
 
     rng = np.random.default_rng(1)
     image = rng.random((13, 21, 3)).astype(np.float32) * 4  # above 1: linear light is not clipped
-    path = write_texture(tmp_path / "t.exr", image)
+    path = write_texture(tmp_path / "t.exr", image)  # half floats by default
     with OpenEXR.File(str(path)) as f:
+        back = np.array(f.channels()["RGB"].pixels)
+    assert back.dtype == np.float16 and np.array_equal(back, image.astype(np.float16))
+    full = write_texture(tmp_path / "full.exr", image, half=False)
+    with OpenEXR.File(str(full)) as f:
         back = np.array(f.channels()["RGB"].pixels)
     assert back.dtype == np.float32 and np.array_equal(back, image)
     png = write_texture(tmp_path / "t.png", image / 4)
@@ -63,6 +67,40 @@ def test_transform_up_and_units():
     assert np.allclose(flip.directions([[0, -1, 0]]), [[0, 1, 0]])
     with pytest.raises(TexturingError, match="up_axis"):
         ExportTransform(up_axis="W").rotation()
+    with pytest.raises(TexturingError, match="up"):
+        ExportTransform(up=(0, 0, 0)).rotation()
+
+
+@pytest.mark.parametrize("up_axis", ["Y", "Z", "-Y", "-Z", "X", "-X"])
+def test_transform_is_one_rotation_for_every_up_and_front(up_axis):
+    """Up onto the file's up axis and the subject's front onto the file's front axis, for any up
+    vector, opposite ones included; the 4x4 matrix is the same map as the points."""
+    from blender_addon.export.transform import AXES, FRONT_AXES
+
+    rng = np.random.default_rng(3)
+    ups = [np.array(a, float) for a in AXES.values()] + list(rng.normal(size=(6, 3)))
+    file_up, file_front = np.array(AXES[up_axis], float), np.array(AXES[FRONT_AXES[up_axis]], float)
+    for up in ups:
+        up = up / np.linalg.norm(up)
+        front = np.cross(up, rng.normal(size=3))
+        t = ExportTransform(scale=0.001, up=tuple(up), up_axis=up_axis, front=tuple(front))
+        r = t.rotation()
+        assert np.allclose(r @ r.T, np.eye(3)) and np.linalg.det(r) == pytest.approx(1.0)
+        assert np.allclose(r @ up, file_up) and np.allclose(r @ (front / np.linalg.norm(front)), file_front)
+        p = rng.normal(size=(5, 3)) * 100
+        assert np.allclose((t.matrix() @ np.c_[p, np.ones(5)].T).T[:, :3], t.points(p))
+        # without a front (or one along up): still one rotation, defined by the rule, taking up onto the axis
+        for bare in (ExportTransform(up=tuple(up), up_axis=up_axis),
+                     ExportTransform(up=tuple(up), up_axis=up_axis, front=tuple(3 * up))):
+            assert np.allclose(bare.rotation() @ up, file_up)
+            assert np.allclose(bare.rotation(), ExportTransform(up=tuple(up), up_axis=up_axis).rotation())
+    # the old ambiguity: world up -Y to file +Y. A half turn about the front axis (the face keeps
+    # looking at the viewer), not about whatever perpendicular the smallest rotation picked
+    half = ExportTransform(up=(0, -1, 0), up_axis="Y").rotation()
+    assert np.allclose(half, np.diag([-1.0, -1.0, 1.0]))
+    doc = ExportTransform(up=(0, -1, 0), up_axis="Y", front=(0, 0, 1)).to_dict()
+    assert np.allclose(doc["file_from_world"], np.diag([-0.001, -0.001, 0.001, 1.0]))
+    assert doc["front_axis"] == "Z" and doc["front"] == [0.0, 0.0, 1.0]
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +113,33 @@ def deliverable(tmp_path_factory):
         written = write_textured_model(d, "face", v, f, atlas, result.image)
         write_json(d, "quality.json", {"stats": result.stats})
     return out, written, atlas, result
+
+
+def test_textures_are_the_float_bake_its_srgb_rendition_and_the_source_map(tmp_path):
+    """The EXR holds the blended bake in linear (half) float, not the PNG decoded; the PNG is its
+    8-bit sRGB rendition; the source map says which camera each texel came from (issue 20)."""
+    import cv2
+    import OpenEXR
+
+    v, f = face_mesh()
+    atlas, surface, cams, photos, result = face_bake()
+    with open_deliverable(tmp_path / "out") as d:
+        write_textured_model(d, "face", v, f, atlas, result.image, formats=(), source=result.source)
+    textures = tmp_path / "out" / "textures"
+    with OpenEXR.File(str(textures / "face_albedo.exr")) as exr:
+        back = np.array(exr.channels()["RGB"].pixels)
+    assert back.dtype == np.float16 and np.abs(back - result.image).max() <= 1e-3 * np.abs(result.image).max()
+    png = cv2.imread(str(textures / "face_albedo.png"))[..., ::-1]
+    assert np.array_equal(png, srgb_to_uint8(result.image))
+    chart = result.chart
+    # far more distinct values than 8 bits could hold (an 8-bit texture decoded has at most 256)
+    assert all(len(np.unique(back[..., c][chart])) > 1000 for c in range(3))
+    source = cv2.imread(str(textures / "face_source.png"), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(source, result.source)
+    legend = result.source_legend()
+    assert legend["1"] == "1C" and legend["2"] == "2C" and "filled" in legend["255"]
+    assert set(np.unique(source[chart])) <= {1, 2, 255} and (source[~chart] == 0).all()
+    assert np.array_equal(source[chart] == 255, ~result.textured[chart])
 
 
 def test_deliverable_layout(deliverable):

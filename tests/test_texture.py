@@ -140,7 +140,7 @@ def test_visibility_matches_the_bridge_zbuffer_and_coverage_is_at_least_99_perce
         # At grazing angles a pixel-centre depth says little about a point inside the pixel, so
         # "hidden" is judged where the surface faces the camera (cos > 0.15) and by weight.
         proj = project_points(render_depth(cam, v, f), surface.position, surface.normal)
-        facing = proj.cos > 0.15
+        facing = np.abs(proj.cos) > 0.15  # the true mesh winds inwards: the side does not matter here
         report[cam.name] = {"seen": int(seen.sum()), "textured_of_seen": float(textured[seen].mean()),
                             "ours_of_seen": float(ours[seen].mean()),
                             "ours_but_hidden_facing": float(hidden[ours & facing].mean()),
@@ -369,6 +369,6 @@ def test_weights_prefer_the_sharper_and_the_more_frontal_view():
     assert blur_ratio < 0.6 * sharp_ratio
     # the more frontal camera weighs more: where 1C looks at the surface more squarely than 2C
     proj = [project_points(render_depth(c, v, f), surface.position, surface.normal) for c in cams]
-    cos_a, cos_b = proj[0].cos[a.texel[ia]], proj[1].cos[b.texel[ib]]
+    cos_a, cos_b = np.abs(proj[0].cos[a.texel[ia]]), np.abs(proj[1].cos[b.texel[ib]])
     frontal_a = cos_a > cos_b + 0.3
     assert frontal_a.sum() > 50 and (a.weight[ia][frontal_a] > b.weight[ib][frontal_a]).mean() > 0.95

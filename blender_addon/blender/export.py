@@ -10,6 +10,7 @@ import contextlib
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -17,7 +18,7 @@ import bpy
 from mathutils import Matrix
 
 from ..export import atomic
-from ..export.deliverable import open_deliverable, write_json, write_textured_model
+from ..export.deliverable import open_deliverable, with_timings, write_json, write_textured_model
 from ..export.obj import mtl_text
 from ..export.transform import ExportTransform
 from ..options import FORMATS, TEXTURE_FILES
@@ -140,15 +141,21 @@ def export_ply(obj: bpy.types.Object, path: str | Path, *, scale: float = 1.0, f
 def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, image, *,
                        transform: ExportTransform = ExportTransform(), formats: tuple[str, ...] = FORMATS,
                        textures: tuple[str, ...] = TEXTURE_FILES, metadata: dict[str, dict] | None = None,
-                       log: list[str] | None = None) -> dict[str, Path]:
+                       log: list[str] | None = None, source=None, started: float | None = None,
+                       timings: dict[str, float] | None = None) -> dict[str, Path]:
     """Write the whole deliverable folder (see :mod:`..export.deliverable`) for a baked mesh.
 
     vertices (n,3) world units (mm) and faces (m,3) of the mesh, its ``atlas`` and baked linear
     ``image`` (R,R,3). OBJ and PLY come from the add-on's own writers; GLB and glTF from Blender's
-    exporter through a temporary unlit object placed Z-up in metres (glTF's +Y up is the
-    exporter's conversion). ``metadata``: file name -> JSON document for metadata/ (e.g.
-    calibration.json, parameters.json, quality.json); ``log``: lines to start logs/process.log with.
+    exporter through a temporary unlit object placed so that the exporter's Z-up to Y-up turn
+    ends at ``transform``'s file coordinates: every model file holds the same coordinates. ``metadata``: file name -> JSON document for metadata/ (e.g.
+    calibration.json, parameters.json, quality.json); ``log``: lines to start logs/process.log with;
+    ``source``: the bake's source map (R,R) uint8. quality.json gets a "seconds" section: the bake's
+    stages (atlas and quality re-render included), ``timings`` (steps before the bake), this export,
+    and the whole command since ``started`` (``time.perf_counter()``; default: this call).
     """
+    clock = time.perf_counter()
+    started = clock if started is None else started
     unknown = set(formats) - set(FORMATS)
     if unknown:
         raise TexturingError(f"unknown formats {sorted(unknown)}, expected some of {', '.join(FORMATS)}",
@@ -157,13 +164,14 @@ def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, i
     with open_deliverable(out_dir) as d:
         d.log_lines.extend(log or [])
         written = write_textured_model(d, name, vertices, faces, atlas, image, transform=transform,
-                                       formats=tuple(f for f in formats if f in ("obj", "ply")), textures=textures)
+                                       formats=tuple(f for f in formats if f in ("obj", "ply")), textures=textures,
+                                       source=source)
         gltf_formats = [f for f in formats if f in ("glb", "gltf")]
         if gltf_formats:
-            blender_up = ExportTransform(scale=transform.scale, up=transform.up, up_axis="Z")
             img = load_image(written["texture_png"])
-            obj = textured_object(f"{name}", blender_up.points(vertices)[atlas.vertex_map], atlas.faces,
-                                  atlas.corner_uv, img)
+            # placed so that the exporter's own Z-up -> Y-up turn ends at the transform's file axes
+            obj = textured_object(f"{name}", transform.blender_points_for_gltf(vertices)[atlas.vertex_map],
+                                  atlas.faces, atlas.corner_uv, img)
             try:
                 for fmt in gltf_formats:
                     folder = d.folder("models") / ("gltf" if fmt == "gltf" else "")
@@ -171,7 +179,11 @@ def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, i
                     d.log(f"model {written[fmt].relative_to(d.root)} (Blender glTF exporter, KHR_materials_unlit)")
             finally:
                 _remove(obj, img)
-        for file_name, doc in (metadata or {}).items():
+        metadata = dict(metadata or {})
+        if "quality.json" in metadata:
+            metadata["quality.json"] = with_timings(metadata["quality.json"], timings or {},
+                                                    time.perf_counter() - clock, time.perf_counter() - started)
+        for file_name, doc in metadata.items():
             written[file_name] = write_json(d, file_name, doc)
     return {k: Path(out_dir) / p.relative_to(d.root) for k, p in written.items()}
 

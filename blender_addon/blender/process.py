@@ -12,6 +12,7 @@ deliverable is written: the scene is left as it was. Several frames go to one su
 from __future__ import annotations
 
 import contextlib
+import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -82,14 +83,15 @@ def process_stages(context: bpy.types.Context, run: ProcessPlan,
     """The work of a planned run as stages (see the module's text); ``progress`` gets the main-thread
     steps, a driver (:func:`.jobs.run_stages`, an operator's modal handler) reports the jobs'."""
     result = ProcessResult(out=run.out)
+    started = time.perf_counter()  # quality.json's total: the command from here to each frame's export
     n = len(run.frames)
     if n == 1:
-        yield from _frame_stages(context, run, run.frames[0], run.out, (0.0, 1.0), progress, result)
+        yield from _frame_stages(context, run, run.frames[0], run.out, (0.0, 1.0), progress, result, started)
     else:
         with atomic_dir(run.out) as tmp:
             for i, frame in enumerate(run.frames):
                 yield from _frame_stages(context, run, frame, tmp / f"frame_{frame.name}", (i / n, (i + 1) / n),
-                                         progress, result)
+                                         progress, result, started)
         result.deliverables = {k: run.out / v.relative_to(tmp) for k, v in result.deliverables.items()}
     return result
 
@@ -103,7 +105,7 @@ def process(context: bpy.types.Context, source: str | Path, out: str | Path,
 
 
 def _frame_stages(context, run: ProcessPlan, frame: FramePlan, out: Path, share: tuple[float, float],
-                  progress: Progress | None, result: ProcessResult) -> Iterator[Stage]:
+                  progress: Progress | None, result: ProcessResult, started: float) -> Iterator[Stage]:
     start, stop = share
 
     def at(stage: str) -> float:
@@ -112,6 +114,14 @@ def _frame_stages(context, run: ProcessPlan, frame: FramePlan, out: Path, share:
     step = checked(progress)
     label = f"frame {frame.name}: "
     options = run.options
+    clock = [time.perf_counter()]
+    timings: dict[str, float] = {}
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        timings[name] = round(now - clock[0], 3)
+        clock[0] = now
+
     with _scratch(context):
         step(at("import"), f"{label}import")
         imported = import_plan(context, replace(run.plan, frames=[frame]), IMPORT)
@@ -119,15 +129,19 @@ def _frame_stages(context, run: ProcessPlan, frame: FramePlan, out: Path, share:
         log = [f"process {run.plan.source} frame {frame.name!r}",
                f"import: {len(obj.data.vertices)} vertices, {len(obj.data.polygons)} faces, "
                f"{len(imported.cameras)} cameras"]
+        lap("import")
         steps = {}
         if options.holes:
             step(at("clean"), f"{label}clean")
             cleaned = clean_objects([obj], options.cleanup)
+            lap("clean")
             job = FillHolesJob([obj], options.fill)
             yield Stage(job, at("fill holes"), at("bake"), f"{label}fill holes: ")
             for done in (cleaned, job.apply()):
                 steps[done.step] = done.objects[obj.name]
                 log.extend(f"{done.step}: {line}" for line in done.lines())
+            lap("fill holes")
+        clock[0] = time.perf_counter()  # the bake times itself, its atlas included
         job = BakeJob(obj, options.bake)
         yield Stage(job, at("bake"), at("export"), f"{label}bake: ")
         baked = BakeRun({job.object_name: job.apply()})
@@ -135,7 +149,7 @@ def _frame_stages(context, run: ProcessPlan, frame: FramePlan, out: Path, share:
         step(at("export"), f"{label}export")
         metadata = {"mesh_steps.json": {"frame": frame.name, "steps": steps}} if steps else {}
         export_object(obj, out, options.export, name=f"frame_{frame.name}" if frame.name else "model", log=log,
-                      metadata=metadata)
+                      metadata=metadata, started=started, timings=timings)
         step(at("done"), f"{label}done")
     result.deliverables[frame.name] = out
     result.lines.append(f"frame {frame.name}: " + baked.lines()[0])

@@ -8,14 +8,19 @@ through the object's transform relative to the root), so a mesh moved or re-pare
 still lines up with the photos. Bake and export take ``options.BakeSettings`` / ``ExportSettings``.
 
 A baked object carries: the UV layer ``colmap_bridge_bake``, an unlit material with the texture
-(packed into the .blend, PNG 8-bit sRGB or EXR float), and the custom property
-``colmap_bridge_bake`` (JSON: workspace, frame, options, quality report), which Export reads.
+(packed into the .blend, PNG 8-bit sRGB or EXR float), the bake itself as a packed half-float EXR
+(``<object>_albedo_linear``: what Export writes, so the deliverable's EXR is the blended bake and
+its PNG the bake's 8-bit rendition, never one decoded from the other), the source map
+(``<object>_source``, packed 8-bit PNG: the camera each texel came from, or none), and the
+custom property ``colmap_bridge_bake`` (JSON: workspace, frame, options, quality report, image
+names), which Export reads.
 """
 from __future__ import annotations
 
 import json
 import os
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -29,6 +34,7 @@ from ..progress import Progress, part
 from ..texturing import load_cameras, texture_mesh
 from ..texturing.atlas import Atlas, atlas_from_corner_uv
 from ..texturing.image import srgb_to_linear
+from ..export.transform import facing_direction
 from .export import export_deliverable
 from .jobs import BackgroundJob
 from .images import load_image
@@ -128,15 +134,18 @@ class BakeJob(BackgroundJob):
         self.vertices, self.faces = model_arrays(obj, self.capture)
         self.options = settings.texture_options(self.capture)
         self.atlas: Atlas | None = None
+        clock = time.perf_counter()
         if settings.atlas == "smart":
             from .uv import smart_uv_atlas
 
             self.atlas = smart_uv_atlas(self.vertices, self.faces, self.options.atlas)
+        self.atlas_seconds = time.perf_counter() - clock  # Smart UV Project runs here, before the job
         self.result = None
 
     def work(self, step) -> None:
         self.result = texture_mesh(self.capture.workspace, self.vertices, self.faces, self.options,
-                                   roles=self.capture.roles, atlas=self.atlas, progress=step)
+                                   roles=self.capture.roles, atlas=self.atlas, progress=step,
+                                   atlas_seconds=self.atlas_seconds if self.atlas is not None else None)
 
     def apply(self) -> dict:
         """Write the bake onto the object; returns the report stored on it."""
@@ -144,12 +153,18 @@ class BakeJob(BackgroundJob):
         result = self.result
         set_corner_uv(obj.data, result.atlas.corner_uv, UV_LAYER)
         image = _packed_texture(f"{obj.name}_albedo", result.bake.image, self.settings.texture_format)
+        linear = image if self.settings.texture_format == "exr" else \
+            _packed_texture(f"{obj.name}_albedo_linear", result.bake.image, "exr")
+        source = _packed_source(f"{obj.name}_source", result.bake.source)
         obj.data.materials.clear()
         obj.data.materials.append(unlit_material(f"{obj.name}_baked", image))
+        quality = {**result.quality, "source_map": {"legend": result.bake.source_legend(),
+                                                    "dominant_texels": result.bake.stats.get("dominant_texels", {})}}
         report = {"workspace": str(self.capture.workspace), "frame": self.capture.frame,
                   "cameras": [c.name for c in result.cameras], "atlas_method": self.settings.atlas,
                   "texture_format": self.settings.texture_format, "options": self.options.to_dict(),
-                  "quality": result.quality}
+                  "images": {"texture": image.name, "linear": linear.name, "source": source.name},
+                  "quality": quality}
         obj[BAKE_PROPERTY] = json.dumps(report, default=float)
         return report
 
@@ -158,65 +173,107 @@ def bake_summary(name: str, report: dict) -> str:
     q = report["quality"]
     bake = q.get("bake", {})
     psnr = ", ".join(f"{k} {v:.1f} dB" for k, v in q.get("psnr_db", {}).items())
-    seconds = sum(bake.get("seconds", {}).values())
+    seconds = bake.get("seconds", {}).get("total", 0.0)
     return (f"{name}: {bake.get('resolution')}² texture from {', '.join(report['cameras'])} "
             f"({report['atlas_method']} atlas), {100 * bake.get('textured_fraction', 0):.1f} % of chart texels seen"
             + (f", PSNR {psnr}" if psnr else "") + f", {seconds:.1f} s")
 
 
-def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> bpy.types.Image:
-    """The texture as a packed image: written as a file once (PNG 8-bit sRGB or EXR float), packed,
-    the file removed; the .blend then carries exactly those bytes."""
-    from ..export.images import write_texture
-
+def _packed(name: str, suffix: str, write, *, linear: bool | None = None, data: bool = False) -> bpy.types.Image:
+    """An image written as a file once by ``write(path)``, loaded, packed and the file removed: the
+    .blend then carries exactly those bytes."""
     old = bpy.data.images.get(name)
     if old is not None:
         bpy.data.images.remove(old)
     folder = Path(tempfile.mkdtemp(prefix="colmap_bridge_bake-"))
-    path = folder / f"{name}.{fmt}"
+    path = folder / f"{name}.{suffix}"
     try:
-        write_texture(path, linear)
-        image = load_image(path)
+        write(path)
+        image = load_image(path, linear=linear)
+        if data:
+            image.colorspace_settings.name = "Non-Color"  # camera numbers, not colours
         image.name = name
         image.pack()
-        image.filepath_raw = f"//textures/{name}.{fmt}"  # where "unpack" would put it, beside the .blend
+        image.filepath_raw = f"//textures/{name}.{suffix}"  # where "unpack" would put it, beside the .blend
     finally:
         path.unlink(missing_ok=True)
         os.rmdir(folder)
     return image
 
 
-def baked_texture(obj: bpy.types.Object) -> tuple[Atlas, np.ndarray]:
-    """(atlas from the bake's UV layer, linear (R,R,3) texture) of a baked object."""
-    if BAKE_PROPERTY not in obj or obj.data.uv_layers.get(UV_LAYER) is None:
-        raise SceneError(f"object {obj.name!r} has no baked texture: run Bake Texture first")
-    image = next((n.image for m in obj.data.materials if m and m.node_tree
-                  for n in m.node_tree.nodes if n.type == 'TEX_IMAGE' and n.image is not None), None)
-    if image is None:
-        raise SceneError(f"object {obj.name!r}: its material has lost the baked texture image; bake again")
+def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> bpy.types.Image:
+    """The texture as a packed image: PNG 8-bit sRGB, or EXR half float (the bake as it is)."""
+    from ..export.images import write_texture
+
+    return _packed(name, fmt, lambda path: write_texture(path, linear))
+
+
+def _packed_source(name: str, source: np.ndarray) -> bpy.types.Image:
+    """The source map (R,R) uint8 as a packed 8-bit grey PNG (non-colour data)."""
+    from ..export.images import write_png
+
+    return _packed(name, "png", lambda path: write_png(path, np.asarray(source, np.uint8)), linear=True, data=True)
+
+
+def _pixels(image: bpy.types.Image) -> np.ndarray:
+    """(H,W,4) float32 pixels of an image, row 0 at the top."""
     w, h = image.size
     pixels = np.empty(w * h * 4, np.float32)
     image.pixels.foreach_get(pixels)
-    rgb = pixels.reshape(h, w, 4)[::-1, :, :3]  # Blender rows run bottom-up
+    return pixels.reshape(h, w, 4)[::-1]
+
+
+@dataclass
+class BakedTexture:
+    """What Export needs of a baked object: the atlas of its bake UV layer, the bake in linear
+    float (R,R,3), the source map (R,R) uint8 (None for bakes made before it existed)."""
+
+    atlas: Atlas
+    linear: np.ndarray
+    source: np.ndarray | None
+
+
+def baked_texture(obj: bpy.types.Object) -> BakedTexture:
+    """The bake of a baked object: its float image where the bake packed one, else its material's."""
+    if BAKE_PROPERTY not in obj or obj.data.uv_layers.get(UV_LAYER) is None:
+        raise SceneError(f"object {obj.name!r} has no baked texture: run Bake Texture first")
+    names = json.loads(obj[BAKE_PROPERTY]).get("images", {})
+    image = bpy.data.images.get(names.get("linear", ""))
+    if image is None:
+        image = next((n.image for m in obj.data.materials if m and m.node_tree
+                      for n in m.node_tree.nodes if n.type == 'TEX_IMAGE' and n.image is not None), None)
+    if image is None:
+        raise SceneError(f"object {obj.name!r}: its material has lost the baked texture image; bake again")
+    rgb = _pixels(image)[..., :3]
     linear = rgb if image.is_float else srgb_to_linear(rgb)
+    source_image = bpy.data.images.get(names.get("source", ""))
+    source = None
+    if source_image is not None and tuple(source_image.size) == tuple(image.size):
+        source = np.round(_pixels(source_image)[..., 0] * 255.0).astype(np.uint8)
     faces = arrays_from_mesh(obj.data)[1]
-    atlas = atlas_from_corner_uv(faces, corner_uv_from_mesh(obj.data, UV_LAYER), w)
-    return atlas, np.ascontiguousarray(linear, dtype=np.float32)
+    atlas = atlas_from_corner_uv(faces, corner_uv_from_mesh(obj.data, UV_LAYER), image.size[0])
+    return BakedTexture(atlas=atlas, linear=np.ascontiguousarray(linear, dtype=np.float32), source=source)
 
 
 def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSettings = ExportSettings(), *,
                   name: str | None = None, log: list[str] | None = None,
-                  metadata: dict[str, dict] | None = None) -> dict[str, Path]:
+                  metadata: dict[str, dict] | None = None, started: float | None = None,
+                  timings: dict[str, float] | None = None) -> dict[str, Path]:
     """Write the deliverable folder of a baked object (atomically, see :mod:`..export.deliverable`):
-    models in ``settings.formats``, textures, metadata (calibration, parameters, quality), logs."""
+    models in ``settings.formats``, textures, metadata (calibration, parameters, quality), logs.
+    ``started``: ``time.perf_counter()`` when the whole command began (quality.json's total time;
+    default: now, the export alone); ``timings``: seconds of the steps before the bake (import,
+    clean, fill holes) for quality.json."""
     from ..export.deliverable import metadata_documents
 
+    started = time.perf_counter() if started is None else started
+
     report = json.loads(obj[BAKE_PROPERTY]) if BAKE_PROPERTY in obj else None
-    atlas, image = baked_texture(obj)
+    baked = baked_texture(obj)
     capture = capture_of(obj)
     vertices, faces = model_arrays(obj, capture)
     cameras = load_cameras(capture.workspace, role="texture", roles=capture.roles, frame=capture.camera_frame)
-    transform = settings.transform(capture)
+    transform = settings.transform(capture, facing_direction(vertices, [c.centre for c in cameras]))
     parameters = {**report["options"], "atlas_method": report["atlas_method"], "workspace": report["workspace"]}
     docs = metadata_documents(cameras, parameters, report["quality"], transform,
                               units="mm" if capture.mm_per_unit == 1.0 else "m")
@@ -224,8 +281,9 @@ def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSe
     name = name or bpy.path.clean_name(obj.name)
     lines = [*(log or []), f"export {obj.name!r} ({len(vertices)} vertices, {len(faces)} triangles) as "
              f"{', '.join(settings.formats)}; {settings.units}, up -> {settings.up_axis}"]
-    return export_deliverable(out_dir, name, vertices, faces, atlas, image, transform=transform,
-                              formats=tuple(settings.formats), textures=settings.textures, metadata=docs, log=lines)
+    return export_deliverable(out_dir, name, vertices, faces, baked.atlas, baked.linear, transform=transform,
+                              formats=tuple(settings.formats), textures=settings.textures, metadata=docs, log=lines,
+                              source=baked.source, started=started, timings=timings)
 
 
 @dataclass

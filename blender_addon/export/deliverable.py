@@ -3,7 +3,10 @@
     OUT/models/<name>.obj + .mtl     textured mesh (texture path ../textures/<name>_albedo.png)
     OUT/models/<name>.ply            mesh with per-vertex colours (sRGB) and normals
     OUT/models/<name>.glb, .gltf     added by the Blender layer (blender/export.py)
-    OUT/textures/<name>_albedo.png   8-bit sRGB;  <name>_albedo.exr  linear float
+    OUT/textures/<name>_albedo.png   8-bit sRGB rendition of the bake;  <name>_albedo.exr  the bake
+                                     itself, linear half float
+    OUT/textures/<name>_source.png   per texel: which camera it came from (1, 2, ...), 255 filled
+                                     (no camera saw it), 0 no surface; the legend is in quality.json
     OUT/metadata/calibration.json    the cameras the texture was baked from
     OUT/metadata/parameters.json     every option used
     OUT/metadata/quality.json        coverage, levelling, seam and re-projection figures
@@ -25,7 +28,7 @@ from ..texturing.atlas import Atlas
 from ..texturing.image import bilinear, srgb_to_uint8
 from ..texturing.surface import vertex_normals
 from . import atomic
-from .images import write_texture
+from .images import write_png, write_texture
 from .obj import write_obj
 from .ply import write_ply
 from .transform import ExportTransform
@@ -89,13 +92,17 @@ def vertex_colours(atlas: Atlas, image: np.ndarray, n_vertices: int) -> np.ndarr
 
 def write_textured_model(d: Deliverable, name: str, vertices: np.ndarray, faces: np.ndarray, atlas: Atlas,
                          image: np.ndarray, *, transform: ExportTransform = ExportTransform(),
-                         formats: tuple[str, ...] = ("obj", "ply"), textures: tuple[str, ...] = ("png", "exr")
-                         ) -> dict[str, Path]:
-    """Textures (linear (R,R,3) ``image``) and the OBJ/PLY models of a baked mesh into ``d``."""
+                         formats: tuple[str, ...] = ("obj", "ply"), textures: tuple[str, ...] = ("png", "exr"),
+                         source: np.ndarray | None = None) -> dict[str, Path]:
+    """Textures (linear float (R,R,3) ``image``: the EXR holds it as is, the PNG its 8-bit sRGB
+    rendition), the source map (R,R) uint8 if given, and the OBJ/PLY models of a baked mesh into ``d``."""
     written: dict[str, Path] = {}
     for ext in textures:
         written[f"texture_{ext}"] = write_texture(d.folder("textures") / f"{name}_albedo.{ext}", image)
         d.log(f"texture {written[f'texture_{ext}'].name}: {image.shape[1]}x{image.shape[0]}")
+    if source is not None:
+        written["source_map"] = write_png(d.folder("textures") / f"{name}_source.png", np.asarray(source, np.uint8))
+        d.log(f"source map {written['source_map'].name}: the camera each texel came from, 255 where none saw it")
     v = transform.points(vertices)
     normals = transform.directions(vertex_normals(vertices, faces))
     if "obj" in formats:
@@ -106,11 +113,28 @@ def write_textured_model(d: Deliverable, name: str, vertices: np.ndarray, faces:
         d.log(f"model {obj.name}: {len(v)} vertices, {len(atlas.uv)} texture coordinates, {len(faces)} triangles")
     if "ply" in formats:
         colours = srgb_to_uint8(vertex_colours(atlas, image, len(v)))
+        matrix = " ".join(f"{x:.9g}" for x in transform.matrix().ravel())
         written["ply"] = write_ply(d.folder("models") / f"{name}.ply", v, faces, normals=normals, colors=colours,
                                    comments=("colmap-bridge textured mesh, vertex colours sRGB",
-                                             f"scale {transform.scale} per world unit, up axis {transform.up_axis}"))
+                                             f"scale {transform.scale} per world unit, up axis {transform.up_axis}",
+                                             f"file_from_world (row-major 4x4) {matrix}"))
         d.log(f"model {written['ply'].name}: {len(v)} vertices with colours")
     return written
+
+
+def with_timings(quality: dict, steps: dict[str, float], export_seconds: float, total_seconds: float) -> dict:
+    """quality.json with its "seconds" section: the steps before the bake, the bake's own total
+    (atlas, sampling ... quality re-render: its stages are under bake.seconds), the export, and the
+    whole command (wall seconds on a possibly shared machine)."""
+    bake = quality.get("bake", {}).get("seconds", {})
+    seconds = {**{k: round(float(v), 3) for k, v in steps.items()}}
+    if bake:
+        seconds["bake"] = bake.get("total", round(sum(bake.values()), 3))
+        seconds["of which atlas"] = bake.get("atlas", 0.0)
+        seconds["of which quality re-render"] = bake.get("quality re-render", 0.0)
+    seconds["export"] = round(export_seconds, 3)
+    seconds["total"] = round(total_seconds, 3)
+    return {**quality, "seconds": seconds}
 
 
 def write_json(d: Deliverable, name: str, doc: dict) -> Path:

@@ -62,11 +62,12 @@ def write_exr(path: str | Path, image: np.ndarray, *, half: bool = False) -> Pat
     return Path(path)
 
 
-def write_texture(path: str | Path, linear: np.ndarray) -> Path:
-    """A baked texture (H,W,3) in linear light: ``.png`` -> 8-bit sRGB, ``.exr`` -> linear float."""
+def write_texture(path: str | Path, linear: np.ndarray, *, half: bool = True) -> Path:
+    """A baked texture (H,W,3) in linear light: ``.png`` -> 8-bit sRGB, ``.exr`` -> linear float
+    (half precision: 11 significant bits, far finer than 8-bit sRGB steps; ``half=False`` full)."""
     suffix = Path(path).suffix.lower()
     if suffix == ".png":
         return write_png(path, srgb_to_uint8(linear))
     if suffix == ".exr":
-        return write_exr(path, linear)
+        return write_exr(path, linear, half=half)
     raise TexturingError(f"unsupported texture format {suffix!r}, expected .png or .exr", file=path, field="suffix")

@@ -1,11 +1,14 @@
 """Bake the texture cameras' photos into the atlas: weights, levelling, blending, filling.
 
-For every atlas texel and camera that sees it: a weight from the viewing angle, the distance,
-the distance to the image border and to occlusion edges, and the photo's local sharpness; the
-photo is sampled bilinearly in linear light. Cameras are levelled against each other where
-they overlap (global gain/offset, then a smooth per-vertex correction), blended by weight,
-and texels no camera saw are filled by push-pull diffusion; the charts are then dilated into
-the gutter so bilinear and mip-mapped lookups at chart borders stay clean.
+The mesh is first wound consistently and outwards (:mod:`.orientation`). For every atlas texel
+and camera that sees it from the front and unoccluded (:mod:`.visibility`): a weight from the
+viewing angle, the distance, the distance to the image border and to silhouettes and occlusion
+edges, and the photo's local sharpness; the photo is sampled bilinearly in linear light. Cameras
+are levelled against each other where they overlap (global gain/offset, then a smooth
+per-vertex correction), blended by weight, and texels no camera saw are filled by push-pull
+diffusion over the surface and marked in the source map (which camera weighed most at each
+texel, or none); the charts are then dilated into the gutter so bilinear and mip-mapped lookups
+at chart borders stay clean.
 """
 from __future__ import annotations
 
@@ -21,8 +24,12 @@ from .cameras import PinholeCamera
 from .fill import dilate, push_pull, push_pull_points
 from .image import bilinear, erode_distance, laplacian_energy, photo_to_linear
 from .levelling import Gains, MeshLaplacian, fit_gains, scatter_to_vertices, smooth_field
-from .surface import interpolate
+from .orientation import oriented_faces
+from .surface import face_normals, interpolate, vertex_normals
 from .visibility import DepthMap, VisibilityOptions, project_points, render_depth
+
+SOURCE_NONE = 0  # source map: texel outside every chart (gutter, background)
+SOURCE_FILLED = 255  # ... inside a chart, seen by no camera: filled from the surface around it
 
 BACKGROUND_SKIP_LEVELS = 2  # the atlas background beyond the padding is filled at 1/4 resolution
 FIT_TEXELS = 2_000_000  # texels used by the levelling fits, the fill's data and the disagreement figures
@@ -62,13 +69,22 @@ class CameraSamples:
 @dataclass
 class BakeResult:
     """image (R,R,3) float32 linear light (row 0 = top); textured (R,R): texels some camera saw;
-    chart (R,R): texels inside charts; stats: JSON-ready numbers; samples: per camera, if kept."""
+    chart (R,R): texels inside charts; source (R,R) uint8: 1 + index of the camera that weighed
+    most at each texel, SOURCE_FILLED where none saw it, SOURCE_NONE outside the charts; cameras:
+    their names in that order; stats: JSON-ready numbers; samples: per camera, if kept."""
 
     image: np.ndarray
     textured: np.ndarray
     chart: np.ndarray
     stats: dict
     samples: list[CameraSamples] | None = None
+    source: np.ndarray | None = None
+    cameras: list[str] = field(default_factory=list)
+
+    def source_legend(self) -> dict[str, str]:
+        """What each value of the source map means (for the deliverable's metadata)."""
+        return {str(SOURCE_NONE): "no surface (gutter)", **{str(k + 1): name for k, name in enumerate(self.cameras)},
+                str(SOURCE_FILLED): "seen by no camera: filled from the surface around it"}
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -82,7 +98,7 @@ def edge_distance(depth_map: DepthMap, options: BakeOptions) -> np.ndarray:
     valid = np.isfinite(d)
     cam = depth_map.camera
     vis = options.visibility
-    limit = np.where(valid, d, 0) / cam.K[0, 0] * (vis.tolerance_px + vis.slope_px * vis.max_slope)
+    limit = np.where(valid, d, 0) / cam.K[0, 0] * (vis.jump_px + vis.slope_px * vis.max_slope)
     p = np.pad(np.where(valid, d, np.inf), 1, mode="edge")
     centre = p[1:-1, 1:-1]
     with np.errstate(invalid="ignore"):
@@ -92,17 +108,18 @@ def edge_distance(depth_map: DepthMap, options: BakeOptions) -> np.ndarray:
     return erode_distance(valid & ~jump, options.edge_px)
 
 
-def sample_camera(camera: PinholeCamera, photo: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
-                  surface: TexelSurface, options: BakeOptions, reference_distance: float) -> CameraSamples:
+def sample_camera(depth_map: DepthMap, photo: np.ndarray, surface: TexelSurface, normals: np.ndarray,
+                  texel_face_normals: np.ndarray, options: BakeOptions, reference_distance: float) -> CameraSamples:
     """Visibility, colour, weight (without the sharpness term) and raw sharpness of one camera.
 
-    The distance term is (reference_distance / z)^2, the same reference for every camera so
-    that a closer camera (more pixels on the surface) weighs more."""
+    normals (k,3): the texels' outward (interpolated vertex) normals, texel_face_normals (k,3) their
+    triangles' outward normals. The distance term is (reference_distance / z)^2, the same reference
+    for every camera so that a closer camera (more pixels on the surface) weighs more."""
+    camera = depth_map.camera
     if photo.shape[:2] != (camera.height, camera.width):
         raise TexturingError(f"photo is {photo.shape[1]}x{photo.shape[0]}, camera {camera.name} is "
                              f"{camera.width}x{camera.height}", field="photo")
-    depth_map = render_depth(camera, vertices, faces)
-    proj = project_points(depth_map, surface.position, surface.normal, options.visibility)
+    proj = project_points(depth_map, surface.position, normals, options.visibility, texel_face_normals)
     texel = np.flatnonzero(proj.visible)
     uv, z, cos = proj.uv[texel], proj.z[texel], proj.cos[texel]
     linear = photo_to_linear(photo[..., :3])
@@ -289,10 +306,18 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     n_texels = len(surface.pixel)
     centroid = vertices.mean(axis=0)
     reference = float(np.median([np.linalg.norm(c.centre - centroid) for c in cameras]))
+    depth_maps = [render_depth(cam, vertices, faces) for cam in cameras]
+    outward, orientation = oriented_faces(vertices, faces, depth_maps)
+    # vertex normals of the outward winding, interpolated with the texels' own corner order
+    normals = interpolate(vertex_normals(vertices, outward), faces, surface.triangle, surface.bary)
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+    flat = face_normals(vertices, outward)
+    flat = (flat / np.maximum(np.linalg.norm(flat, axis=1, keepdims=True), 1e-30)).astype(np.float32)[surface.triangle]
     samples = []
-    for k, (cam, photo) in enumerate(zip(cameras, photos)):
-        samples.append(sample_camera(cam, np.asarray(photo), vertices, faces, surface, options, reference))
-        stage(k + 1, f"sample {cam.name}")
+    for k, (dm, photo) in enumerate(zip(depth_maps, photos)):
+        samples.append(sample_camera(dm, np.asarray(photo), surface, normals, flat, options, reference))
+        stage(k + 1, f"sample {dm.camera.name}")
+    del depth_maps
     _apply_sharpness(samples, options)
     stride = fit_stride(n_texels)
     pairs = [(a, b, ia[::stride], ib[::stride]) for a, b, ia, ib in overlaps(samples, n_texels)]
@@ -309,6 +334,12 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     stage(len(cameras) + 2, "level local")
     colour, total = _blend(samples, n_texels)
     seen = total > 0
+    best = np.zeros(n_texels, np.float32)
+    source_of = np.full(n_texels, SOURCE_FILLED, np.uint8)
+    for k, s in enumerate(samples):
+        wins = s.weight > best[s.texel]
+        best[s.texel[wins]] = s.weight[wins]
+        source_of[s.texel[wins]] = k + 1
     stage(len(cameras) + 3, "blend")
     if seen.any() and not seen.all():
         colour[~seen] = _fill_unseen(vertices, faces, surface, colour, seen, options)
@@ -317,7 +348,9 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     image[surface.pixel] = colour
     textured = np.zeros(r * r, bool)
     textured[surface.pixel[seen]] = True
-    image, textured = image.reshape(r, r, 3), textured.reshape(r, r)
+    source = np.full(r * r, SOURCE_NONE, np.uint8)
+    source[surface.pixel] = source_of
+    image, textured, source = image.reshape(r, r, 3), textured.reshape(r, r), source.reshape(r, r)
     chart = surface.mask
     if seen.any():
         image, grown = dilate(image, chart, options.padding)
@@ -337,8 +370,10 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
                     for k, s in enumerate(samples)},
         "camera_disagreement": {"before": round(before, 6), "after_global": round(after_global, 6),
                                 "after_local": round(after_local, 6)},
+        "orientation": orientation,
+        "dominant_texels": {s.name: int((source_of == k + 1).sum()) for k, s in enumerate(samples)},
         "seconds": timings,
         "cpu_seconds": cpu_timings,  # process CPU time: wall time without waiting for shared cores
     }
     return BakeResult(image=image, textured=textured, chart=chart, stats=stats,
-                      samples=samples if keep_samples else None)
+                      samples=samples if keep_samples else None, source=source, cameras=[c.name for c in cameras])

@@ -53,11 +53,15 @@ def quality_report(cameras: list[PinholeCamera], photos: list[np.ndarray], verti
 
 def texture_mesh(workspace: str | Path, vertices: np.ndarray, faces: np.ndarray,
                  options: TextureOptions = TextureOptions(), *, roles: dict[str, str] | None = None,
-                 atlas: Atlas | None = None, progress: Progress | None = None) -> TextureResult:
+                 atlas: Atlas | None = None, progress: Progress | None = None,
+                 atlas_seconds: float | None = None) -> TextureResult:
     """Bake the workspace's texture cameras onto the mesh (vertices (n,3) in the workspace's world
-    units, faces (m,3)); an existing ``atlas`` (e.g. from Blender UVs) skips xatlas.
+    units, faces (m,3)); an existing ``atlas`` (e.g. from Blender UVs) skips xatlas, and
+    ``atlas_seconds`` says how long making it took (the timings then include it).
 
     ``progress(fraction, stage)`` returning False cancels (raises :class:`~..errors.Cancelled`).
+    Timings (wall and CPU seconds) of every stage, the atlas and the quality re-render included,
+    are in ``bake.stats["seconds"]`` / ``["cpu_seconds"]``, their sums under "total".
     """
     report = checked(progress)
 
@@ -76,6 +80,8 @@ def texture_mesh(workspace: str | Path, vertices: np.ndarray, faces: np.ndarray,
         report(0.05, "UV atlas (xatlas)")
         atlas = make_atlas(vertices, faces, options.atlas)
     atlas_times = lap()
+    if atlas_seconds is not None:  # made by the caller (Blender's Smart UV Project), before this clock
+        atlas_times = (round(atlas_times[0] + atlas_seconds, 3), round(atlas_times[1] + atlas_seconds, 3))
     report(0.4, "atlas texels")
     surface = rasterize_atlas(atlas, vertices, faces)
     texel_times = lap()
@@ -86,6 +92,11 @@ def texture_mesh(workspace: str | Path, vertices: np.ndarray, faces: np.ndarray,
     quality = {}
     if options.quality:
         report(0.9, "quality report")
+        lap()
         quality = quality_report(cameras, photos, vertices, faces, atlas, result)
+        for key, value in zip(("seconds", "cpu_seconds"), lap()):
+            result.stats[key]["quality re-render"] = value
+    for key in ("seconds", "cpu_seconds"):
+        result.stats[key]["total"] = round(sum(result.stats[key].values()), 3)
     report(1.0, "done")
     return TextureResult(cameras=cameras, atlas=atlas, surface=surface, bake=result, quality=quality)
