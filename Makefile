@@ -23,7 +23,8 @@ demo: $(STAMP)
 clean:
 	rm -rf build .pytest_cache
 
-# The Blender extension zip with pycolmap, xatlas and OpenEXR wheels for Linux, macOS and Windows
-# (Python 3.11 and 3.13), in build/addon/; wheels are cached in build/addon/wheels.
+# The Blender extension, one zip per platform (Linux, macOS arm64/x64, Windows) with that platform's
+# pycolmap, xatlas and OpenEXR wheels (Python 3.11 and 3.13), in build/addon/; the wheels are
+# downloaded from PyPI once and cached in build/addon/wheels. Each zip's size is printed.
 addon: $(STAMP)
-	$(PY) blender_addon/build.py --wheels all --out build/addon
+	$(PY) blender_addon/build.py --wheels all --split-platforms --out build/addon

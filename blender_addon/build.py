@@ -1,14 +1,17 @@
-"""Build the Blender extension zip: stage the add-on, bundle wheels, build and validate with Blender's own tool.
+"""Build the Blender extension: stage the add-on, bundle wheels, build and validate with Blender's own tool.
 
     python blender_addon/build.py [--wheels all|current|none] [--out build/addon] [--split-platforms]
 
-Wheels (pycolmap, xatlas, OpenEXR at the versions pinned in constraints.txt) are downloaded with
-`pip download --only-binary=:all: --no-deps` per platform and Python (3.11: Blender 4.2-5.0,
-3.13: Blender 5.1+) into OUT/wheels (a cache; never committed). numpy is not bundled: Blender ships
-it. A combination without a published wheel is skipped and listed. Building and validating use
-`blender_ext.py`, the extension tool inside the `bpy` module (what `blender --command extension
-build|validate` runs), executed as a plain script, so no Blender binary is needed. The zip is
-written to a temporary name and renamed into place.
+Wheels (pycolmap, xatlas, OpenEXR at the versions pinned in constraints.txt) are downloaded from
+PyPI with `pip download --only-binary=:all: --no-deps` per platform and Python (3.11: Blender
+4.2-5.0, 3.13: Blender 5.1+) into OUT/wheels, a cache reused by later builds (never committed).
+numpy is not bundled: Blender ships it. A combination without a published wheel is skipped and
+listed. With ``--split-platforms`` (what `make addon` does) Blender's tool writes one zip per
+platform holding only that platform's wheels (an artist downloads the one for their machine),
+else one zip with every platform's wheels. Building and validating use `blender_ext.py`, the
+extension tool inside the `bpy` module (what `blender --command extension build|validate`
+runs), executed as a plain script, so no Blender binary is needed. Zips are written into a
+temporary folder, validated, and renamed into place; their sizes are printed.
 
 Runs outside Blender: standard library only (tomllib, zipfile, subprocess).
 """
@@ -48,11 +51,29 @@ class BuildError(Exception):
 
 @dataclass
 class BuildResult:
-    zip_path: Path
+    zips: dict[str, Path]  # Blender platform ("linux-x64"), or "all" for a zip with every platform's wheels
     wheels: list[Path]
     platforms: list[str]
     missing: list[str]  # "package cp3xx platform" combinations without a wheel
     validation: str
+
+    @property
+    def zip_path(self) -> Path:
+        """The one zip of a build that was not split (the first zip otherwise)."""
+        return next(iter(self.zips.values()))
+
+
+def zip_sizes(path: Path) -> tuple[int, int]:
+    """(bytes on disk, bytes of its files once extracted) of a zip."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        return path.stat().st_size, sum(i.file_size for i in z.infolist())
+
+
+def _platform_of(zip_name: str, stem: str) -> str:
+    """'colmap_bridge-0.1.0-linux_x64.zip' -> 'linux-x64' (blender_ext's split names)."""
+    return zip_name[len(stem) + 1:-len(".zip")].replace("_", "-")
 
 
 def pins(constraints: Path = REPO / "constraints.txt") -> dict[str, str]:
@@ -183,36 +204,46 @@ def run_blender_ext(*args: str) -> str:
     return output
 
 
-def build(out: Path = REPO / "build" / "addon", wheels: str = "all", split_platforms: bool = False) -> BuildResult:
-    """Build and validate the extension zip in `out`; wheels: 'all', 'current' (this platform) or 'none'."""
+WHEEL_CACHE = REPO / "build" / "addon" / "wheels"
+
+
+def build(out: Path = REPO / "build" / "addon", wheels: str = "all", split_platforms: bool = False,
+          wheel_cache: Path | None = None) -> BuildResult:
+    """Build and validate the extension zip(s) in `out`; wheels: 'all', 'current' (this platform) or
+    'none', downloaded into (or reused from) ``wheel_cache`` (default OUT/wheels)."""
     problems = check_relative_imports()
     if problems:
         raise BuildError("absolute imports (the add-on is imported as bl_ext.<repo>.<id>):\n" + "\n".join(problems))
     platforms = {"all": list(PLATFORMS), "current": [current_platform()], "none": []}[wheels]
-    found, missing = download_wheels(out / "wheels", platforms) if platforms else ([], [])
+    found, missing = download_wheels(wheel_cache or out / "wheels", platforms) if platforms else ([], [])
     # A platform without pycolmap cannot run the importer: it is left out, with its other wheels.
     covered = [p for p in platforms if any(_has_platform(w, p) for w in found if w.name.startswith("pycolmap"))]
     found = [w for w in found if any(_has_platform(w, p) for p in covered)]
     staging = stage(out / "stage" / "colmap_bridge", found, covered)
     manifest = tomllib.loads((staging / "blender_manifest.toml").read_text(encoding="utf-8"))
-    final = out / f"{manifest['id']}-{manifest['version']}.zip"
-    partial = out / f".{final.name}.{os.getpid()}.partial"
+    stem = f"{manifest['id']}-{manifest['version']}"
+    scratch = out / f".build-{os.getpid()}"
+    shutil.rmtree(scratch, ignore_errors=True)
+    scratch.mkdir(parents=True)
     try:
         args = ["build", "--source-dir", str(staging)]
         if split_platforms and covered:
-            args += ["--split-platforms", "--output-dir", str(out)]
+            args += ["--split-platforms", "--output-dir", str(scratch)]
         else:
-            args += ["--output-filepath", str(partial)]
+            args += ["--output-filepath", str(scratch / f"{stem}.zip")]
         run_blender_ext(*args)
-        if partial.exists():
-            validation = run_blender_ext("validate", str(partial))
-            os.replace(partial, final)
-        else:
-            validation = "\n".join(run_blender_ext("validate", str(z)) for z in sorted(out.glob("*.zip")))
+        built = sorted(scratch.glob("*.zip"))
+        if not built:
+            raise BuildError(f"blender_ext build wrote no zip into {scratch}")
+        validation = "\n".join(run_blender_ext("validate", str(z)) for z in built)
+        zips = {}
+        for z in built:
+            final = out / z.name
+            os.replace(z, final)
+            zips[_platform_of(z.name, stem) if split_platforms and covered else "all"] = final
     finally:
-        if partial.exists():
-            partial.unlink()
-    return BuildResult(final, found, covered, missing, validation)
+        shutil.rmtree(scratch, ignore_errors=True)
+    return BuildResult(zips, found, covered, missing, validation)
 
 
 def _has_platform(wheel: Path, blender_platform: str) -> bool:
@@ -235,7 +266,9 @@ def main(argv: list[str] | None = None) -> int:
     for combination in result.missing:
         print(f"  no wheel published: {combination}")
     print(result.validation)
-    print(f"extension: {result.zip_path}")
+    for platform_name, path in result.zips.items():
+        packed, unpacked = zip_sizes(path)
+        print(f"extension {platform_name:12s} {path}  {packed / 2**20:6.1f} MB ({unpacked / 2**20:.1f} MB extracted)")
     return 0
 
 

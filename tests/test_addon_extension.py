@@ -72,3 +72,40 @@ def test_installed_extension_imports_reconstructs_and_runs_the_cli(extension, tm
     assert out["cli"] == 0 and blend.is_file()
     assert out["unregistered"]  # disabling removes the panel and the scene settings again
     assert sys.executable  # the same interpreter (and bpy) as the tests
+
+
+@pytest.fixture(scope="module")
+def platform_zips(tmp_path_factory):
+    """Blender's split-platforms build with this platform's wheels from PyPI (cached in
+    build/addon/wheels, as `make addon` caches them: only the first run downloads)."""
+    return build.build(tmp_path_factory.mktemp("split"), wheels="current", split_platforms=True,
+                       wheel_cache=build.WHEEL_CACHE)
+
+
+def test_split_build_writes_one_zip_per_platform_with_only_its_wheels(platform_zips):
+    here = build.current_platform()
+    assert list(platform_zips.zips) == [here] == platform_zips.platforms
+    path = platform_zips.zips[here]
+    assert path.name == f"colmap_bridge-0.1.0-{here.replace('-', '_')}.zip" and path.is_file()
+    assert not list(path.parent.glob(".build-*"))
+    with zipfile.ZipFile(path) as z:
+        wheels = [n for n in z.namelist() if n.endswith(".whl")]
+        manifest = z.read("blender_manifest.toml").decode()
+    assert {w.split("/")[1].split("-")[0].lower() for w in wheels} == {"pycolmap", "xatlas", "openexr"}
+    assert all(build._has_platform(build.Path(w), here) for w in wheels)
+    assert f'platforms = ["{here}"]' in manifest
+    packed, unpacked = build.zip_sizes(path)
+    print(f"{path.name}: {packed / 2**20:.1f} MB, {unpacked / 2**20:.1f} MB extracted")
+    assert 10 * 2**20 < packed < 150 * 2**20 and unpacked >= packed
+
+
+def test_the_platform_zip_installs_offline_into_a_clean_profile_and_enables(platform_zips, tmp_path):
+    user = tmp_path / "user"
+    user.mkdir()
+    path = platform_zips.zips[build.current_platform()]
+    out = addon_support.run_script("install_platform_zip.py", path,
+                                   env={"BLENDER_USER_RESOURCES": str(user), "PYTHONPATH": ""}, timeout=600)
+    assert out["installed"] == ["FINISHED"] and out["enabled"] and out["panel"]
+    assert out["addon_file"].startswith(str(user))
+    # the bundled wheels were installed into the profile (Blender's own Python version only)
+    assert all(out["bundled"][name] for name in ("pycolmap", "xatlas", "OpenEXR")), out["bundled"]

@@ -22,7 +22,7 @@ from ..progress import Progress
 from .atlas import TexelSurface
 from .cameras import PinholeCamera
 from .fill import dilate, push_pull, push_pull_points
-from .image import bilinear, erode_distance, laplacian_energy, photo_to_linear
+from .image import bicubic, bilinear, erode_distance, laplacian_energy, photo_to_linear
 from .levelling import Gains, MeshLaplacian, fit_gains, scatter_to_vertices, smooth_field
 from .orientation import oriented_faces
 from .surface import face_normals, interpolate, vertex_normals
@@ -50,6 +50,8 @@ class BakeOptions:
     local_decay_edges: float = 30.0  # ... fading to no correction over this many edges away from overlaps
     padding: int = 4  # texels of dilation beyond chart borders
     fill_cell_texels: float = 4.0  # voxel of the 3D push-pull that fills unseen texels, in texel sizes
+    interpolation: str = "cubic"  # photo look-up: "cubic" (Catmull-Rom, keeps detail) or "linear"
+    blend_power: float = 1.0  # blend with weights^p: above 1 the best camera dominates (sharper, harder seams)
     visibility: VisibilityOptions = field(default_factory=VisibilityOptions)
 
 
@@ -132,7 +134,8 @@ def sample_camera(depth_map: DepthMap, photo: np.ndarray, surface: TexelSurface,
     grey = photo[..., :3].astype(np.float32).mean(axis=2) / (255.0 if photo.dtype == np.uint8 else 1.0)
     sharpness = laplacian_energy(grey, options.sharpness_radius_px).astype(np.float32)
     # colour and sharpness from one lookup of a 4-channel image: the gathers dominate
-    looked_up = bilinear(np.concatenate([linear, sharpness[..., None]], axis=2), uv)
+    stack = np.concatenate([linear, sharpness[..., None]], axis=2)
+    looked_up = bicubic(stack, uv) if options.interpolation == "cubic" else bilinear(stack, uv)
     colour, sharp = np.ascontiguousarray(looked_up[:, :3]), looked_up[:, 3].copy()
     floor = options.weight_floor
     w = np.power(np.clip(cos, 0.0, 1.0), options.angle_power).astype(np.float32)
@@ -164,14 +167,14 @@ def fit_stride(n_texels: int) -> int:
 
 
 def _blend(samples: list[CameraSamples], n_texels: int,
-           take: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+           take: list[np.ndarray] | None = None, power: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Weighted mean colour (K,3) of the levelled samples and the total weight (K,); with ``take``
-    (one bool mask per camera's samples) only those samples count."""
+    (one bool mask per camera's samples) only those samples count; weights raised to ``power``."""
     num = np.zeros((n_texels, 3), np.float32)
     den = np.zeros(n_texels, np.float32)
     for k, s in enumerate(samples):
         m = slice(None) if take is None else take[k]
-        w = s.weight[m]
+        w = s.weight[m] if power == 1.0 else np.power(s.weight[m], np.float32(power))
         num[s.texel[m]] += s.levelled[m] * w[:, None]
         den[s.texel[m]] += w
     colour = np.divide(num, den[:, None], out=np.zeros_like(num), where=den[:, None] > 0)
@@ -332,7 +335,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         local = level_local(samples, surface, faces, len(vertices), options)
     after_local = _disagreement(samples, pairs)
     stage(len(cameras) + 2, "level local")
-    colour, total = _blend(samples, n_texels)
+    colour, total = _blend(samples, n_texels, power=options.blend_power)
     seen = total > 0
     best = np.zeros(n_texels, np.float32)
     source_of = np.full(n_texels, SOURCE_FILLED, np.uint8)

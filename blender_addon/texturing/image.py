@@ -56,6 +56,35 @@ def bilinear(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return top[:, 0] if image.ndim == 2 else top
 
 
+def _keys_weights(t: np.ndarray) -> np.ndarray:
+    """(k,4) Catmull-Rom (Keys, a = -1/2) weights of the taps at -1, 0, 1, 2 for offsets t (k,) in [0,1)."""
+    t2, t3 = t * t, t * t * t
+    return np.stack([-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0,
+                     -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2], axis=1).astype(np.float32)
+
+
+def bicubic(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample (H,W) or (H,W,C) ``image`` at image points uv (k,2) (pixel centres at +0.5) with the
+    Catmull-Rom cubic, which passes through the pixel values and keeps their detail between them
+    far better than bilinear interpolation (a tent filter that blurs half a pixel on average).
+    Taps outside the image take the nearest edge value; returns (k,) or (k,C) float32."""
+    h, w = image.shape[:2]
+    flat = np.asarray(image).reshape(h * w, -1)
+    x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
+    y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
+    x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+    wx, wy = _keys_weights((x - x0).astype(np.float32)), _keys_weights((y - y0).astype(np.float32))
+    out = np.zeros((len(uv), flat.shape[1]), np.float32)
+    cols = [np.clip(x0 + d, 0, w - 1) for d in (-1, 0, 1, 2)]
+    for j, dy in enumerate((-1, 0, 1, 2)):
+        row = np.clip(y0 + dy, 0, h - 1) * w
+        line = np.zeros_like(out)
+        for i in range(4):
+            line += flat[row + cols[i]] * wx[:, i:i + 1]
+        out += line * wy[:, j:j + 1]
+    return out[:, 0] if image.ndim == 2 else out
+
+
 def box_mean(image: np.ndarray, radius: int) -> np.ndarray:
     """Mean over a (2r+1)^2 window (edge-clamped), by a summed-area table; (H,W) float64."""
     img = np.asarray(image, dtype=np.float64)
