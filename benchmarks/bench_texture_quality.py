@@ -15,7 +15,9 @@ default options, and is scored three ways:
   surface point, over the surface a texture camera sees within 60 deg of its view direction
   (target >= 42 dB), and over the surface only one camera sees (target >= 38 dB). "Seen" is
   judged independently of the add-on: the bridge's z-buffer shows the point's triangle (or one
-  touching it) at its pixel, and the point faces the camera (true outward normal).
+  touching it) at its pixel, and the point faces the camera (true outward normal). The same two
+  figures in the cameras' pixels (the bake rendered into each camera against the truth at the
+  pixels' surface points), and each photo's own PSNR against the truth: what a bake can reach.
 - sharpness: gradient energy of the baked model re-rendered into each camera over that of the
   camera's photo, inside the subject (target >= 0.9): blur shows here, not only misregistration.
 - the share of the surface no camera sees that the bake leaves unmarked (it must be 0: those
@@ -202,10 +204,62 @@ def gradient_energy(grey: np.ndarray, mask: np.ndarray) -> float:
     return float(np.mean(gx[m] ** 2 + gy[m] ** 2))
 
 
+def photo_ceiling(camera, photo, vertices, faces, albedo, min_cos: float = 0.5) -> float:
+    """PSNR (sRGB) of a photo against the true albedo at its pixel centres where the surface faces the
+    camera within acos(min_cos): what any bake from it can reach, its pixels' blur and noise included."""
+    from blender_addon.geometry import shapes, topology
+
+    pixel, tri, bary = pixel_surface_points(camera, vertices, faces)
+    v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces)
+    points = np.einsum("kj,kjc->kc", bary, v[f[tri]])
+    outward = (1.0 if shapes.signed_volume(v, f) > 0 else -1.0) * topology.face_normals(v, f)[tri]
+    view = camera.centre - points
+    keep = np.einsum("ij,ij->i", outward, view) / np.linalg.norm(view, axis=1) >= min_cos
+    seen = photo.reshape(-1, 3)[pixel[keep]] / 255.0
+    d = seen - linear_to_srgb(albedo(points[keep]))
+    return float(10 * np.log10(1.0 / np.mean(d * d)))
+
+
+def pixel_scores(cameras, vertices, faces, atlas, image, albedo, outline_px: int = 4) -> dict:
+    """The bake seen as the cameras see it: the textured mesh rendered into each texture camera (one
+    ray per pixel centre, bilinear texture look-up) against the true albedo at the same surface
+    points, pooled over the cameras: PSNR (sRGB) over pixels whose surface faces the camera within
+    60 deg, and over pixels whose surface point no other texture camera sees. Pixels within
+    ``outline_px`` of the subject's outline are left out (a pixel there mixes surface and background)."""
+    from blender_addon.geometry import shapes, topology
+
+    v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    outward = (1.0 if shapes.signed_volume(v, f) > 0 else -1.0) * topology.face_normals(v, f)
+    r = atlas.resolution
+    within, alone = [], []
+    for k, cam in enumerate(cameras):
+        pixel, tri, bary = pixel_surface_points(cam, v, f)
+        covered = np.zeros(cam.height * cam.width, bool)
+        covered[pixel] = True
+        inner = (erode_distance(covered.reshape(cam.height, cam.width), outline_px) >= outline_px).ravel()[pixel]
+        pixel, tri, bary = pixel[inner], tri[inner], bary[inner]
+        points = np.einsum("kj,kjc->kc", bary, v[f[tri]])
+        uv = (atlas.uv[atlas.faces[tri]] * bary[:, :, None]).sum(axis=1)
+        from blender_addon.texturing.image import bilinear
+
+        rendered = bilinear(image, np.stack([uv[:, 0] * r, (1.0 - uv[:, 1]) * r], axis=1))
+        err = ((linear_to_srgb(rendered).astype(np.float64) - linear_to_srgb(albedo(points))) ** 2).mean(axis=1)
+        view = cam.centre - points
+        cos = np.einsum("ij,ij->i", outward[tri], view) / np.linalg.norm(view, axis=1)
+        others = [c for j, c in enumerate(cameras) if j != k]
+        seen_elsewhere = true_visibility(others, v, f, points, tri).seen.any(axis=0) if others else np.zeros(len(tri), bool)
+        within.append(err[cos >= np.cos(np.radians(SEEN_WITHIN_DEG))])
+        alone.append(err[~seen_elsewhere & (cos > 0)])
+    to_db = lambda e: float(10 * np.log10(1.0 / np.mean(e)))  # noqa: E731
+    return {"psnr_seen_60": to_db(np.concatenate(within)), "psnr_one_camera": to_db(np.concatenate(alone)),
+            "pixels_seen_60": int(sum(map(len, within))), "pixels_one_camera": int(sum(map(len, alone)))}
+
+
 def score(cameras, photos, vertices, faces, atlas, surface, result, albedo_at_texels: np.ndarray,
-          truth: Truth, outline_px: int = 4) -> dict:
+          truth: Truth, outline_px: int = 4, albedo=None) -> dict:
     """The figures of one bake (see the module's text); albedo_at_texels (k,3) linear truth at the
-    surface's texels."""
+    surface's texels; ``albedo`` (points (n,3) -> linear (n,3)), if given, adds each photo's own
+    PSNR against the truth (:func:`photo_ceiling`)."""
     baked = result.image.reshape(-1, 3)[surface.pixel]
     within, single, unseen = truth.seen_within, truth.one_camera, truth.unseen
     err = (linear_to_srgb(baked).astype(np.float64) - linear_to_srgb(albedo_at_texels)) ** 2
@@ -227,11 +281,35 @@ def score(cameras, photos, vertices, faces, atlas, surface, result, albedo_at_te
         out["sharpness"][cam.name] = gradient_energy(grey_render, mask) / gradient_energy(grey_photo, mask)
         diff = linear_to_srgb(render)[mask] - photo[mask] / 255.0
         out["psnr_render_vs_photo"][cam.name] = float(10 * np.log10(1.0 / np.mean(diff ** 2)))
+        if albedo is not None:
+            out.setdefault("psnr_photo_vs_truth", {})[cam.name] = photo_ceiling(cam, photo, vertices, faces, albedo)
+    if albedo is not None:
+        out["in_camera_pixels"] = pixel_scores(cameras, vertices, faces, atlas, result.image, albedo, outline_px)
     return out
 
 
+@dataclass
+class Scene:
+    cameras: list
+    photos: list
+    vertices: np.ndarray
+    faces: np.ndarray
+    atlas: object
+    surface: object
+    albedo_at_texels: np.ndarray
+    truth: Truth
+    albedo: object  # points (n,3) -> linear RGB (n,3)
+
+    def bake(self, options: BakeOptions = BakeOptions()):
+        return bake(self.vertices, self.faces, self.surface, self.cameras, self.photos, options)
+
+    def score(self, result) -> dict:
+        return score(self.cameras, self.photos, self.vertices, self.faces, self.atlas, self.surface, result,
+                     self.albedo_at_texels, self.truth, albedo=self.albedo)
+
+
 def standin_scene(camera_scale: float = 1.0, detail: float = 1.0, resolution: int = 4096, seed: int = 0):
-    """(cameras, photos, vertices, faces, atlas, surface, albedo at texels, truth) of the stand-in:
+    """The :class:`Scene` of the stand-in:
     the sample's true mesh and its texture cameras (image size times ``camera_scale``) photographing
     :func:`standin_albedo` (features ``detail`` times the sample's size)."""
     from tests.texture_fixtures import face_atlas, face_mesh, texture_cameras
@@ -247,7 +325,7 @@ def standin_scene(camera_scale: float = 1.0, detail: float = 1.0, resolution: in
     atlas = replace(face_atlas(), resolution=resolution)
     surface = rasterize_atlas(atlas, v, f)
     truth = true_visibility(cams, v, f, surface.position, surface.triangle)
-    return cams, photos, v, f, atlas, surface, albedo(surface.position), truth
+    return Scene(cams, photos, v, f, atlas, surface, albedo(surface.position), truth, albedo)
 
 
 def load() -> str:
@@ -263,25 +341,35 @@ def main() -> None:
     print(f"load average {load()}; stand-in albedo (detail x{args.detail}), cameras x{args.cameras}, "
           f"atlas {args.resolution}^2")
     t, c = time.perf_counter(), time.process_time()
-    cams, photos, v, f, atlas, surface, truth_rgb, truth = standin_scene(args.cameras, args.detail, args.resolution)
+    scene = standin_scene(args.cameras, args.detail, args.resolution)
     print(f"scene (photos, atlas texels, true visibility): {time.perf_counter() - t:.1f} s wall, "
           f"{time.process_time() - c:.1f} s CPU; load {load()}")
-    t, c = time.perf_counter(), time.process_time()
-    result = bake(v, f, surface, cams, photos, BakeOptions())
-    print(f"bake: {time.perf_counter() - t:.1f} s wall, {time.process_time() - c:.1f} s CPU; load {load()}")
-    figures = score(cams, photos, v, f, atlas, surface, result, truth_rgb, truth)
+    for interpolation in ("cubic", "linear"):
+        t, c = time.perf_counter(), time.process_time()
+        result = scene.bake(BakeOptions(interpolation=interpolation))
+        print(f"bake ({interpolation} photo look-ups{', the default' if interpolation == 'cubic' else ''}): "
+              f"{time.perf_counter() - t:.1f} s wall, {time.process_time() - c:.1f} s CPU; load {load()}")
+        report(scene.score(result))
+
+
+def report(figures: dict) -> None:
     print(f"texels {figures['texels']}: seen within 60 deg {figures['seen_within_60']}, by one camera only "
           f"{figures['one_camera']}, by none {figures['unseen']}")
     for key, label in (("psnr_seen_60", "PSNR where a camera sees within 60 deg"),
                        ("psnr_one_camera", "PSNR where one camera only sees"), ("psnr_seen_any", "PSNR where seen")):
         target = f" (target >= {TARGETS[key]:.0f})" if key in TARGETS else ""
         print(f"  {label:42s} {figures[key]:6.2f} dB{target}")
+    pix = figures["in_camera_pixels"]
+    print(f"  the same, rendered into the cameras ({pix['pixels_seen_60']} / {pix['pixels_one_camera']} pixels): "
+          f"{pix['psnr_seen_60']:.2f} dB within 60 deg, {pix['psnr_one_camera']:.2f} dB where only that camera sees")
     print(f"  worst 1 % of texels seen within 60 deg carry {100 * figures['error_share_worst_1pct']:.0f} % of "
           "the squared error")
     print(f"  unseen texels not marked as filled: {100 * figures['unseen_not_marked']:.2f} %")
     for name in figures["sharpness"]:
         print(f"  camera {name}: sharpness (gradient energy, render / photo) {figures['sharpness'][name]:.3f} "
-              f"(target >= {TARGETS['sharpness']}), re-render vs photo {figures['psnr_render_vs_photo'][name]:.2f} dB")
+              f"(target >= {TARGETS['sharpness']}), re-render vs photo {figures['psnr_render_vs_photo'][name]:.2f} dB, "
+              f"the photo itself vs the truth {figures['psnr_photo_vs_truth'][name]:.2f} dB (within 60 deg: "
+              "what a bake from it can reach)")
 
 
 if __name__ == "__main__":

@@ -372,3 +372,39 @@ def test_weights_prefer_the_sharper_and_the_more_frontal_view():
     cos_a, cos_b = np.abs(proj[0].cos[a.texel[ia]]), np.abs(proj[1].cos[b.texel[ib]])
     frontal_a = cos_a > cos_b + 0.3
     assert frontal_a.sum() > 50 and (a.weight[ia][frontal_a] > b.weight[ib][frontal_a]).mean() > 0.95
+
+
+# --- orientation and true visibility (issue 20) -----------------------------------------------
+
+def test_winding_is_made_consistent_and_outward_from_the_cameras():
+    from blender_addon.geometry import shapes, topology
+    from blender_addon.texturing.orientation import consistent_winding, oriented_faces
+
+    v, f = face_mesh()
+    assert shapes.signed_volume(v, f) < 0  # the generator winds its triangles inwards
+    rng = np.random.default_rng(0)
+    scrambled = np.where((rng.random(len(f)) < 0.3)[:, None], f[:, ::-1], f)
+    flip, piece = consistent_winding(scrambled, len(v))
+    fixed = np.where(flip[:, None], scrambled[:, ::-1], scrambled)
+    a, _ = topology.half_edges(fixed)
+    h1, h2 = topology.edge_groups(fixed, len(v)).pairs()
+    assert (a[h1] != a[h2]).all() and len(np.unique(piece)) == 1  # every shared edge run both ways
+    cams, _ = texture_cameras()
+    out, report = oriented_faces(v, scrambled, [render_depth(c, v, scrambled) for c in cams])
+    assert shapes.signed_volume(v, out) == pytest.approx(-shapes.signed_volume(v, f))  # outwards now
+    assert report["pieces"] == 1 and report["pieces_turned"] in (0, 1)
+
+
+def test_no_texel_takes_colour_from_a_camera_it_faces_away_from():
+    """Visibility is one-sided: the texels each camera colours lie on triangles facing it (outward
+    winding), and not behind the surface it sees (the bridge's z-buffer test above)."""
+    from blender_addon.geometry import topology
+
+    v, f = face_mesh()
+    atlas, surface, cams, photos, result = face_bake()
+    outward = -topology.face_normals(v, f)  # the true mesh winds inwards
+    for cam, s in zip(cams, result.samples):
+        p = surface.position[s.texel].astype(np.float64)
+        facing = np.einsum("ij,ij->i", outward[surface.triangle[s.texel]], cam.centre - p)
+        assert (facing > 0).all(), cam.name
+    assert result.stats["orientation"]["pieces_turned"] == 1  # found inward and turned

@@ -9,9 +9,13 @@ Cameras (:mod:`.cameras`)
     undistorted workspace (ws/sparse, images in ws/images); roles from ``roles`` (e.g. the
     manifest's), else workspace.json, else the image name's prefix.
     ``read_photo(camera) -> (H,W,3) uint8`` (pycolmap reader).
+Orientation (:mod:`.orientation`)
+    ``oriented_faces(vertices, faces, depth_maps) -> (faces wound consistently and outwards, report)``.
 Visibility (:mod:`.visibility`)
-    ``render_depth(camera, vertices, faces) -> DepthMap`` (vectorised z-buffer at image resolution);
-    ``project_points(depth_map, points, normals, VisibilityOptions) -> Projection(uv, z, cos, visible)``.
+    ``render_depth(camera, vertices, faces) -> DepthMap`` (vectorised z-buffer at image resolution,
+    with the triangles' planes); ``project_points(depth_map, points, normals, VisibilityOptions,
+    face_normals) -> Projection(uv, z, cos, visible)``: seen from the front, not behind the surface
+    in front (its plane along the point's own ray).
 Atlas (:mod:`.atlas`)
     ``make_atlas(vertices, faces, AtlasOptions(resolution=4096, padding=4)) -> Atlas`` (xatlas);
     ``atlas_from_corner_uv(faces, corner_uv, resolution)`` for existing UVs;
@@ -19,9 +23,12 @@ Atlas (:mod:`.atlas`)
     (per texel: triangle, barycentrics, position, normal).
 Bake (:mod:`.bake`)
     ``bake(vertices, faces, surface, cameras, photos, BakeOptions(), progress=None) -> BakeResult``:
-    ``image`` (R,R,3) float32 linear (row 0 = top, uv v up), ``textured``/``chart`` masks, ``stats``
-    (coverage per camera, gains/offsets, camera disagreement before/after levelling, wall and
-    CPU seconds per stage). ``progress(fraction, stage)`` returning False raises ``Cancelled``.
+    ``image`` (R,R,3) float32 linear (row 0 = top, uv v up), ``textured``/``chart`` masks,
+    ``source`` (R,R) uint8 (1 + camera index of the texel's heaviest camera, SOURCE_FILLED where
+    none saw it, SOURCE_NONE outside charts; ``source_legend()``), ``stats`` (coverage per camera,
+    gains/offsets, camera disagreement before/after levelling, orientation, wall and CPU seconds
+    per stage). Photos are looked up with the Catmull-Rom cubic (``interpolation="cubic"``).
+    ``progress(fraction, stage)`` returning False raises ``Cancelled``.
 Quality (:mod:`.quality`)
     ``render_atlas(camera, vertices, faces, atlas, image)`` (numpy re-projection), ``psnr``,
     ``seam_scores(atlas, image)``.

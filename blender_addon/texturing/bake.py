@@ -51,7 +51,6 @@ class BakeOptions:
     padding: int = 4  # texels of dilation beyond chart borders
     fill_cell_texels: float = 4.0  # voxel of the 3D push-pull that fills unseen texels, in texel sizes
     interpolation: str = "cubic"  # photo look-up: "cubic" (Catmull-Rom, keeps detail) or "linear"
-    blend_power: float = 1.0  # blend with weights^p: above 1 the best camera dominates (sharper, harder seams)
     visibility: VisibilityOptions = field(default_factory=VisibilityOptions)
 
 
@@ -167,14 +166,14 @@ def fit_stride(n_texels: int) -> int:
 
 
 def _blend(samples: list[CameraSamples], n_texels: int,
-           take: list[np.ndarray] | None = None, power: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+           take: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Weighted mean colour (K,3) of the levelled samples and the total weight (K,); with ``take``
-    (one bool mask per camera's samples) only those samples count; weights raised to ``power``."""
+    (one bool mask per camera's samples) only those samples count."""
     num = np.zeros((n_texels, 3), np.float32)
     den = np.zeros(n_texels, np.float32)
     for k, s in enumerate(samples):
         m = slice(None) if take is None else take[k]
-        w = s.weight[m] if power == 1.0 else np.power(s.weight[m], np.float32(power))
+        w = s.weight[m]
         num[s.texel[m]] += s.levelled[m] * w[:, None]
         den[s.texel[m]] += w
     colour = np.divide(num, den[:, None], out=np.zeros_like(num), where=den[:, None] > 0)
@@ -335,7 +334,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         local = level_local(samples, surface, faces, len(vertices), options)
     after_local = _disagreement(samples, pairs)
     stage(len(cameras) + 2, "level local")
-    colour, total = _blend(samples, n_texels, power=options.blend_power)
+    colour, total = _blend(samples, n_texels)
     seen = total > 0
     best = np.zeros(n_texels, np.float32)
     source_of = np.full(n_texels, SOURCE_FILLED, np.uint8)

@@ -1,0 +1,60 @@
+"""Bake quality against the true albedo (issue 20), reduced: half-size cameras, an albedo with
+features twice the sample's size and a 2048^2 atlas (the same texel-to-pixel ratio as the sample's
+4096^2 bake). benchmarks/bench_texture_quality.py has the full-size figures and the targets."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from benchmarks.bench_texture_quality import standin_scene
+from blender_addon.texturing.bake import SOURCE_FILLED, BakeOptions
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return standin_scene(camera_scale=0.5, detail=2.0, resolution=2048)
+
+
+@pytest.fixture(scope="module")
+def figures(scene):
+    out = {}
+    for interpolation in ("cubic", "linear"):
+        result = scene.bake(BakeOptions(interpolation=interpolation))
+        out[interpolation] = scene.score(result)
+        out[interpolation + "_result"] = result
+    print(json.dumps({k: v for k, v in out.items() if not k.endswith("_result")}, indent=1))
+    return out
+
+
+def test_bake_is_close_to_the_true_albedo_where_cameras_see_it(figures):
+    got = figures["cubic"]
+    ceiling = min(got["psnr_photo_vs_truth"].values())  # the photos' own PSNR against the truth
+    # measured: 41.6 dB over the texels seen within 60 deg, 39.6 dB where one camera sees, against
+    # photos that are themselves 43.0 dB from the truth (their pixels' blur and noise)
+    assert got["psnr_seen_60"] >= ceiling - 1.8, got
+    assert got["psnr_one_camera"] >= 38.5, got
+    # rendered into the cameras (42.2 and 44.0 dB measured)
+    assert got["in_camera_pixels"]["psnr_seen_60"] >= 41.5, got
+    assert got["in_camera_pixels"]["psnr_one_camera"] >= 42.0, got
+
+
+def test_bake_keeps_the_photos_detail(figures):
+    cubic, linear = figures["cubic"], figures["linear"]
+    assert min(cubic["sharpness"].values()) >= 0.88, cubic["sharpness"]
+    # bilinear look-ups blur half a pixel on average: what the cubic ones win back
+    assert min(cubic["sharpness"].values()) >= min(linear["sharpness"].values()) + 0.05
+    assert cubic["psnr_seen_60"] >= linear["psnr_seen_60"] + 0.5
+
+
+def test_surface_no_camera_sees_is_filled_and_marked(scene, figures):
+    result, truth = figures["cubic_result"], scene.truth
+    source = result.source.ravel()[scene.surface.pixel]
+    # what the cameras truly cannot see got no photo's colour (grazing texels at silhouettes aside)
+    assert figures["cubic"]["unseen_not_marked"] <= 0.02
+    assert (source[truth.unseen] == SOURCE_FILLED).mean() >= 0.98
+    # and what one camera sees well is coloured by it
+    well = truth.seen & (truth.cos > 0.5)
+    for k in range(len(scene.cameras)):
+        only = well[k] & (truth.seen.sum(axis=0) == 1)
+        assert (source[only] == k + 1).mean() >= 0.98
