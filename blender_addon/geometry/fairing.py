@@ -36,30 +36,30 @@ def cotangent_weights(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     return edges, np.maximum(w, 1e-2 * max(float(np.median(w)), 1e-12))
 
 
-def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int = 2,
-         tol: float = 1e-9, max_iterations: int = 5000, weights: str = "uniform") -> tuple[np.ndarray, int]:
-    """New (n, 3) vertices where the ``free`` vertex indices solve Delta^order x = 0.
-
-    faces : (m, 3) every face touching a free vertex or a vertex adjacent to one (the rest of the
-        mesh does not influence the solution and may be left out).
-    Returns (vertices, CG iterations).
-    """
+def _fair(values: np.ndarray, positions: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int,
+          weights: str, mass: str, tol: float, max_iterations: int, start: str) -> tuple[np.ndarray, int]:
+    """Values (n,c) where the ``free`` vertices solve L^order-type equations on the mesh ``faces``
+    whose weights come from ``positions`` (n,3): order 1 L x = 0; order 2 L M^-1 L x = 0, with M the
+    vertices' summed weights (``mass`` "degree": the umbrella operator) or their lumped barycentric
+    areas ("area": the Laplace-Beltrami operator). ``start``: "values" (the free values given) or
+    "mean" (the fixed values' mean) for the conjugate gradients."""
     if order not in (1, 2):
         raise ValueError(f"order={order} but expected 1 (Laplacian) or 2 (bi-Laplacian)")
     if weights not in WEIGHTS:
         raise ValueError(f"weights={weights!r} but expected one of {WEIGHTS}")
-    vertices = np.array(vertices, dtype=np.float64)
+    values = np.array(values, dtype=np.float64)
     free = np.unique(np.asarray(free, dtype=np.int64))
+    faces = np.asarray(faces, dtype=np.int64)
     if len(free) == 0 or len(faces) == 0:
-        return vertices, 0
-    used, local_faces = np.unique(np.asarray(faces).ravel(), return_inverse=True)
+        return values, 0
+    used, local_faces = np.unique(faces.ravel(), return_inverse=True)
     local_faces = local_faces.reshape(-1, 3)
     n = len(used)
     free_local = np.searchsorted(used, free)
     if np.any(free_local >= n) or np.any(used[np.minimum(free_local, n - 1)] != free):
         raise ValueError("every free vertex must belong to one of the given faces")
     if weights == "cotangent":
-        edges, w = cotangent_weights(vertices[used], local_faces)
+        edges, w = cotangent_weights(positions[used], local_faces)
         rows = np.concatenate([edges[:, 0], edges[:, 1]])
         cols = np.concatenate([edges[:, 1], edges[:, 0]])
         ww = np.concatenate([w, w])
@@ -70,18 +70,35 @@ def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int =
         lap = GraphLaplacian.from_edges(n, topology.unique_edges(local_faces))
         K = CooMatrix.laplacian(lap)
         deg = lap.degree
+    if mass == "area":
+        area = topology.face_areas(positions[used], local_faces)
+        deg = np.bincount(local_faces.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
     # order 1: -K (positive definite on the free block); order 2: K D^-1 K, symmetric because the
-    # umbrella operator D^-1 K is multiplied by D
+    # operator D^-1 K is multiplied by D
     M = K.scale_rows(-np.ones(n)) if order == 1 else K @ K.scale_rows(1.0 / np.maximum(deg, 1e-300))
-    x = vertices[used]
+    x = values[used].reshape(n, -1)
     is_free = np.zeros(n, bool)
     is_free[free_local] = True
     fixed_local = np.nonzero(~is_free)[0]
     A = M.select(free_local, free_local)
     b = -M.select(free_local, fixed_local)(x[fixed_local])
-    u, iterations = conjugate_gradient(A, b, x[free_local], 1.0 / A.diagonal(), tol, max_iterations)
-    vertices[free] = u
-    return vertices, iterations
+    x0 = x[free_local] if start == "values" else np.broadcast_to(
+        x[fixed_local].mean(axis=0) if len(fixed_local) else 0.0, (len(free_local), x.shape[1])).copy()
+    u, iterations = conjugate_gradient(A, b, x0, 1.0 / A.diagonal(), tol, max_iterations)
+    values[free] = u.reshape(values[free].shape)
+    return values, iterations
+
+
+def fair(vertices: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int = 2,
+         tol: float = 1e-9, max_iterations: int = 5000, weights: str = "uniform") -> tuple[np.ndarray, int]:
+    """New (n, 3) vertices where the ``free`` vertex indices solve Delta^order x = 0.
+
+    faces : (m, 3) every face touching a free vertex or a vertex adjacent to one (the rest of the
+        mesh does not influence the solution and may be left out).
+    Returns (vertices, CG iterations).
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    return _fair(vertices, vertices, faces, free, order, weights, "degree", tol, max_iterations, "values")
 
 
 def fair_heights(uv: np.ndarray, heights: np.ndarray, faces: np.ndarray, free: np.ndarray, order: int = 2,
@@ -95,38 +112,9 @@ def fair_heights(uv: np.ndarray, heights: np.ndarray, faces: np.ndarray, free: n
     The faces must include every face touching a free vertex or a vertex next to one.
     Returns (heights, CG iterations).
     """
-    heights = np.array(heights, dtype=np.float64)
-    free = np.unique(np.asarray(free, dtype=np.int64))
-    faces = np.asarray(faces, dtype=np.int64)
-    if len(free) == 0 or len(faces) == 0:
-        return heights, 0
-    used, local_faces = np.unique(faces.ravel(), return_inverse=True)
-    local_faces = local_faces.reshape(-1, 3)
-    n = len(used)
-    free_local = np.searchsorted(used, free)
-    if np.any(free_local >= n) or np.any(used[np.minimum(free_local, n - 1)] != free):
-        raise ValueError("every free vertex must belong to one of the given faces")
-    flat = np.hstack([np.asarray(uv, dtype=np.float64)[used], np.zeros((n, 1))])
-    edges, w = cotangent_weights(flat, local_faces)
-    rows = np.concatenate([edges[:, 0], edges[:, 1]])
-    cols = np.concatenate([edges[:, 1], edges[:, 0]])
-    ww = np.concatenate([w, w])
-    deg = np.bincount(rows, weights=ww, minlength=n)
-    K = CooMatrix.build(np.concatenate([rows, np.arange(n)]), np.concatenate([cols, np.arange(n)]),
-                        np.concatenate([ww, -deg]), (n, n))
-    area = topology.face_areas(flat, local_faces)
-    mass = np.bincount(local_faces.ravel(), weights=np.repeat(area / 3.0, 3), minlength=n)
-    M = K.scale_rows(-np.ones(n)) if order == 1 else K @ K.scale_rows(1.0 / np.maximum(mass, 1e-300))
-    is_free = np.zeros(n, bool)
-    is_free[free_local] = True
-    fixed_local = np.nonzero(~is_free)[0]
-    h = heights[used]
-    A = M.select(free_local, free_local)
-    b = -M.select(free_local, fixed_local)(h[fixed_local])
-    x0 = np.full((len(free_local), 1), float(h[fixed_local].mean()) if len(fixed_local) else 0.0)
-    u, iterations = conjugate_gradient(A, b, x0, 1.0 / A.diagonal(), tol, max_iterations)
-    heights[free] = u.ravel()
-    return heights, iterations
+    flat = np.hstack([np.asarray(uv, dtype=np.float64), np.zeros((len(uv), 1))])
+    return _fair(np.asarray(heights, dtype=np.float64), flat, faces, free, order, "cotangent", "area", tol,
+                 max_iterations, "mean")
 
 
 def harmonic_fill(values: np.ndarray, faces: np.ndarray, free: np.ndarray) -> np.ndarray:
