@@ -94,7 +94,7 @@ def test_smoothing_a_clean_scan_does_not_slide_its_vertices():
     """A Poisson mesh of the true face (uneven triangles): the umbrella operator's tangential part
     slid vertices 0.2 mm on average (up to 0.5 mm) along the surface; moving along normals only keeps
     every vertex, and the colour and UVs it carries, at its surface point (issue 20)."""
-    from benchmarks.bench_holes import poisson_face_scan
+    from samples.holes import poisson_face_scan
     from blender_addon.geometry.smoothing import vertex_normals
 
     v, f = poisson_face_scan()
