@@ -105,19 +105,19 @@ def write_textured_model(d: Deliverable, name: str, vertices: np.ndarray, faces:
         d.log(f"source map {written['source_map'].name}: the camera each texel came from, 255 where none saw it")
     v = transform.points(vertices)
     normals = transform.directions(vertex_normals(vertices, faces))
+    matrix = f"file_from_world (row-major 4x4, world mm) {' '.join(f'{x:.9g}' for x in transform.matrix().ravel())}"
     if "obj" in formats:
         texture = f"../textures/{name}_albedo.png" if "png" in textures else f"../textures/{name}_albedo.exr"
         obj, mtl = write_obj(d.folder("models") / f"{name}.obj", v, faces, atlas.uv, atlas.faces,
-                             texture=texture, normals=normals)
+                             texture=texture, normals=normals, comments=(matrix,))
         written["obj"], written["mtl"] = obj, mtl
         d.log(f"model {obj.name}: {len(v)} vertices, {len(atlas.uv)} texture coordinates, {len(faces)} triangles")
     if "ply" in formats:
         colours = srgb_to_uint8(vertex_colours(atlas, image, len(v)))
-        matrix = " ".join(f"{x:.9g}" for x in transform.matrix().ravel())
         written["ply"] = write_ply(d.folder("models") / f"{name}.ply", v, faces, normals=normals, colors=colours,
                                    comments=("colmap-bridge textured mesh, vertex colours sRGB",
                                              f"scale {transform.scale} per world unit, up axis {transform.up_axis}",
-                                             f"file_from_world (row-major 4x4) {matrix}"))
+                                             matrix))
         d.log(f"model {written['ply'].name}: {len(v)} vertices with colours")
     return written
 

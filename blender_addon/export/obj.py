@@ -15,9 +15,10 @@ def _rows(fmt: str, values: np.ndarray) -> str:
 
 
 def obj_text(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, uv_faces: np.ndarray, *,
-             normals: np.ndarray | None = None, material: str = "texture", mtl_name: str | None = None) -> str:
+             normals: np.ndarray | None = None, material: str = "texture", mtl_name: str | None = None,
+             comments: tuple[str, ...] = ()) -> str:
     """OBJ text: v (n,3), vt (p,2) with v up, optional vn (n,3); faces (m,3) into v (and vn), uv_faces (m,3) into vt."""
-    head = "# colmap-bridge textured mesh\n"
+    head = "# colmap-bridge textured mesh\n" + "".join(f"# {c}\n" for c in comments)
     if mtl_name:
         head += f"mtllib {mtl_name}\n"
     parts = [head, _rows("v %.6f %.6f %.6f\n", vertices), _rows("vt %.7f %.7f\n", uv)]
@@ -42,11 +43,12 @@ def mtl_text(material: str, texture: str) -> str:
 
 
 def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, uv_faces: np.ndarray, *,
-              texture: str, normals: np.ndarray | None = None, material: str = "texture") -> tuple[Path, Path]:
+              texture: str, normals: np.ndarray | None = None, material: str = "texture",
+              comments: tuple[str, ...] = ()) -> tuple[Path, Path]:
     """Write ``path`` (.obj) and its .mtl beside it; ``texture`` is the image path relative to the .mtl."""
     path = Path(path)
     mtl = path.with_suffix(".mtl")
     atomic.write_text(mtl, mtl_text(material, texture))
     atomic.write_text(path, obj_text(vertices, faces, uv, uv_faces, normals=normals, material=material,
-                                     mtl_name=mtl.name))
+                                     mtl_name=mtl.name, comments=comments))
     return path, mtl

@@ -9,15 +9,17 @@ modified, results are new arrays):
 ``loop_stats(vertices, loop) -> LoopStats``
     edge_count, perimeter, area, diameter, mean_edge_length, max_edge_length.
 ``fill_holes(vertices, faces, options=HoleOptions(), progress=None) -> (vertices, faces, HoleReport)``
-    Liepa hole filling; the largest loop (outer border) stays open. New vertices and faces are
+    Liepa hole filling; the largest loop (outer border) stays open. Holes whose surroundings are a
+    height field over their plane are meshed in that plane and lifted by the thin-plate equation
+    (``height_patch``), the others faired in 3D. New vertices and faces are
     appended, grouped per hole (HoleRecord.first_vertex / first_face ranges). ``progress(fraction,
     message)`` is called between stages; returning False raises ``Cancelled``.
 ``clean_mesh(vertices, faces, options=CleanupOptions()) -> (vertices, faces, CleanupReport)``
     Merge duplicated vertices, drop degenerate, zero-area and duplicate faces, split
     non-manifold edges and bow-tie vertices, remove small islands. Vertices are renumbered.
 ``smooth(vertices, faces, preset=None, method=None, iterations=None, **options) -> (vertices, SmoothReport)``
-    Laplacian, Taubin (volume preserving) or bilateral normal filtering; legacy ``ftype``
-    presets 0 (light) and 2 (aggressive), see ``smoothing``.
+    Laplacian, Taubin (volume preserving) or bilateral normal filtering, vertices moving along
+    their normals; legacy ``ftype`` presets 0 (light) and 2 (aggressive), see ``smoothing``.
 ``punch_holes(vertices, faces, centres, diameters) -> faces``
     Remove the faces around points (fixtures, trimming).
 """

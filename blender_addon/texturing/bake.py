@@ -295,7 +295,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     timings: dict[str, float] = {}
     cpu_timings: dict[str, float] = {}
     clock, cpu_clock = time.perf_counter(), time.process_time()
-    n_stages = len(cameras) + 4
+    n_stages = len(cameras) + 5
 
     def stage(done: int, name: str) -> None:
         nonlocal clock, cpu_clock
@@ -315,10 +315,11 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
     flat = face_normals(vertices, outward)
     flat = (flat / np.maximum(np.linalg.norm(flat, axis=1, keepdims=True), 1e-30)).astype(np.float32)[surface.triangle]
+    stage(1, "z-buffers and orientation")
     samples = []
     for k, (dm, photo) in enumerate(zip(depth_maps, photos)):
         samples.append(sample_camera(dm, np.asarray(photo), surface, normals, flat, options, reference))
-        stage(k + 1, f"sample {dm.camera.name}")
+        stage(k + 2, f"sample {dm.camera.name}")
     del depth_maps
     _apply_sharpness(samples, options)
     stride = fit_stride(n_texels)
@@ -328,12 +329,12 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     if options.level_global and len(samples) > 1:
         gains = level_global(samples, pairs)
     after_global = _disagreement(samples, pairs)
-    stage(len(cameras) + 1, "level global")
+    stage(len(cameras) + 2, "level global")
     local = [0.0] * len(samples)
     if options.level_local and len(samples) > 1:
         local = level_local(samples, surface, faces, len(vertices), options)
     after_local = _disagreement(samples, pairs)
-    stage(len(cameras) + 2, "level local")
+    stage(len(cameras) + 3, "level local")
     colour, total = _blend(samples, n_texels)
     seen = total > 0
     best = np.zeros(n_texels, np.float32)
@@ -342,7 +343,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         wins = s.weight > best[s.texel]
         best[s.texel[wins]] = s.weight[wins]
         source_of[s.texel[wins]] = k + 1
-    stage(len(cameras) + 3, "blend")
+    stage(len(cameras) + 4, "blend")
     if seen.any() and not seen.all():
         colour[~seen] = _fill_unseen(vertices, faces, surface, colour, seen, options)
     r = surface.resolution
@@ -358,7 +359,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         image, grown = dilate(image, chart, options.padding)
         # Beyond the gutter: a coarse continuation, so mip-maps do not pull in black.
         image = push_pull(image, grown, skip_levels=BACKGROUND_SKIP_LEVELS)
-    stage(len(cameras) + 4, "fill")
+    stage(len(cameras) + 5, "fill")
     stats = {
         "resolution": r,
         "chart_texels": int(n_texels),
