@@ -4,9 +4,11 @@ from pathlib import Path
 
 import pytest
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
-WILLSON = SHARED / "tsai-willson"
-MIDDLEBURY = SHARED / "middlebury" / "dinoSparseRing"
+# Tests read only what the repository carries (tests/data, each folder with its PROVENANCE), never ../shared.
+DATA = Path(__file__).resolve().parent / "data"
+WILLSON = DATA / "tsai-willson"
+MIDDLEBURY = DATA / "middlebury" / "dinoSparseRing"
+CONES = DATA / "middlebury-cones"
 # Willson's files do not give the image height; the calibration points span rows 67-438 of a 576-pixel-wide frame.
 WILLSON_HEIGHT = 480
 
