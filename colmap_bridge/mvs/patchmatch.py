@@ -22,6 +22,7 @@ from ..validation import at_least, check_fields, image_size, positive, require, 
 from ..workspace import DenseWorkspace, View, shift_half_pixel
 from ..workspace.config import PATCH_MATCH_CFG
 from . import kernel
+from .bounds import hull_bounds
 
 
 class Backend(StrEnum):
@@ -188,6 +189,9 @@ class CpuPatchMatch:
         Kinv = np.linalg.inv(ref.K)
         dmin, dmax = _depth_range(self.rec, ref, o)
         h, w = ref.image.shape
+        bounds = hull_bounds(self.ws, ref_name, (h, w))  # the visual hull's per-pixel range, if any
+        if bounds is not None:
+            active, dmin, dmax = bounds.narrow(active, dmin, dmax, fixed=o.depth_min is not None)
         src_depths = np.zeros((len(srcs), h, w), dtype=np.float32)
         if geometric:
             for i, s in enumerate(srcs):
@@ -200,6 +204,8 @@ class CpuPatchMatch:
             d0 = np.zeros((h, w))
             n0 = np.zeros((3, h, w))
             kernel.initialise(o.seed + 1, h, w, active & ~seeded, Kinv, dmin, dmax, d0, n0)
+            if bounds is not None:
+                bounds.spread(d0, dmin, dmax)
             depth = np.where(seeded, depth, d0)
             normal = np.where(seeded[None], normal, n0)
             iterations, first_it = o.geom_iterations, o.num_iterations
@@ -207,6 +213,8 @@ class CpuPatchMatch:
             depth = np.zeros((h, w))
             normal = np.zeros((3, h, w))
             kernel.initialise(o.seed, h, w, active, Kinv, dmin, dmax, depth, normal)
+            if bounds is not None:
+                bounds.spread(depth, dmin, dmax)
             iterations, first_it = o.num_iterations, 0
             if o.coarse_iterations > 0 and max(h, w) >= o.coarse_min_size:
                 coarse = self._coarse(max(h, w))
@@ -228,6 +236,8 @@ class CpuPatchMatch:
         if o.polish_step > 0 and geometric == o.geom_consistency:  # only the pass whose maps are the result
             kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, ref.K, Kinv, Ks, Rs, ts,
                           o.polish_radius, o.sigma_color, o.spatial_sigma, o.polish_step)
+        if bounds is not None:
+            depth = bounds.clip(depth)
         if o.filter:
             depth = self._filter(ref, Kinv, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs,
                                  src_depths if geometric else None)

@@ -22,6 +22,7 @@ from ..mvs.registry import matcher as registered
 from ..progress import Progress, Steps
 from ..report.build import build_report
 from ..rig.capture import Capture, CaptureFrame, CaptureOptions
+from ..volume import stage as hull_stage
 from ..workspace import DenseWorkspace
 from ..workspace.config import FUSION_CFG, PATCH_MATCH_CFG
 from .options import ReconstructOptions
@@ -52,7 +53,7 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     ws = DenseWorkspace(ws_path)
     runner = StageRunner(folder, force=options.force if isinstance(options.force, bool) else set(options.force),
                          cancel=cancel, log=lambda msg: log(f"frame {frame.key}: {msg}"))
-    stages = ["import"] + list(matchers) + ["fusion", "cleanup", "mesh", "report"]
+    stages = ["import"] + _hull_stages(options) + list(matchers) + ["fusion", "cleanup", "mesh", "report"]
     steps = Steps(progress, f"frame {frame.key}", len(stages), "stage")
 
     # --- import: calibrated rig + this frame's images -> COLMAP workspace with sparse points
@@ -68,6 +69,16 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
                         ws_path / "workspace.json"])
     steps.advance()
     ws_inputs = [ws_path / "images", ws_path / "sparse", ws_path / PATCH_MATCH_CFG]
+
+    # --- silhouettes -> visual hull, and the matchers' per-pixel depth bounds
+    for name in _hull_stages(options):
+        steps.start(name)
+        runner.run(name, lambda resume: _hull(capture, ws, folder, options),
+                   inputs=ws_inputs + [ws_path / "workspace.json"] + _mask_inputs(options),
+                   params={"hull": asdict(options.hull), "max_image_size": options.patchmatch.max_image_size},
+                   outputs=lambda: hull_stage.stage_outputs(ws, folder))
+        steps.advance()
+    ws_inputs = ws_inputs + _hull_inputs(ws, options, "bound_depths")
 
     # --- dense matching, one stage per matcher
     for name in matchers:
@@ -92,7 +103,8 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     steps.start("cleanup")
     fused = folder / "fused.ply"
     runner.run("cleanup", lambda resume: _cleanup(ws, raw, fused, options),
-               inputs=[raw, Path(f"{raw}.vis"), ws_path / "sparse"], params=asdict(options.cleanup),
+               inputs=[raw, Path(f"{raw}.vis"), ws_path / "sparse"] + _hull_inputs(ws, options, "filter_points"),
+               params=asdict(options.cleanup) | _hull_params(options, "filter_points"),
                outputs=[fused, Path(f"{fused}.vis")])
     steps.advance()
 
@@ -100,14 +112,15 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     steps.start("mesh")
     mesh = folder / "mesh.ply"
     runner.run("mesh", lambda resume: _mesh(ws, fused, mesh, options),
-               inputs=[fused, ws_path / "sparse"], params=asdict(options.meshing), outputs=[mesh])
+               inputs=[fused, ws_path / "sparse"] + _hull_inputs(ws, options, "trim_mesh"),
+               params=asdict(options.meshing) | _hull_params(options, "trim_mesh"), outputs=[mesh])
     steps.advance()
 
     # --- report
     steps.start("report")
     stats = {r.name: r.stats for r in runner.results}
     report_inputs = ([fused, Path(f"{fused}.vis"), mesh, ws_path / "sparse"] + map_inputs
-                     + ([gt_mesh] if gt_mesh else []))
+                     + ([gt_mesh] if gt_mesh else []) + _hull_inputs(ws, options))
     runner.run("report", lambda resume: _report(folder, ws, matchers, stats, up, gt_mesh, options, frame.key),
                inputs=report_inputs, params={"report": asdict(options.report), "gt": str(gt_mesh) if gt_mesh else None,
                                              "up": [float(u) for u in up]},
@@ -148,13 +161,60 @@ def _fusion(ws: Path, raw: Path, matchers: tuple[str, ...], options: Reconstruct
 
 
 def _cleanup(ws: DenseWorkspace, raw: Path, fused: Path, options: ReconstructOptions) -> dict:
-    cloud, stats = clean_cloud(read_fused(raw), ws.centres(), options.cleanup)
+    cloud, hull_stats = _hull_filter(ws, read_fused(raw), options)
+    cloud, stats = clean_cloud(cloud, ws.centres(), options.cleanup)
     write_fused(fused, cloud)
-    return stats
+    return stats | hull_stats
 
 
 def _mesh(ws: DenseWorkspace, fused: Path, mesh: Path, options: ReconstructOptions) -> dict:
-    return mesh_cloud(fused, mesh, ws.stereo_views(), options.meshing)
+    return mesh_cloud(fused, mesh, ws.stereo_views(), options.meshing) | _hull_trim(ws, mesh, options)
+
+
+# --- the visual hull's stage and uses (volume/stage.py); each use is off when its switch is, or when
+# the frame's silhouettes gave no hull
+def _hull_stages(options: ReconstructOptions) -> list[str]:
+    return ["hull"] if options.hull.enabled else []
+
+
+def _hull_inputs(ws: DenseWorkspace, options: ReconstructOptions, use: str | None = None) -> list[Path]:
+    """What a stage reads of the hull stage's files (nothing when the hull or this use is off)."""
+    if not options.hull.enabled or (use is not None and not getattr(options.hull, use)):
+        return []
+    return hull_stage.stage_outputs(ws, ws.path.parent)
+
+
+def _mask_inputs(options: ReconstructOptions) -> list[Path]:
+    return [Path(options.hull.mask_dir)] if options.hull.enabled and options.hull.mask_dir else []
+
+
+def _hull_params(options: ReconstructOptions, use: str) -> dict:
+    return {f"hull_{use}": options.hull.enabled and getattr(options.hull, use),
+            "hull_tolerance_mm": options.hull.tolerance_mm}
+
+
+def _hull(capture: Capture, ws: DenseWorkspace, folder: Path, options: ReconstructOptions) -> dict:
+    cameras = {c.name: c for c in capture.rig.cameras}
+    return hull_stage.run_hull_stage(ws, folder, options.hull, cameras=cameras,
+                                     max_image_size=options.patchmatch.max_image_size)
+
+
+def _frame_hull(ws: DenseWorkspace, options: ReconstructOptions, use: str):
+    if not (options.hull.enabled and getattr(options.hull, use)):
+        return None
+    return hull_stage.load_workspace_hull(ws, options.hull)
+
+
+def _hull_filter(ws: DenseWorkspace, cloud, options: ReconstructOptions):
+    hull = _frame_hull(ws, options, "filter_points")
+    if hull is None:
+        return cloud, {}
+    return hull_stage.filter_cloud(hull, cloud, options.hull.tolerance_mm)
+
+
+def _hull_trim(ws: DenseWorkspace, mesh: Path, options: ReconstructOptions) -> dict:
+    hull = _frame_hull(ws, options, "trim_mesh")
+    return {} if hull is None else hull_stage.trim_mesh_file(hull, mesh, options.hull.tolerance_mm)
 
 
 def _report(folder: Path, ws: DenseWorkspace, matchers, stats: dict, up, gt_mesh, options: ReconstructOptions,

@@ -15,9 +15,10 @@ from ..mvs.registry import MATCHER_NAMES, parse_matchers
 from ..mvs.registry import matcher as registered
 from ..mvs.seedgrow import SeedGrowOptions
 from ..report.build import ReportOptions
+from ..volume.stage import HullStageOptions
 from ..validation import check_fields, image_size, positive, require
 
-STAGES = ("import",) + MATCHER_NAMES + ("fusion", "cleanup", "mesh", "report")
+STAGES = ("import", "hull") + MATCHER_NAMES + ("fusion", "cleanup", "mesh", "report")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,6 +34,8 @@ class ReconstructOptions:
     # one field per matcher, named as the registry names it
     patchmatch: PatchMatchOptions = field(default_factory=PatchMatchOptions)
     seedgrow: SeedGrowOptions = field(default_factory=SeedGrowOptions)
+    # silhouettes -> visual hull (hull.ply), and what it is used for (volume/stage.py)
+    hull: HullStageOptions = field(default_factory=HullStageOptions)
     fusion: FusionOptions = field(default_factory=FusionOptions)
     cleanup: CleanupOptions = field(default_factory=CleanupOptions)
     meshing: MeshingOptions = field(default_factory=MeshingOptions)

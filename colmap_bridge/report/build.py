@@ -124,6 +124,7 @@ def build_report(frame_dir: Path, workspace: str | Path | DenseWorkspace, matche
     depth_stats, pics, maps = _depth_section(ws, stereo, matchers)
     coverage, cov_pics = _coverage(ws, stereo, maps, matchers, vertices, faces)
     pics |= cov_pics
+    pics |= pictures.silhouette_pictures(ws, stereo)
     forward = np.mean([v.R[2] for v in stereo], axis=0)
     frame = pictures.front_frame(np.asarray(up, float), forward)
     d, _ = cKDTree(cloud.xyz).query(cloud.xyz, k=9, workers=-1)
@@ -141,6 +142,8 @@ def build_report(frame_dir: Path, workspace: str | Path | DenseWorkspace, matche
         "mesh": mesh_stats | _triangle_quality(vertices, faces),
         "coverage": coverage,
     }
+    if "hull" in stage_stats:
+        report["hull"] = stage_stats["hull"]
     meshed = [c["meshed_pct_of_matched"] for c in coverage.values()]
     report["quality"] = {
         "fused_points": len(cloud), "mesh_faces": int(len(faces)),

@@ -53,3 +53,19 @@ def front_heatmap(points: np.ndarray, values: np.ndarray, frame: np.ndarray, max
         path = Path(tmp) / "view.png"
         cloud_heatmap(path, np.asarray(points) @ frame.T, np.asarray(values), max_mm=max_value, size=480)
         return path.read_bytes()
+
+
+def silhouette_pictures(ws, views) -> dict[str, bytes]:
+    """Each saved silhouette (the ``hull`` stage's) over its image: background tinted, outline drawn,
+    so a silhouette that cuts into the subject shows at a glance. None when the frame has no hull."""
+    from ..volume.silhouettes import overlay
+    from ..volume.stage import saved_silhouette
+    from ..volume.workspace import read_image
+
+    out = {}
+    for view in views:
+        sil = saved_silhouette(ws, view.name)
+        if sil is not None:
+            out[f"silhouette {Path(view.name).stem}"] = png(thumbnail(overlay(read_image(ws, view.name), sil),
+                                                                      nearest=False))
+    return out

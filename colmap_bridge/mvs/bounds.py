@@ -1,0 +1,73 @@
+"""Per-pixel depth bounds for the matchers, from the visual hull (the ``hull`` stage writes them).
+
+A pixel whose ray misses the dilated hull sees no subject: the matcher skips it. Elsewhere the
+search starts inside the ray's (near, far) and whatever ends outside it is dropped. Without a
+bounds file a matcher runs exactly as before.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..volume.workspace import read_depth_bounds
+
+
+@dataclass
+class DepthBounds:
+    near: np.ndarray  # (H, W) mm; 0 where the ray misses the hull
+    far: np.ndarray
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.far > 0
+
+    def narrow(self, active: np.ndarray, dmin: float, dmax: float, fixed: bool) -> tuple[np.ndarray, float, float]:
+        """Pixels to match and the image's depth range: the hull's range replaces the one guessed from
+        sparse points (which may cut the subject), and narrows a range the user gave (``fixed``)."""
+        active = active & self.hit
+        if not active.any():
+            return active, dmin, dmax
+        lo, hi = float(self.near[active].min()), float(self.far[active].max())
+        if fixed:
+            lo, hi = max(lo, dmin), min(hi, dmax)
+            if hi <= lo:
+                return np.zeros_like(active), dmin, dmax
+        return active, max(lo, 1e-3), hi
+
+    def spread(self, depth: np.ndarray, dmin: float, dmax: float) -> None:
+        """Random depths drawn over (dmin, dmax) moved into each pixel's own range, in place."""
+        set_ = (depth > 0) & self.hit
+        u = (depth[set_] - dmin) / max(dmax - dmin, 1e-12)
+        depth[set_] = self.near[set_] + np.clip(u, 0.0, 1.0) * (self.far[set_] - self.near[set_])
+
+    def clip(self, depth: np.ndarray) -> np.ndarray:
+        """Depths outside their pixel's range set to 0 (no depth)."""
+        ok = self.hit & (depth >= self.near) & (depth <= self.far)
+        return np.where(ok, depth, 0.0)
+
+
+def _resample(near: np.ndarray, far: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds at another image size, widened so that each pixel's range holds its neighbours' (the
+    coarse level's pixel covers several of the full size's)."""
+    h, w = shape
+    big = np.float32(np.finfo(np.float32).max)
+    n = np.where(far > 0, near, big).astype(np.float32)
+    f = far.astype(np.float32)
+    kernel = np.ones((3, 3), np.uint8)
+    n = cv2.resize(cv2.erode(n, kernel), (w, h), interpolation=cv2.INTER_NEAREST)
+    f = cv2.resize(cv2.dilate(f, kernel), (w, h), interpolation=cv2.INTER_NEAREST)
+    miss = (f <= 0) | (n >= big)
+    return np.where(miss, 0.0, n), np.where(miss, 0.0, f)
+
+
+def hull_bounds(ws, name: str, shape: tuple[int, int]) -> DepthBounds | None:
+    """The bounds of image ``name`` at ``shape`` (H, W), or None when the workspace has none."""
+    b = read_depth_bounds(ws, name)
+    if b is None:
+        return None
+    near, far = b
+    if near.shape != tuple(shape):
+        near, far = _resample(near, far, shape)
+    return DepthBounds(near.astype(np.float64), far.astype(np.float64))
