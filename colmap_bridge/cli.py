@@ -158,6 +158,7 @@ def _reconstruct_options(args, *, force: bool | tuple[str, ...] | None = None):
                                  gt=None if args.gt == "none" else args.gt, force=force)
     if args.poisson_depth:
         options = replace(options, meshing=replace(options.meshing, depth=args.poisson_depth))
+    options = replace(options, hull=_hull_options(args))
     return options.validate()
 
 
@@ -248,6 +249,56 @@ def _reconstruct_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--poisson-depth", type=int, help="Poisson octree depth (default: from point spacing)")
     p.add_argument("--allow-invalid-rig", action="store_true", help="reconstruct even when the rig report has errors")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    _hull_args(p)
+
+
+def _hull_args(p: argparse.ArgumentParser, *, stage: bool = True) -> None:
+    g = p.add_argument_group("silhouettes and visual hull")
+    g.add_argument("--silhouettes", choices=["auto", "threshold", "masks", "none"], default="auto",
+                   help="auto (default): the masks given or named by workspace.json, else a dark backdrop's threshold "
+                        "in the images that show one; none: no hull" + (" stage" if stage else ""))
+    g.add_argument("--mask-dir", help="masks of the capture's images in COLMAP's convention (<dir>/<image name>.png, "
+                                      "0 = background); undistorted like the images")
+    g.add_argument("--backdrop-threshold", type=float, help="0..1 on the brightest channel (default: per image)")
+    g.add_argument("--dilate-px", type=int, default=10)
+    g.add_argument("--erode-px", type=int, default=7)
+    g.add_argument("--hull-voxel", type=float, help="mm (default: four pixel footprints)")
+    g.add_argument("--hull-tolerance", type=float, help="mm the hull is dilated by for every use (default: 2 voxels)")
+    g.add_argument("--no-hull-bounds", action="store_true", help="do not bound the matchers' depths by the hull")
+    if stage:
+        g.add_argument("--no-hull-filter", action="store_true", help="keep fused points outside the hull")
+        g.add_argument("--no-hull-trim", action="store_true", help="keep mesh faces outside the hull")
+
+
+def _hull_options(args):
+    from .volume.stage import HullStageOptions
+
+    return HullStageOptions(silhouettes=args.silhouettes, mask_dir=args.mask_dir, threshold=args.backdrop_threshold,
+                            dilate_px=args.dilate_px, erode_px=args.erode_px, voxel_mm=args.hull_voxel,
+                            tolerance_mm=args.hull_tolerance, bound_depths=not args.no_hull_bounds,
+                            filter_points=not getattr(args, "no_hull_filter", False),
+                            trim_mesh=not getattr(args, "no_hull_trim", False)).validate()
+
+
+def cmd_hull(args) -> int:
+    from .rig.capture import load_capture
+    from .volume.stage import MESH, run_hull_stage
+    from .workspace import DenseWorkspace
+
+    options = _hull_options(args)
+    ws = DenseWorkspace(args.workspace)
+    cameras = None
+    if args.capture:
+        cameras = {c.name: c for c in load_capture(args.capture, _capture_options(args)).rig.cameras}
+    out = args.output or args.workspace.parent
+    out.mkdir(parents=True, exist_ok=True)
+    stats = run_hull_stage(ws, out, options, cameras=cameras, max_image_size=size_or_none(args.max_image_size))
+    if stats["silhouettes"] < 2:
+        print(f"no hull: {stats['silhouettes']} image(s) with a silhouette (source {stats['source']})", file=sys.stderr)
+        return 0
+    print(f"hull: {stats['silhouettes']} silhouettes ({stats['source']}, {stats['border_cut']} cut by the border), "
+          f"voxel {stats['voxel_mm']:.3g} mm -> {out / MESH}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -295,6 +346,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="recompute maps that already exist")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_patch_match)
+
+    p = sub.add_parser("hull", help="silhouettes of a dense workspace's images -> visual hull (hull.ply) and the "
+                                    "matchers' per-pixel depth bounds")
+    p.add_argument("workspace", type=Path)
+    p.add_argument("-o", "--output", type=Path, help="folder for hull.ply (default: the workspace's parent)")
+    p.add_argument("--capture", type=Path, help="the capture the workspace came from: its calibration undistorts "
+                                                "--mask-dir's masks like the images")
+    p.add_argument("--max-image-size", type=int, help="size the matchers will run at (for the depth bounds)")
+    _hull_args(p, stage=False)
+    _reader_args(p, frames=False)
+    p.set_defaults(func=cmd_hull)
 
     p = sub.add_parser("seed-grow", help="seed-and-grow depth maps for the vertical stereo pairs of a dense workspace")
     p.add_argument("workspace", type=Path)

@@ -157,3 +157,15 @@ def test_trim_mesh_and_hull_ply(sphere_hull, tmp_path):
     path = write_hull_mesh(tmp_path / "hull.ply", hull)
     hv, hf = read_mesh(path)
     assert edges_shared_twice(hf) and len(hv) == len(hull.mesh()[0])
+
+
+@pytest.mark.parametrize("voxel", [2.0, 2.345714425724099, 3.3])
+def test_a_hull_that_reaches_the_working_box_is_closed_at_every_dilation(voxel):
+    # a few cameras on one side: the hull runs into the working box behind the subject, where the
+    # dilated hull's surface is the dilated box; any voxel size (not only binary fractions) closes it
+    cams = ring(3, 400.0, 160, 400.0)[:2]
+    scene = Sphere(CENTRE, RADIUS)
+    hull = visual_hull(cams, [scene.silhouette(c) for c in cams], LO, HI, HullOptions(voxel_mm=voxel))
+    for offset in (0.0, 0.5 * hull.tolerance_mm, hull.tolerance_mm):
+        _, faces = hull.mesh(offset)
+        assert len(faces) and edges_shared_twice(faces), offset

@@ -7,7 +7,7 @@ import pytest
 
 from colmap_bridge.contract import image_names, manifest
 from colmap_bridge.errors import WorkspaceError
-from colmap_bridge.mvs.registry import MATCHER_NAMES, MATCHERS, covered, parse_matchers
+from colmap_bridge.mvs.registry import DEFAULT_MATCHERS, MATCHER_NAMES, MATCHERS, covered, parse_matchers
 from colmap_bridge.mvs.seedgrow.views import WorkspaceViews
 from colmap_bridge.progress import Steps, TqdmProgress, Update
 from colmap_bridge.workspace import (DenseWorkspace, WorkingVolume, matching_size, read_fusion_cfg,
@@ -88,7 +88,9 @@ def test_workspace_json_round_trips_and_bad_fields_are_named(small_workspace, tm
 
 def test_registry_says_which_images_each_matcher_covers(small_workspace, tmp_path):
     ws = DenseWorkspace(small_workspace.workspace)
-    assert MATCHER_NAMES == ("patchmatch", "seedgrow") and parse_matchers(None) == MATCHER_NAMES
+    assert MATCHER_NAMES == ("patchmatch", "seedgrow", "carve") and parse_matchers(None) == DEFAULT_MATCHERS
+    assert DEFAULT_MATCHERS == ("patchmatch", "seedgrow")  # carving runs only when named
+    assert MATCHERS["carve"].covers(ws) == list(ws.stereo_images) and MATCHERS["carve"].fallback
     assert MATCHERS["patchmatch"].covers(ws) == list(ws.sources)  # every stereo image with sources
     stereo = {ws.image_name("000", c) for c in ("1A", "1B", "2A", "2B")}
     assert set(MATCHERS["seedgrow"].covers(ws)) == stereo  # both cameras of each vertical pair
@@ -96,7 +98,7 @@ def test_registry_says_which_images_each_matcher_covers(small_workspace, tmp_pat
     files = MATCHERS["seedgrow"].map_files(ws, ws.image_name("000", "1A"))
     assert [p.relative_to(ws.path).parts[1] for p in files] == ["depth_maps", "normal_maps", "confidence_maps"]
     assert all(p.name.endswith(".seedgrow.bin") for p in files)
-    assert len(covered(ws, MATCHER_NAMES)) == len(ws.sources) + 4
+    assert len(covered(ws, DEFAULT_MATCHERS)) == len(ws.sources) + 4
     # a rig whose second pair is gone: seed-and-grow covers only the paired cameras, PatchMatch still all
     copy = shutil.copytree(small_workspace.workspace, tmp_path / "ws")
     doc = json.loads((copy / "workspace.json").read_text())

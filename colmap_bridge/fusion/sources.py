@@ -62,16 +62,35 @@ def load_source(ws: DenseWorkspace, image: str, matcher: str) -> SourceMaps:
     return SourceMaps(depth, normal, confidence)
 
 
+def _yield_to_stereo(maps: dict[str, SourceMaps]) -> dict[str, int]:
+    """A fallback matcher's pixels (space carving) go where another matcher gave that pixel a depth:
+    stereo wins wherever it answers, the fallback fills only what it left empty. In place."""
+    stats = {}
+    answered = None
+    for m, s in maps.items():
+        if not registered(m).fallback:
+            answered = (s.depth > 0) if answered is None else (answered | (s.depth > 0))
+    for m, s in maps.items():
+        if registered(m).fallback and answered is not None:
+            if answered.shape != s.depth.shape:
+                raise WorkspaceError(f"{m} maps are {s.depth.shape[::-1]} pixels, the stereo maps "
+                                     f"{answered.shape[::-1]}; run all at the same image size", field="max_image_size")
+            taken = answered & (s.depth > 0)
+            s.depth[taken] = 0
+            stats[f"{m}_left_to_stereo"] = int(taken.sum())
+    return stats
+
+
 def combine(maps: dict[str, SourceMaps], options: CombineOptions) -> tuple[dict[str, SourceMaps], dict[str, int]]:
     """One camera's maps per matcher -> the maps to fuse, and how many pixels each rule dropped."""
     out = {m: SourceMaps(s.depth.copy(), s.normal.copy(), s.confidence) for m, s in maps.items()}
-    stats = {}
+    stats = _yield_to_stereo(out)
     rated = {m: s for m, s in out.items() if s.confidence is not None}
     for m, s in rated.items():
         low = (s.depth > 0) & (s.confidence < options.min_confidence)
         s.depth[low] = 0
         stats[f"{m}_low_confidence"] = int(low.sum())
-    for r, sure_maps in rated.items():
+    for r, sure_maps in ((r, s) for r, s in rated.items() if not registered(r).fallback):
         for m, s in out.items():
             if s.confidence is not None:
                 continue

@@ -19,9 +19,11 @@ from .patchmatch import PatchMatchOptions, patch_match
 from .seedgrow import SeedGrowOptions, seed_grow
 from .seedgrow.outputs import KIND as SEEDGROW_KIND
 from .seedgrow.views import paired_images
+from ..volume.matcher import KIND as CARVE_KIND, CarveMatcherOptions, run_carve
 
 PATCHMATCH = "patchmatch"
 SEEDGROW = "seedgrow"
+CARVE = "carve"
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,12 @@ class Matcher:
     run: Callable[..., dict]
     # files beyond its maps that a run writes (the stage runner digests them)
     extra_outputs: Callable[[DenseWorkspace], list[Path]] = lambda ws: []
+    # files beyond the workspace's images, model and stereo config that a run reads
+    extra_inputs: Callable[[DenseWorkspace], list[Path]] = lambda ws: []
+    # run when no matchers are named (an optional matcher runs only when asked for)
+    default: bool = True
+    # a last resort: fusion keeps its pixel only where no other matcher gave that pixel a depth
+    fallback: bool = False
 
     def map_files(self, ws: DenseWorkspace, image: str) -> list[Path]:
         """Depth, normal (and confidence) map of ``image``."""
@@ -60,13 +68,22 @@ def _run_seedgrow(workspace: Path, options: SeedGrowOptions, *, resume: bool, pr
     return {}
 
 
+def _run_carve(workspace: Path, options: CarveMatcherOptions, *, resume: bool, progress: Progress | None,
+               cancel: CancelToken) -> dict:
+    return run_carve(workspace, options, resume=resume, progress=progress, cancel=cancel)
+
+
 MATCHERS: dict[str, Matcher] = {
     PATCHMATCH: Matcher(PATCHMATCH, PatchMatchOptions, "geometric", False,
                         covers=lambda ws: list(ws.sources), run=_run_patchmatch),
     SEEDGROW: Matcher(SEEDGROW, SeedGrowOptions, SEEDGROW_KIND, True, covers=paired_images, run=_run_seedgrow,
                       extra_outputs=lambda ws: sorted((ws.path / "stereo" / SEEDGROW_KIND).glob("*.ply"))),
+    # space carving inside the visual hull (volume/matcher.py): every stereo image, low confidence
+    CARVE: Matcher(CARVE, CarveMatcherOptions, CARVE_KIND, True, covers=lambda ws: list(ws.stereo_images),
+                   run=_run_carve, extra_inputs=lambda ws: [ws.path / "hull"], default=False, fallback=True),
 }
 MATCHER_NAMES = tuple(MATCHERS)
+DEFAULT_MATCHERS = tuple(n for n, m in MATCHERS.items() if m.default)
 
 
 def matcher(name: str) -> Matcher:
@@ -78,9 +95,9 @@ def matcher(name: str) -> Matcher:
 
 
 def parse_matchers(text: str | tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
-    """'patchmatch,seedgrow' (or a sequence) -> a checked tuple; None = every matcher."""
+    """'patchmatch,seedgrow' (or a sequence) -> a checked tuple; None = every default matcher."""
     if text is None:
-        return MATCHER_NAMES
+        return DEFAULT_MATCHERS
     names = tuple(n.strip() for n in (text.split(",") if isinstance(text, str) else text) if n.strip())
     unknown = [n for n in names if n not in MATCHERS]
     if unknown or not names:

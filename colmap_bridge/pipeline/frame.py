@@ -86,7 +86,7 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
         m, matcher_options = registered(name), options.matcher_options(name)
         runner.run(name, lambda resume: m.run(ws_path, matcher_options, resume=resume, progress=progress,
                                               cancel=cancel),
-                   inputs=ws_inputs, params=asdict(matcher_options), outputs=lambda: m.outputs(ws))
+                   inputs=ws_inputs + m.extra_inputs(ws), params=asdict(matcher_options), outputs=lambda: m.outputs(ws))
         steps.advance()
 
     # --- fusion of every matcher's maps in one stereo_fusion call, then cleanup

@@ -15,6 +15,7 @@ from ..mvs.registry import MATCHER_NAMES, parse_matchers
 from ..mvs.registry import matcher as registered
 from ..mvs.seedgrow import SeedGrowOptions
 from ..report.build import ReportOptions
+from ..volume.matcher import CarveMatcherOptions
 from ..volume.stage import HullStageOptions
 from ..validation import check_fields, image_size, positive, require
 
@@ -24,7 +25,7 @@ STAGES = ("import", "hull") + MATCHER_NAMES + ("fusion", "cleanup", "mesh", "rep
 @dataclass(frozen=True, kw_only=True)
 class ReconstructOptions:
     frames: tuple[str, ...] | None = None  # frame keys; None = all
-    matchers: tuple[str, ...] | None = None  # None = every matcher (mvs/registry.py)
+    matchers: tuple[str, ...] | None = None  # None = every default matcher (mvs/registry.py)
     # downscale images to this for matching and fusion (the fast preset); None = full resolution
     max_image_size: int | None = None
     reader: ReaderOptions = field(default_factory=ReaderOptions)
@@ -34,6 +35,7 @@ class ReconstructOptions:
     # one field per matcher, named as the registry names it
     patchmatch: PatchMatchOptions = field(default_factory=PatchMatchOptions)
     seedgrow: SeedGrowOptions = field(default_factory=SeedGrowOptions)
+    carve: CarveMatcherOptions = field(default_factory=CarveMatcherOptions)  # optional: only when named
     # silhouettes -> visual hull (hull.ply), and what it is used for (volume/stage.py)
     hull: HullStageOptions = field(default_factory=HullStageOptions)
     fusion: FusionOptions = field(default_factory=FusionOptions)
@@ -72,6 +74,7 @@ class ReconstructOptions:
         size = self.max_image_size
         return replace(self, patchmatch=replace(self.patchmatch, max_image_size=size),
                        seedgrow=replace(self.seedgrow, max_image_size=size),
+                       carve=replace(self.carve, max_image_size=size),
                        fusion=replace(self.fusion, max_image_size=size))
 
     def to_dict(self) -> dict:
