@@ -169,3 +169,21 @@ def test_a_hull_that_reaches_the_working_box_is_closed_at_every_dilation(voxel):
     for offset in (0.0, 0.5 * hull.tolerance_mm, hull.tolerance_mm):
         _, faces = hull.mesh(offset)
         assert len(faces) and edges_shared_twice(faces), offset
+
+
+def test_depth_ranges_of_a_hull_cut_by_the_working_box_hold_the_surface():
+    # three cameras on one side, default tolerance: the hull runs into the working box behind the
+    # sphere, and the dilated hull's mesh must still close there, or a ray's far end stops short
+    cams = ring(8, 400.0, 160, 400.0)[:3]
+    scene = Sphere(CENTRE, RADIUS)
+    hull = visual_hull(cams, [scene.silhouette(c) for c in cams], LO, HI, HullOptions(voxel_mm=2.0))
+    _, faces = hull.mesh(hull.tolerance_mm)
+    assert edges_shared_twice(faces)
+    for cam in cams:
+        near, far = hull.depth_ranges(cam)
+        u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+        rays = np.stack([u, v, np.ones_like(u)], -1).reshape(-1, 3) @ np.linalg.inv(cam.K).T
+        dist = scene.first_hit(cam.centre, (rays @ cam.R) / np.linalg.norm(rays, axis=1, keepdims=True))
+        depth = (dist / np.linalg.norm(rays, axis=1)).reshape(near.shape)
+        seen = np.isfinite(depth)
+        assert np.all(near[seen] <= depth[seen]) and np.all(depth[seen] <= far[seen])

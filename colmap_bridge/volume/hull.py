@@ -184,8 +184,11 @@ class VisualHull:
             self._sdf[i, :cam.height + 2, :cam.width + 2] = signed_distance_image(sil, (cam.height, cam.width),
                                                                                bool(self._open[i]))
         h = self.voxel_mm
-        self._origin = self.lo - 2.0 * h  # two cells of margin: the outermost nodes are outside
-        self._octree = _refine(self.field, self._origin, h, self.hi - self.lo + 4.0 * h, self.tolerance_mm)
+        # margin: the largest dilation plus two cells, so the outermost nodes lie outside even the
+        # dilated hull where it reaches the working box (else its mesh is open on the grid's face)
+        margin = self.tolerance_mm + 2.0 * h
+        self._origin = self.lo - margin
+        self._octree = _refine(self.field, self._origin, h, self.hi - self.lo + 2.0 * margin, self.tolerance_mm)
         self._cells, self._node_keys, self._node_vals = self._closed_cells((0.0, -self.tolerance_mm))
         self._meshes: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
