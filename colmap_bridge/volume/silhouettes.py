@@ -67,7 +67,10 @@ def backdrop_threshold(grey: np.ndarray) -> float:
     """
     g8 = np.clip(grey * 255.0 + 0.5, 0, 255).astype(np.uint8)
     otsu, _ = cv2.threshold(g8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    otsu = float(otsu) / 255.0
+    # Otsu's threshold is the top of the dark class; the split lies halfway to the next grey level
+    # present (the same on a noisy image, but on a clean two-level one it is not the backdrop's value)
+    above = g8[g8 > otsu]
+    otsu = (float(otsu) + (float(above.min()) if above.size else float(otsu))) / 2.0 / 255.0
     back = grey[grey <= otsu]
     if back.size == 0:
         return 0.75 * otsu
