@@ -36,3 +36,24 @@ def test_subjects_are_different_closed_shapes():
         assert np.all(counts == 2)  # closed and manifold: every edge has two faces
     (vf, _), (vb, _) = shapes["face"], shapes["blob"]
     assert np.abs(vf - vb).max() > 20
+
+
+def test_textureless_variant_has_no_speckle_and_one_albedo(tmp_path):
+    s = SampleSettings(subject="blob", width=192, height=160, samples=4, markers=4, image_format="png",
+                       textureless=True)
+    out = generate(tmp_path / "cap", s)
+    for name in ("1A", "2B"):
+        img = cv2.imread(str(out / "frame_000" / f"STEREO_{name}_000.png"), cv2.IMREAD_UNCHANGED).astype(np.float32)
+        depth = read_exr(out / "ground_truth" / "frame_000" / f"depth_{name}.exr")
+        inner = cv2.erode((depth > 0).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+        assert inner.sum() > 500
+        # only smooth shading is left: what a blur removes is the images' noise (1 DN), where the
+        # speckle's dots (a few pixels) would leave tens of DN
+        detail = img - cv2.GaussianBlur(img, (0, 0), 2.0)
+        assert np.std(detail[inner]) < 2.0, name
+        assert img[inner].mean() > 20  # lit by the projectors' plain light
+    colour = cv2.imread(str(out / "frame_000" / "TEXTURE_2C_000.png")).astype(np.float32)
+    depth = read_exr(out / "ground_truth" / "frame_000" / "depth_2C.exr")
+    inner = cv2.erode((depth > 0).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    chroma = colour[inner] / np.maximum(colour[inner].sum(axis=1, keepdims=True), 1)
+    assert np.all(chroma.std(axis=0) < 0.01)  # one albedo: shading changes brightness, not hue

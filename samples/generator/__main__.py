@@ -18,11 +18,13 @@ def main(argv=None) -> int:
     p.add_argument("--height", type=int, default=d.height)
     p.add_argument("--format", dest="image_format", choices=["bmp", "png", "tif"], default=d.image_format)
     p.add_argument("--samples", type=int, default=d.samples, help="Cycles anti-aliasing samples")
+    p.add_argument("--textureless", action="store_true", help="uniform albedo, projectors without speckle")
     p.add_argument("--no-render", action="store_true", help="calibration and ground truth only")
     p.add_argument("--ground-truth", help="write ground truth here instead of OUT/ground_truth")
     a = p.parse_args(argv)
     s = SampleSettings(subject=a.subject, frames=a.frames, seed=a.seed, width=a.width, height=a.height,
-                       image_format=a.image_format, samples=a.samples)
+                       image_format=a.image_format, samples=a.samples,
+                       textureless=a.textureless)
     t = time.perf_counter()
     out = generate(a.out, s, render=not a.no_render, ground_truth_dir=a.ground_truth)
     print(f"wrote {out} in {time.perf_counter() - t:.1f} s")

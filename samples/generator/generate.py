@@ -47,6 +47,9 @@ class SampleSettings:
     samples: int = 16
     noise_dn: float = 1.0
     markers: int = 24
+    # no texture at all (issue 19's textureless variant): uniform albedo on every camera, and the
+    # projectors cast plain light instead of speckle, so only shading tells the shape
+    textureless: bool = False
 
 
 def is_texture(camera: CalibratedCamera) -> bool:
@@ -115,13 +118,19 @@ def render_frame(out: Path, key: str, cameras, vertices, faces, s: SampleSetting
     from . import cycles
 
     cycles.new_scene(samples=s.samples, seed=s.seed)
-    obj = cycles.add_mesh("subject", vertices, faces, colours=vertex_albedo(vertices, s.seed))
+    colours = vertex_albedo(vertices, s.seed)
+    if s.textureless:
+        colours = np.broadcast_to(colours.mean(axis=0), colours.shape).copy()
+    obj = cycles.add_mesh("subject", vertices, faces, colours=colours)
     projectors = []
     for azimuth in PROJECTOR_AZIMUTHS_DEG:  # one projector in each stereo pod, between its A and B cameras
         a = np.radians(azimuth)
         r, t = look_at(np.array([820 * np.sin(a), 0.0, 820 * np.cos(a)]), np.zeros(3))
         projectors.append({"rotation": r, "centre": -r.T @ t, "focal": 1.25})
-    patterns = [cycles.speckle_pattern(2048, s.seed * 100 + frame * 10 + k) for k in range(len(projectors))]
+    if s.textureless:  # a flat pattern: the projector is a lamp with the same falloff and reach
+        patterns = [np.ones((16, 16), np.float32) for _ in projectors]
+    else:
+        patterns = [cycles.speckle_pattern(2048, s.seed * 100 + frame * 10 + k) for k in range(len(projectors))]
     speckle = cycles.emission_material("speckle", projectors=projectors, patterns=patterns)
     albedo = cycles.emission_material("albedo", light_dir=LIGHT_DIR)
     for i, cam in enumerate(cameras):
