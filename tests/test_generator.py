@@ -47,10 +47,12 @@ def test_textureless_variant_has_no_speckle_and_one_albedo(tmp_path):
         depth = read_exr(out / "ground_truth" / "frame_000" / f"depth_{name}.exr")
         inner = cv2.erode((depth > 0).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
         assert inner.sum() > 500
-        # only smooth shading is left: what a blur removes is the images' noise (1 DN), where the
-        # speckle's dots (a few pixels) would leave tens of DN
-        detail = img - cv2.GaussianBlur(img, (0, 0), 2.0)
-        assert np.std(detail[inner]) < 2.0, name
+        # only smooth shading is left: what a blur removes is the images' noise (1 DN; robust spread,
+        # the edges of the lamps' beams aside), where the speckle's dots leave 14 DN (measured on the
+        # committed sample)
+        detail = (img - cv2.GaussianBlur(img, (0, 0), 2.0))[inner]
+        assert 1.4826 * np.median(np.abs(detail)) < 2.5, name
+        assert np.mean(np.abs(detail) > 6.0) < 0.1, name
         assert img[inner].mean() > 20  # lit by the projectors' plain light
     colour = cv2.imread(str(out / "frame_000" / "TEXTURE_2C_000.png")).astype(np.float32)
     depth = read_exr(out / "ground_truth" / "frame_000" / "depth_2C.exr")
