@@ -2,7 +2,9 @@
 import shutil
 
 import numpy as np
+import pytest
 
+from colmap_bridge.errors import WorkspaceError
 from colmap_bridge.workspace import DenseWorkspace
 from colmap_bridge.volume import HullOptions
 from colmap_bridge.volume.workspace import pinhole, read_depth_bounds, workspace_hull, write_depth_bounds
@@ -37,3 +39,39 @@ def test_workspace_hull_holds_the_subject_and_bounds_each_pixel(small_workspace,
     # a bound, and tighter than the subject's depth (a 190 mm deep ellipsoid) on most pixels
     assert np.median((far - near)[hit]) < 190
     assert read_depth_bounds(ws, names[1]) is None
+
+
+def test_without_sparse_points_the_rig_volume_bounds_the_hull_and_the_hull_the_matcher(small_workspace, tmp_path):
+    """A textureless subject gives no sparse points: the rig report's working volume bounds the hull,
+    and the hull's depth bounds give PatchMatch the range the sparse points would have."""
+    import pycolmap
+
+    from colmap_bridge.mvs.patchmatch import PatchMatchOptions, patch_match
+    from colmap_bridge.volume.stage import HullStageOptions, run_hull_stage
+
+    ws = DenseWorkspace(shutil.copytree(small_workspace.workspace, tmp_path / "ws"))
+    rec = pycolmap.Reconstruction(str(ws.path / "sparse"))
+    for pid in list(rec.points3D):
+        rec.delete_point3D(pid)
+    rec.write(str(ws.path / "sparse"))
+    ws = DenseWorkspace(ws.path)
+    assert len(ws.reconstruction.points3D) == 0
+    name = ws.stereo_images[0]
+    with pytest.raises(WorkspaceError, match="sparse points"):
+        patch_match(ws.path, PatchMatchOptions(max_image_size=128, num_iterations=1), images=[name])
+    stats = run_hull_stage(ws, tmp_path, HullStageOptions(), max_image_size=128)
+    assert stats["silhouettes"] == len(ws.stereo_images)
+    scene = Ellipsoid()
+    d = np.random.default_rng(0).normal(size=(5_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    front = np.asarray(scene.centre) + d * np.asarray(scene.axes)
+    front = front[front[:, 2] > 20]
+    from colmap_bridge.volume.stage import load_workspace_hull
+
+    assert load_workspace_hull(ws).field(front).min() >= -stats["voxel_mm"]
+    patch_match(ws.path, PatchMatchOptions(max_image_size=128, num_iterations=2, geom_consistency=False),
+                images=[name])
+    depth = ws.read_map(name, "photometric")
+    near, far = read_depth_bounds(ws, name)
+    got = depth > 0
+    assert got.sum() > 500 and np.all((depth[got] >= near[got]) & (depth[got] <= far[got]))

@@ -187,9 +187,10 @@ class CpuPatchMatch:
         o = self.options
         ref, srcs, window, active, Rs, ts, R_invs, t_invs, srcs_img, Ks = self._setup(ref_name)
         Kinv = np.linalg.inv(ref.K)
-        dmin, dmax = _depth_range(self.rec, ref, o)
         h, w = ref.image.shape
         bounds = hull_bounds(self.ws, ref_name, (h, w))  # the visual hull's per-pixel range, if any
+        # the hull's range replaces the sparse points' (a textureless subject may have none)
+        dmin, dmax = (0.0, 0.0) if bounds is not None and o.depth_min is None else _depth_range(self.rec, ref, o)
         if bounds is not None:
             active, dmin, dmax = bounds.narrow(active, dmin, dmax, fixed=o.depth_min is not None)
         src_depths = np.zeros((len(srcs), h, w), dtype=np.float32)

@@ -61,7 +61,19 @@ def working_box(ws: DenseWorkspace, margin: float = 1.0) -> tuple[np.ndarray, np
     rec = ws.reconstruction
     pts = np.array([p.xyz for p in rec.points3D.values()])
     if len(pts) < 4:
-        raise WorkspaceError("too few sparse points to bound the hull; give the working box", file=ws.path / "sparse")
+        # a textureless subject gives no sparse points: the rig's working volume (where the stereo
+        # cameras' views meet, from the rig report) bounds it instead
+        meta = ws.meta if ws.has_meta else None
+        volume = meta.working_volume if meta is not None else None
+        report = (meta.rig_report or {}).get("working_volume") if meta is not None else None
+        if volume is not None:
+            centre, radius = np.asarray(volume.centre, dtype=np.float64), volume.radius_mm
+        elif report and report.get("radius_mm"):
+            centre, radius = np.asarray(report["centre_mm"], dtype=np.float64), float(report["radius_mm"])
+        else:
+            raise WorkspaceError("too few sparse points to bound the hull, and the workspace has no working volume",
+                                 file=ws.path / "sparse")
+        return centre - (1 + 2 * margin) * radius, centre + (1 + 2 * margin) * radius
     lo, hi = np.percentile(pts, 1, axis=0), np.percentile(pts, 99, axis=0)
     size = hi - lo
     return lo - margin * size, hi + margin * size
