@@ -20,6 +20,7 @@ from colmap_bridge.volume.stage import (HullStageOptions, backdrop_visible, fram
                                         run_hull_stage, saved_silhouette)
 from colmap_bridge.volume.workspace import read_depth_bounds
 from colmap_bridge.workspace import DenseWorkspace
+from samples.standin import ellipsoid_truth
 from samples.synthetic import Ellipsoid
 
 from .fixtures.meshes import ellipsoid_mesh
@@ -73,6 +74,7 @@ def test_hull_stage_writes_a_hull_that_holds_the_true_surface(hulled, truth):
 
 def test_depth_bounds_hold_every_patchmatch_depth(hulled, plain):
     folder, _ = hulled
+    truth_of = ellipsoid_truth(Ellipsoid())
     ws = DenseWorkspace(folder / "workspace")
     ws_plain = DenseWorkspace(plain / "workspace")
     skipped = 0
@@ -83,10 +85,15 @@ def test_depth_bounds_hold_every_patchmatch_depth(hulled, plain):
         got = depth > 0
         assert np.all((depth[got] >= near[got]) & (depth[got] <= far[got]))
         skipped += int((far <= 0).sum())
-        # PatchMatch with bounds keeps what it found without them inside the hull (a few pixels of noise)
+        # the true surface holds (the bounds come from a hull that contains it) ...
+        true_depth = truth_of(ws.matching_view(name, SIZE))[0]
+        seen = true_depth > 0
+        assert np.all((true_depth[seen] >= near[seen]) & (true_depth[seen] <= far[seen]))
+        # ... and PatchMatch with bounds finds as much of it within 1 mm as without them (its random
+        # search differs: measured 98.6-100.4 % when written)
         base = ws_plain.read_map(name, "geometric")
-        inside = (base > 0) & (far > 0) & (base >= near) & (base <= far)
-        assert (got & inside).sum() >= 0.97 * inside.sum()
+        right = lambda d: (d > 0) & seen & (np.abs(d - true_depth) < 1.0)  # noqa: E731
+        assert right(depth).sum() >= 0.97 * right(base).sum(), (name, right(depth).sum(), right(base).sum())
     assert skipped > 0  # rays that miss the hull were not matched
 
 
