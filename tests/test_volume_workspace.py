@@ -75,3 +75,37 @@ def test_without_sparse_points_the_rig_volume_bounds_the_hull_and_the_hull_the_m
     near, far = read_depth_bounds(ws, name)
     got = depth > 0
     assert got.sum() > 500 and np.all((depth[got] >= near[got]) & (depth[got] <= far[got]))
+
+
+def test_maps_clipped_to_the_hull_lose_floaters_not_the_surface(small_workspace, tmp_path):
+    """What seed-and-grow's run does after growing (mvs/registry.py): depths outside the hull's
+    bounds go, the true surface stays. Here on maps of the true depth with floaters added."""
+    from colmap_bridge.mvs.bounds import clip_to_hull
+    from colmap_bridge.mvs.seedgrow.outputs import KIND
+    from colmap_bridge.volume.stage import HullStageOptions, run_hull_stage
+    from samples.standin import ellipsoid_truth
+
+    ws = DenseWorkspace(shutil.copytree(small_workspace.workspace, tmp_path / "ws"))
+    size = 256
+    run_hull_stage(ws, tmp_path, HullStageOptions(), max_image_size=size)
+    truth = ellipsoid_truth(Ellipsoid())
+    names = ws.stereo_images[:2]
+    floaters = {}
+    for i, name in enumerate(names):
+        depth = truth(ws.matching_view(name, size))[0].astype(np.float32)
+        rng = np.random.default_rng(i)
+        seen = np.argwhere(depth > 0)
+        pick = seen[rng.choice(len(seen), 300, replace=False)]
+        depth[pick[:, 0], pick[:, 1]] *= 0.8  # 150 mm or so towards the camera: between it and the subject
+        floaters[name] = pick
+        ws.write_map(name, KIND, depth)
+        ws.write_map(name, KIND, np.zeros(depth.shape + (3,), np.float32), "normal")
+    assert clip_to_hull(ws, list(ws.stereo_images), KIND) == 600
+    for name in names:
+        depth = ws.read_map(name, KIND)
+        true_depth = truth(ws.matching_view(name, size))[0]
+        pick = floaters[name]
+        assert np.all(depth[pick[:, 0], pick[:, 1]] == 0)
+        rest = (true_depth > 0)
+        rest[pick[:, 0], pick[:, 1]] = False
+        assert np.all(depth[rest] == np.float32(true_depth[rest]))  # every true depth kept

@@ -71,3 +71,23 @@ def hull_bounds(ws, name: str, shape: tuple[int, int]) -> DepthBounds | None:
     if near.shape != tuple(shape):
         near, far = _resample(near, far, shape)
     return DepthBounds(near.astype(np.float64), far.astype(np.float64))
+
+
+def clip_to_hull(ws, names: list[str], kind: str) -> int:
+    """Drop the depths outside each image's hull bounds from maps a matcher has written (one that
+    cannot narrow its own search, such as seed-and-grow's disparity growth); returns how many went.
+    Maps of images without bounds are left as they are."""
+    dropped = 0
+    for name in names:
+        if not ws.map_path(name, kind, "depth").is_file():
+            continue
+        depth = ws.read_map(name, kind)
+        bounds = hull_bounds(ws, name, depth.shape)
+        if bounds is None:
+            continue
+        kept = bounds.clip(depth).astype(depth.dtype)
+        gone = int(((depth > 0) & (kept <= 0)).sum())
+        if gone:
+            ws.write_map(name, kind, kept)
+            dropped += gone
+    return dropped

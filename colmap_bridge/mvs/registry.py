@@ -15,6 +15,7 @@ from ..cancel import CancelToken
 from ..errors import OptionsError
 from ..progress import Progress
 from ..workspace import DenseWorkspace
+from .bounds import clip_to_hull
 from .patchmatch import PatchMatchOptions, patch_match
 from .seedgrow import SeedGrowOptions, seed_grow
 from .seedgrow.outputs import KIND as SEEDGROW_KIND
@@ -65,7 +66,9 @@ def _run_seedgrow(workspace: Path, options: SeedGrowOptions, *, resume: bool, pr
                   cancel: CancelToken) -> dict:
     # seed-and-grow keeps finished frames by its own record (same options), so resume needs nothing more
     seed_grow(workspace, options, progress=progress, cancel=cancel)
-    return {}
+    # with a visual hull, what grew outside it goes (the hull stage's depth bounds, if any)
+    ws = DenseWorkspace(workspace)
+    return {"outside_hull": clip_to_hull(ws, paired_images(ws), SEEDGROW_KIND)}
 
 
 def _run_carve(workspace: Path, options: CarveMatcherOptions, *, resume: bool, progress: Progress | None,
