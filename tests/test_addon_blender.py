@@ -18,7 +18,7 @@ from blender_addon.blender import cameras as bl_cameras  # noqa: E402
 from blender_addon.blender.mesh_arrays import arrays_from_mesh  # noqa: E402
 from blender_addon.blender.scene import import_reconstruction  # noqa: E402
 from blender_addon.io.plan import ImportOptions  # noqa: E402
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 
 TOLERANCE_PX = 0.01
 DATA = ("objects", "cameras", "meshes", "materials", "images", "node_groups", "collections")

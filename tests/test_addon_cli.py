@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("bpy")
 
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 
 
 def run(*args):

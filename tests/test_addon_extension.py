@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("bpy")
 
 from blender_addon import build  # noqa: E402
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 
 
 @pytest.fixture(scope="module")

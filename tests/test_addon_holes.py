@@ -15,7 +15,7 @@ from blender_addon.blender import blend_files  # noqa: E402
 from blender_addon.blender.mesh_arrays import arrays_from_mesh  # noqa: E402
 from blender_addon.blender.mesh_steps import FillHolesJob, mesh_targets  # noqa: E402
 from blender_addon.geometry import Cancelled, HoleOptions, find_boundary_loops, loop_stats  # noqa: E402
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 
 STEPS = ("colmap_bridge.clean_mesh", "colmap_bridge.fill_holes", "colmap_bridge.smooth")
 

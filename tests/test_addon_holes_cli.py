@@ -15,7 +15,7 @@ from blender_addon import cli  # noqa: E402
 from blender_addon.blender import blend_files  # noqa: E402
 from blender_addon.geometry import find_boundary_loops  # noqa: E402
 from colmap_bridge.meshio import read_mesh, read_ply, write_ply  # noqa: E402
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 
 
 def run(*args):

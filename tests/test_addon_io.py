@@ -18,7 +18,7 @@ from blender_addon.io.image_names import ImageName, parse_image_name
 from blender_addon.io.manifest import read_manifest
 from blender_addon.io.plan import detect, photo_source, plan_import
 from blender_addon.io.workspace import read_workspace_info
-from tests import addon_support
+from tests.fixtures import addon_support
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@ import pytest
 
 pytest.importorskip("bpy")
 
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 
 MIN_IOU = 0.98
 

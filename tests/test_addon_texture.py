@@ -20,7 +20,7 @@ from blender_addon.texturing import Cancelled, load_cameras, read_photo  # noqa:
 from blender_addon.texturing.image import erode_distance, linear_to_srgb  # noqa: E402
 from blender_addon.texturing.quality import psnr, render_atlas  # noqa: E402
 from colmap_bridge.meshio import read_mesh  # noqa: E402
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 
 addon = pytest.fixture(scope="module", autouse=True, name="addon")(addon_support.registered_addon)
 

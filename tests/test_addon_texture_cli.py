@@ -18,7 +18,7 @@ bpy = pytest.importorskip("bpy")
 
 from blender_addon import cli  # noqa: E402
 from blender_addon.blender import blend_files  # noqa: E402
-from tests import addon_support  # noqa: E402
+from tests.fixtures import addon_support  # noqa: E402
 from tests.fixtures.gltf_validator import validate, validator  # noqa: E402,F401 (the validator fixture)
 
 FORMATS = ("obj", "mtl", "ply", "glb")

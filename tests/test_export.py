@@ -13,7 +13,7 @@ from blender_addon.export.transform import ExportTransform
 from blender_addon.errors import TexturingError
 from blender_addon.texturing.image import srgb_to_uint8
 
-from .texture_fixtures import face_bake, face_mesh
+from .fixtures.texture_scene import face_bake, face_mesh
 
 
 @pytest.mark.parametrize("shape,dtype", [((17, 23), np.uint8), ((17, 23, 3), np.uint8), ((5, 7, 4), np.uint8),

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from .fixtures.gltf_validator import VALIDATOR_VERSION, validate, validator  # noqa: F401 (the validator fixture)
-from .texture_fixtures import face_bake, face_mesh
+from .fixtures.texture_scene import face_bake, face_mesh
 
 bpy = pytest.importorskip("bpy")
 

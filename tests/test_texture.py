@@ -17,7 +17,7 @@ from blender_addon.texturing.image import erode_distance, linear_to_srgb, photo_
 from blender_addon.texturing.raster import coverage, depth_buffer, fragments
 from blender_addon.texturing.visibility import project_points, render_depth
 
-from .texture_fixtures import bridge_camera, face_bake, face_mesh, face_surface, face_workspace, texture_cameras
+from .fixtures.texture_scene import bridge_camera, face_bake, face_mesh, face_surface, face_workspace, texture_cameras
 
 
 # --- rasteriser -------------------------------------------------------------------------------
@@ -330,7 +330,7 @@ def test_texture_mesh_pipeline_reports_progress_quality_and_cancels():
 
     from blender_addon.texturing import Cancelled, TextureOptions, texture_mesh
 
-    from .texture_fixtures import face_atlas
+    from .fixtures.texture_scene import face_atlas
 
     v, f = face_mesh()
     atlas = replace(face_atlas(), resolution=256)

@@ -7,7 +7,7 @@ import pytest
 
 from blender_addon.texturing.image import erode_distance
 
-from .texture_fixtures import bridge_camera, face_bake, face_mesh
+from .fixtures.texture_scene import bridge_camera, face_bake, face_mesh
 
 bpy = pytest.importorskip("bpy")
 
@@ -115,7 +115,7 @@ def test_blender_smart_uv_atlas_bakes_as_well_as_xatlas():
     from blender_addon.texturing.quality import psnr, render_atlas, seam_scores
     from blender_addon.texturing.raster import fragments
 
-    from .texture_fixtures import texture_cameras
+    from .fixtures.texture_scene import texture_cameras
 
     v, f = face_mesh()
     bpy.ops.wm.read_factory_settings(use_empty=True)

@@ -14,7 +14,7 @@ import pycolmap
 
 from blender_addon.blender import blend_files
 from blender_addon.blender.scene import import_reconstruction
-from tests import addon_support
+from tests.fixtures import addon_support
 
 bpy.ops.wm.read_factory_settings(use_empty=True)
 workspace = addon_support.sample_workspace()
