@@ -312,7 +312,7 @@ def standin_scene(camera_scale: float = 1.0, detail: float = 1.0, resolution: in
     """The :class:`Scene` of the stand-in:
     the sample's true mesh and its texture cameras (image size times ``camera_scale``) photographing
     :func:`standin_albedo` (features ``detail`` times the sample's size)."""
-    from tests.texture_fixtures import face_atlas, face_mesh, texture_cameras
+    from tests.fixtures.texture_scene import face_atlas, face_mesh, texture_cameras
 
     v, f = face_mesh()
     cams, _ = texture_cameras()
