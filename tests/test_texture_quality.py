@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from benchmarks.bench_texture_quality import standin_scene
+from tests.fixtures.texture_quality import standin_scene
 from blender_addon.texturing.bake import SOURCE_FILLED, BakeOptions
 
 
