@@ -15,6 +15,7 @@ from . import __version__, atomic
 from .calibration.options import LengthUnit, PixelCentre, ReaderOptions, TkaDistortion, TkaScale
 from .cancel import CancelToken, Cancelled, cancel_on_sigint
 from .errors import BridgeError
+from .rig.capture_check import MissingPolicy
 from .progress import TqdmProgress
 from .validation import size_or_none
 
@@ -32,6 +33,9 @@ def _reader_args(p: argparse.ArgumentParser, *, frames: bool = True) -> None:
                    help="length unit of *_par.txt K/R/t files (Middlebury's are metres)")
     if frames:
         g.add_argument("--frames", help="comma-separated frame keys to use (default: all)")
+    g.add_argument("--missing", choices=[m.value for m in MissingPolicy], default=MissingPolicy.FAIL.value,
+                   help="a frame without an image of some camera: 'fail' (default; lists them all), 'skip-frame' "
+                        "(leave such frames out) or 'skip-camera' (leave out cameras some frame lacks)")
 
 
 def _capture_options(args):
@@ -40,14 +44,18 @@ def _capture_options(args):
     reader = ReaderOptions(pixel_centre=PixelCentre(args.pixel_centre), tka_distortion=TkaDistortion(args.tka_distortion),
                            tka_scale=TkaScale(args.tka_scale), krt_unit=LengthUnit(args.krt_unit))
     frames = tuple(f.strip() for f in args.frames.split(",")) if getattr(args, "frames", None) else None
-    return CaptureOptions(reader=reader, frames=frames)
+    return CaptureOptions(reader=reader, frames=frames, missing=MissingPolicy(args.missing))
 
 
 def cmd_validate_rig(args) -> int:
     from .rig import load_capture, validate_rig
 
+    from .rig.capture_check import check_capture, report_findings
+
     capture = load_capture(args.capture, _capture_options(args))
+    check = check_capture(capture)
     report = validate_rig(capture.rig, working_radius_mm=args.working_radius)
+    report.findings[:0] = report_findings(check, capture)
     print(report.format_text())
     if args.json:
         atomic.write_text(args.json, json.dumps(report.to_dict(), indent=2) + "\n")
@@ -151,7 +159,7 @@ def _reconstruct_options(args, *, force: bool | tuple[str, ...] | None = None):
     capture = _capture_options(args)
     if force is None:
         force = _force(args)
-    options = ReconstructOptions(frames=capture.frames, reader=capture.reader,
+    options = ReconstructOptions(frames=capture.frames, reader=capture.reader, missing=capture.missing,
                                  matchers=parse_matchers(args.matchers) if args.matchers else None,
                                  max_image_size=size_or_none(args.max_image_size),
                                  allow_invalid_rig=args.allow_invalid_rig,
@@ -185,6 +193,8 @@ def cmd_reconstruct(args) -> int:
     token = CancelToken()
     with cancel_on_sigint(token), _progress(args, on_pipes=True) as progress:
         result = reconstruct(args.capture, args.output, options, progress=progress, cancel=token)
+    for note in result.notes:
+        print(f"note: {note}")
     for fr in result.frames:
         print(_frame_line(fr.key, fr.quality, fr.timings["total_s"],
                           [n for n, t in fr.timings["stages"].items() if t["ran"]]))
@@ -355,7 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except BridgeError as e:
-        print(f"error: {e}", file=sys.stderr)
+        for line in getattr(e, "lines", None) or [str(e)]:  # a capture check: one line per problem
+            print(f"error: {line}", file=sys.stderr)
         return 2
     except (Cancelled, KeyboardInterrupt):
         print("cancelled; nothing was written", file=sys.stderr)

@@ -19,6 +19,7 @@ from ..pipeline.frame import frame_folder
 from ..pipeline.options import ReconstructOptions
 from ..contract import manifest
 from ..mvs.registry import parse_matchers
+from ..pipeline.preflight import check_before_work
 from ..pipeline.run import ground_truth_for, write_manifest
 from ..progress import Progress
 from ..rig.capture import CaptureOptions, load_capture
@@ -27,7 +28,7 @@ from .options import BatchOptions, select_frames
 from .placement import check_workers
 from .progress import FrameProgress
 from .tasks import LOG, FrameJob, reconstruct_task, topic
-from .workers import connect
+from .workers import connect, plan_local
 
 POLL_S = 0.2
 
@@ -74,10 +75,18 @@ def batch(capture: str | Path, out: str | Path, options: ReconstructOptions = Re
     capture, out = Path(capture).absolute(), Path(out).absolute()
     deliver = Path(bopts.deliver).absolute() if bopts.deliver is not None else None
     matchers = parse_matchers(options.matchers)
-    cap = load_capture(capture, CaptureOptions(reader=options.reader))
+    cap = load_capture(capture, CaptureOptions(reader=options.reader, missing=options.missing))
     keys = select_frames(bopts.frames if bopts.frames is not None else options.frames, [f.key for f in cap.frames],
                          root=capture)
     cap.frames = [f for f in cap.frames if f.key in keys]
+    # every image and the matchers' needs before a cluster starts; the memory of a LocalCluster's
+    # workers at once (a scheduler elsewhere has its own machines, unknown here)
+    workers = (plan_local(len(keys), bopts.workers, bopts.threads_per_worker).workers
+               if bopts.scheduler is None else None)
+    cap.check_notes = check_before_work(cap, options, matchers, workers=workers).notes
+    if on_start:
+        for note in cap.check_notes:
+            on_start(f"note: {note}")
     options = replace(options, frames=None)  # each task takes its own frame
     for key in keys:
         ground_truth_for(options.gt, cap, key)  # a bad --gt is an error before any frame runs

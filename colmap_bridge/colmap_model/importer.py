@@ -13,7 +13,7 @@ from ..contract.workspace_meta import WorkspaceMeta, write_workspace_meta
 from ..errors import RigError
 from ..progress import Progress, Steps
 from ..rig.capture import Capture, CaptureOptions, load_capture
-from ..rig.images import check_decodes
+from ..rig.capture_check import check_capture, report_findings
 from ..rig.rig_file import write_rig
 from ..rig.validate import Level, RigReport, validate_rig
 from .reconstruction import build_reconstruction
@@ -31,6 +31,8 @@ class ImportOptions:
     tolerance_px: float = DEFAULT_TOLERANCE_PX  # largest residual of the COLMAP camera fit against the calibration
     working_radius_mm: float | None = None  # None: from the rig
     allow_invalid_rig: bool = False
+    # decode every image first (capture_check); False where the caller has just checked them
+    check_images: bool = True
 
     def validate(self) -> "ImportOptions":
         check_fields(self)
@@ -67,14 +69,15 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
     stage("read capture")
     capture = load_capture(capture_dir, options.capture)
     stage("validate rig")
+    # the images before the geometry: a damaged file is the cause of whatever the rest would report
+    check = check_capture(capture) if options.check_images else None
     report = validate_rig(capture.rig, working_radius_mm=options.working_radius_mm, tolerance_px=options.tolerance_px)
+    if check is not None:
+        report.findings[:0] = report_findings(check, capture)
     errors = [f for f in report.findings if f.level is Level.ERROR]
     if errors and not options.allow_invalid_rig:
         raise RigError(f"rig validation failed: {errors[0].subject}: {errors[0].message}"
                        + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""), file=capture.root)
-    for frame in capture.frames:
-        for path in frame.images.values():
-            check_decodes(path)
     cancel.check()
     quiet_colmap()
     with atomic.atomic_dir(workspace) as tmp:

@@ -15,6 +15,7 @@ from ..mvs.registry import MATCHER_NAMES, parse_matchers
 from ..mvs.registry import matcher as registered
 from ..mvs.seedgrow import SeedGrowOptions
 from ..report.build import ReportOptions
+from ..rig.capture_check import MissingPolicy
 from ..validation import check_fields, image_size, positive, require
 
 STAGES = ("import",) + MATCHER_NAMES + ("fusion", "cleanup", "mesh", "report")
@@ -27,6 +28,7 @@ class ReconstructOptions:
     # downscale images to this for matching and fusion (the fast preset); None = full resolution
     max_image_size: int | None = None
     reader: ReaderOptions = field(default_factory=ReaderOptions)
+    missing: MissingPolicy = MissingPolicy.FAIL  # frames lacking an image of some camera (rig/capture_check.py)
     sparse: SparseOptions = field(default_factory=SparseOptions)
     working_radius_mm: float | None = None
     allow_invalid_rig: bool = False

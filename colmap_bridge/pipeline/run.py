@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import datetime
+import json
+import shutil
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -16,6 +18,8 @@ from ..contract import manifest
 from ..mvs.registry import parse_matchers
 from ..progress import Progress
 from .options import ReconstructOptions
+from .stages import RECORD_DIR
+from .preflight import check_before_work
 
 GT_FOLDER = "ground_truth"
 
@@ -25,6 +29,7 @@ class ReconstructResult:
     out: Path
     manifest: Path
     frames: list[FrameResult] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # what the capture check converted or left out
 
 
 def rig_up(capture: Capture) -> np.ndarray:
@@ -86,24 +91,37 @@ def reconstruct(capture: str | Path, out: str | Path, options: ReconstructOption
     (``options.force`` redoes them). Bad input raises a BridgeError naming the file and field."""
     cancel = cancel or CancelToken()
     out = Path(out)
-    cap, options, matchers = prepare(capture, options)
+    cap, options, matchers = prepare(capture, options, workers=1)
     gts = {f.key: ground_truth_for(options.gt, cap, f.key) for f in cap.frames}
+    out_is_new = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
-    result = ReconstructResult(out, out / manifest.FILE)
+    result = ReconstructResult(out, out / manifest.FILE, notes=list(cap.check_notes))
     for frame in cap.frames:
         cancel.check()
-        result.frames.append(_reconstruct_frame(cap, frame, out, options, matchers, gts[frame.key], progress=progress,
-                                                cancel=cancel, log=log))
+        folder = out / frame_folder(frame.key)
+        folder_is_new = not folder.exists()
+        try:
+            result.frames.append(_reconstruct_frame(cap, frame, out, options, matchers, gts[frame.key],
+                                                    progress=progress, cancel=cancel, log=log))
+        except BaseException:
+            if folder_is_new:
+                drop_unfinished(folder, out if out_is_new else None)
+            raise
     write_manifest(out, cap, result.frames, matchers)
     return result
 
 
-def prepare(capture: str | Path, options: ReconstructOptions) -> tuple[Capture, ReconstructOptions, tuple[str, ...]]:
+def prepare(capture: str | Path, options: ReconstructOptions, *,
+            workers: int | None = None) -> tuple[Capture, ReconstructOptions, tuple[str, ...]]:
     """The capture (its selected frames) at its absolute path, so that files recording it are the same from
-    any working folder or machine; the checked, resolved options; the matchers."""
+    any working folder or machine; the checked, resolved options; the matchers. The capture's images, the
+    matchers' needs and (for ``workers`` frames at once on this machine; None: not here) the memory are
+    checked first (preflight.py); the capture check's notes land in ``Capture.check_notes``."""
     options = options.validate().resolved()
     matchers = parse_matchers(options.matchers)
-    cap = load_capture(Path(capture).absolute(), CaptureOptions(reader=options.reader, frames=options.frames))
+    cap = load_capture(Path(capture).absolute(), CaptureOptions(reader=options.reader, frames=options.frames,
+                                                                 missing=options.missing))
+    cap.check_notes = check_before_work(cap, options, matchers, workers=workers).notes
     return cap, options, matchers
 
 
@@ -124,6 +142,20 @@ def _reconstruct_frame(cap: Capture, frame, out: Path, options: ReconstructOptio
     logger(f"reconstruct {cap.root} frame {frame.key} with {', '.join(matchers)} (colmap-bridge {__version__})")
     return run_frame(cap, frame, out, options, matchers, gt_mesh=gt, up=rig_up(cap), cancel=cancel, progress=progress,
                      log=logger)
+
+
+def drop_unfinished(folder: Path, out: Path | None) -> None:
+    """Remove a frame folder this run made if no stage in it finished (only a log and a "running"
+    record: nothing a rerun could use), and ``out`` too if that leaves it empty."""
+    for record in (folder / RECORD_DIR).glob("*.json"):
+        try:
+            if json.loads(record.read_text()).get("status") == "done":
+                return
+        except (OSError, ValueError):
+            continue
+    shutil.rmtree(folder, ignore_errors=True)
+    if out is not None and out.is_dir() and not any(out.iterdir()):
+        out.rmdir()
 
 
 class FrameLog:

@@ -19,6 +19,7 @@ from ..calibration import CALIBRATION_SUFFIXES, ReaderOptions, read_calibration,
 from ..calibration.camera import CalibratedCamera
 from ..contract import image_names
 from ..errors import CaptureError
+from .capture_check import MissingPolicy, resolve_missing
 from .images import image_size, is_image
 from .model import Rig, Role
 from .pairs import detect_vertical_pairs
@@ -42,6 +43,7 @@ class Capture:
     rig: Rig
     frames: list[CaptureFrame]
     calibration_files: list[Path] = field(default_factory=list)
+    check_notes: list[str] = field(default_factory=list)  # frames or cameras the missing policy left out
 
     def image_name(self, path: Path) -> str:
         """Name of an image inside COLMAP's image folder (the capture root), posix."""
@@ -58,6 +60,7 @@ class Capture:
 class CaptureOptions:
     reader: ReaderOptions = ReaderOptions()
     frames: tuple[str, ...] | None = None  # keys to keep; None = all
+    missing: MissingPolicy = MissingPolicy.FAIL  # a frame without an image of some camera
 
     def validate(self) -> "CaptureOptions":
         check_fields(self)
@@ -171,15 +174,17 @@ def load_capture(root: str | Path, options: CaptureOptions = CaptureOptions()) -
         if missing:
             raise CaptureError(f"no frame {missing[0]!r} (the capture has {', '.join(keys)})", file=root, field="frames")
         keys = [k for k in keys if k in options.frames]
-    for key in keys:
-        for cam in cameras:
-            if cam not in frames[key]:
-                folder = next(iter(frames[key].values())).parent
-                example = next(iter(frames[key].values())).name
-                role = prefix_roles.get(cam, (_default_role(cam),))[0].value
-                hint = (f" (expected a file like {image_names.image_name(role, cam, key, Path(example).suffix)})"
-                        if image_names.parse_stem(Path(example).stem) else "")
-                raise CaptureError(f"frame {key} has no image of camera {cam}{hint}", file=folder, field=f"frame {key}")
+    def hint(key: str, cam: str) -> str:
+        example = next(iter(frames[key].values())).name
+        role = prefix_roles.get(cam, (_default_role(cam),))[0].value
+        return (f" (expected a file like {image_names.image_name(role, cam, key, Path(example).suffix)})"
+                if image_names.parse_stem(Path(example).stem) else "")
+
+    keys, left_out, notes = resolve_missing(frames, keys, list(cameras), options.missing, hint)
+    if left_out:
+        cameras_list = [c for c in cameras_list if c.name not in left_out]
+        for key in keys:
+            frames[key] = {c: p for c, p in frames[key].items() if c not in left_out}
 
     sizes: dict[str, tuple[tuple[int, int], Path]] = {}
     for key in keys:
@@ -198,9 +203,11 @@ def load_capture(root: str | Path, options: CaptureOptions = CaptureOptions()) -
         resolved.append(cam.replace(width=w, height=h))
 
     if given_rig is not None:
-        rig = Rig(cameras=resolved, roles=given_rig.roles, pairs=given_rig.pairs)
+        rig = Rig(cameras=resolved, roles={c.name: given_rig.roles[c.name] for c in resolved},
+                  pairs=[p for p in given_rig.pairs if p.top not in left_out and p.bottom not in left_out])
     else:
         roles = {c.name: prefix_roles[c.name][0] if c.name in prefix_roles else _default_role(c.name) for c in resolved}
         stereo = [c for c in resolved if roles[c.name] is Role.STEREO]
         rig = Rig(cameras=resolved, roles=roles, pairs=detect_vertical_pairs(stereo))
-    return Capture(root=root, rig=rig, frames=[CaptureFrame(k, frames[k]) for k in keys], calibration_files=files)
+    return Capture(root=root, rig=rig, frames=[CaptureFrame(k, frames[k]) for k in keys], calibration_files=files,
+                   check_notes=notes)

@@ -33,11 +33,3 @@ def image_size(path: Path) -> tuple[int, int]:
         raise CaptureError("not a readable image", file=path)
     return img.shape[1], img.shape[0]
 
-
-def check_decodes(path: Path) -> None:
-    """Raise a CaptureError unless the whole image decodes (a header alone gives its size, not its pixels:
-    a truncated copy passes that test and would reach matching as an image with no features)."""
-    import cv2
-
-    if cv2.imread(str(path), cv2.IMREAD_UNCHANGED) is None:
-        raise CaptureError("cannot be decoded (damaged or truncated image file)", file=path, field="image")
