@@ -52,19 +52,29 @@ def read_ply(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
     if "format binary_little_endian 1.0" not in lines:
         raise BridgeError("only binary little-endian PLY is read here", file=path, field="format")
     elements, current = [], None
-    for ln in lines:
+    for number, ln in enumerate(lines, 1):
         tok = ln.split()
         if tok[:1] == ["element"]:
+            if len(tok) != 3 or not tok[2].isdigit():
+                raise BridgeError(f"header line {number}: {ln!r}, expected 'element NAME COUNT'", file=path,
+                                  field="element")
             current = (tok[1], int(tok[2]), [])
             elements.append(current)
         elif tok[:1] == ["property"] and current is not None:
-            if tok[1] == "list":
+            if len(tok) == 5 and tok[1] == "list":
                 # COLMAP's Poisson mesher counts with int, most writers with uchar
                 if tok[2] not in ("uchar", "int", "uint") or tok[3] not in ("int", "uint"):
                     raise BridgeError(f"unsupported list property {ln!r}", file=path, field=tok[-1])
-                current[2].append((tok[-1], _DTYPES[tok[2]], _DTYPES[tok[3]]))
+                prop = (tok[-1], _DTYPES[tok[2]], _DTYPES[tok[3]])
+            elif len(tok) == 3 and tok[1] in _DTYPES:
+                prop = (tok[2], None, _DTYPES[tok[1]])
             else:
-                current[2].append((tok[2], None, _DTYPES[tok[1]]))
+                raise BridgeError(f"header line {number}: {ln!r}, expected 'property TYPE NAME' or 'property list "
+                                  f"COUNT_TYPE ITEM_TYPE NAME'", file=path, field="property")
+            if prop[0] in {p[0] for p in current[2]} | {"_n"}:
+                raise BridgeError(f"header line {number}: property {prop[0]!r} of element {current[0]!r} given "
+                                  f"twice", file=path, field="property")
+            current[2].append(prop)
     pos = end + len(b"end_header\n")
     out = {}
     for name, count, props in elements:
@@ -72,6 +82,10 @@ def read_ply(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
         for pname, kind, dt in props:
             fields += [("_n", "<" + kind), (pname, "<" + dt, (3,))] if kind else [(pname, "<" + dt)]
         dtype = np.dtype(fields)
+        if count * dtype.itemsize > len(data) - pos:
+            raise BridgeError(f"{count} {name} records need {count * dtype.itemsize} bytes, the file has "
+                              f"{len(data) - pos} after the header before them (file truncated)", file=path,
+                              field=name)
         rec = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
         if "_n" in dtype.names and np.any(rec["_n"] != 3):
             raise BridgeError("only triangle faces are supported", file=path, field="face")
@@ -83,7 +97,12 @@ def read_ply(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
 def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (N, 3) float64, faces (F, 3) int64)."""
     ply = read_ply(path)
-    v = ply["vertex"]
+    v = ply.get("vertex", {})
+    if not {"x", "y", "z"} <= set(v):
+        raise BridgeError("expected a 'vertex' element with x, y and z properties", file=path, field="vertex")
     verts = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
     faces = ply.get("face", {}).get("vertex_indices", np.zeros((0, 3))).astype(np.int64)
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(verts)):
+        raise BridgeError(f"vertex indices span {faces.min()}..{faces.max()} for {len(verts)} vertices", file=path,
+                          field="face")
     return verts, faces

@@ -77,12 +77,16 @@ def read_header(path: str | Path) -> PlyHeader:
             elements.append(current)
         elif tokens[0] == "property" and current is not None:
             if len(tokens) == 5 and tokens[1] == "list" and tokens[2] in _SCALARS and tokens[3] in _SCALARS:
-                current[2].append(PlyProperty(tokens[4], _SCALARS[tokens[3]], _SCALARS[tokens[2]]))
+                prop = PlyProperty(tokens[4], _SCALARS[tokens[3]], _SCALARS[tokens[2]])
             elif len(tokens) == 3 and tokens[1] in _SCALARS:
-                current[2].append(PlyProperty(tokens[2], _SCALARS[tokens[1]]))
+                prop = PlyProperty(tokens[2], _SCALARS[tokens[1]])
             else:
                 raise ReconstructionError(path, f"header line {number}: {line!r}, expected 'property TYPE NAME' "
                                           "or 'property list COUNT_TYPE ITEM_TYPE NAME'")
+            if any(p.name == prop.name for p in current[2]):  # a record type cannot hold it twice
+                raise ReconstructionError(path, f"header line {number}: property {prop.name!r} of element "
+                                          f"{current[0]!r} given twice")
+            current[2].append(prop)
         else:
             raise ReconstructionError(path, f"header line {number}: {line!r} is not a PLY header line")
     if fmt is None:

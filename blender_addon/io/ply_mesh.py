@@ -65,14 +65,14 @@ def read_ply_mesh(path: str | Path) -> PlyMesh:
         first = header.elements[0].name
         v_lines = lines[:vertex.count] if first == "vertex" else lines[face.count:face.count + vertex.count]
         f_lines = lines[vertex.count:vertex.count + face.count] if first == "vertex" else lines[:face.count]
-        table = np.array([line.split() for line in v_lines], dtype=np.float64).reshape(vertex.count, -1)
+        table = _ascii_table(path, v_lines, vertex.count, len(vertex.properties), "vertex", np.float64)
         records = np.empty(vertex.count, vertex.fixed_dtype("<"))
         for i, name in enumerate(records.dtype.names):
             records[name] = table[:, i]
         rows = [line.split() for line in f_lines]
         if any(len(r) != 4 or r[0] != "3" for r in rows):
             raise ReconstructionError(path, "faces: expected triangles (3 vertex indices each)")
-        faces = np.array(rows, dtype=np.int64).reshape(-1, 4)[:, 1:]
+        faces = _ascii_table(path, f_lines, face.count, 4, "face", np.int64)[:, 1:]
     else:
         data = path.read_bytes()
         offset = header.data_offset
@@ -95,6 +95,22 @@ def read_ply_mesh(path: str | Path) -> PlyMesh:
                                   f"{vertex.count} vertices")
     return PlyMesh(vertex=records, faces=faces.reshape(-1, 3), index_name=index.name, count_type=index.count_dtype,
                    index_type=index.dtype, comments=comments)
+
+
+def _ascii_table(path: Path, lines: list[str], count: int, width: int, what: str, dtype) -> np.ndarray:
+    """``count`` rows of ``width`` numbers from an ascii PLY body, or an error naming the element."""
+    if len(lines) < count:
+        raise ReconstructionError(path, f"{what}: the header promises {count} lines, the file has {len(lines)} "
+                                  "(file truncated)")
+    rows = [line.split() for line in lines]
+    bad = next((i for i, r in enumerate(rows) if len(r) != width), None)
+    if bad is not None:
+        raise ReconstructionError(path, f"{what} {bad}: {len(rows[bad])} values, expected {width}")
+    try:
+        table = np.array(rows, dtype=dtype).reshape(count, width)
+    except ValueError as e:
+        raise ReconstructionError(path, f"{what}: not a number ({e})") from None
+    return table
 
 
 def _header_text(path: Path, size: int) -> str:

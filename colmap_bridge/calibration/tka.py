@@ -35,6 +35,8 @@ def _tags(text: str, path: Path) -> dict[str, list[str]]:
             if line and not tags:
                 raise CalibrationError(f"expected a %-tagged line, got {line[:40]!r}", file=path)
             continue
+        if not line[1:].split():
+            raise CalibrationError("a '%' with no tag after it", file=path)
         tag, *values = line[1:].split()
         if tag not in _KNOWN:
             raise CalibrationError(f"unknown tag %{tag}", file=path, field=tag)

@@ -37,9 +37,13 @@ def read_map(path: str | Path) -> np.ndarray:
         w, h, c = (int(f) for f in fields)
     except ValueError:
         raise WorkspaceError(f"not a COLMAP map file (header {data[:pos]!r})", file=path) from None
+    if min(w, h, c) < 1:
+        raise WorkspaceError(f"header gives size {w}x{h}x{c}, expected positive width, height and channels",
+                             file=path)
+    if len(data) - pos != 4 * w * h * c:
+        raise WorkspaceError(f"header says {w}x{h}x{c} float32 values ({4 * w * h * c} bytes), the file holds "
+                             f"{len(data) - pos} bytes after it (truncated or not a map)", file=path)
     body = np.frombuffer(data, dtype="<f4", offset=pos)
-    if body.size != w * h * c:
-        raise WorkspaceError(f"truncated: header says {w}x{h}x{c} values, file holds {body.size}", file=path)
     planes = body.reshape(c, h, w)
     return planes[0].copy() if c == 1 else np.transpose(planes, (1, 2, 0)).copy()
 
