@@ -86,6 +86,8 @@ def cmd_import_rig(args) -> int:
     with cancel_on_sigint(token), _progress(args) as progress:
         result = import_rig(args.capture, args.output, options, progress=progress, cancel=token)
     s = result.summary
+    for note in result.notes:
+        print(f"note: {note}")
     print(f"workspace {result.workspace}: {len(s['frames'])} frame(s), {len(s['cameras'])} cameras, "
           f"{result.num_points3D} sparse points (median reprojection {result.median_reprojection_px:.3f} px)")
     for name, cam in s["cameras"].items():

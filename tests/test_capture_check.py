@@ -270,3 +270,59 @@ def test_a_frame_that_fails_before_any_stage_finished_leaves_no_folder(small_cap
     with pytest.raises(WorkspaceError):
         reconstruct(small_capture, out, ReconstructOptions(gt=None))
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+def test_batch_checks_the_capture_before_a_cluster_starts(cap, tmp_path, capfd):
+    image = cap / "frame_000" / "STEREO_2B_000.png"
+    image.write_bytes(image.read_bytes()[:5000])
+    out = tmp_path / "out"
+    assert main(["batch", str(cap), "-o", str(out), "-q"]) == 2
+    _, err = capfd.readouterr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {image}: field 'image': ") and "truncated" in lines[0], err
+    assert "libpng" not in err and not out.exists()
+
+
+def test_a_truncated_jpeg_is_named_and_libjpeg_stays_quiet(cap, capfd):
+    """A JPEG's size comes from decoding it (load_capture), which libjpeg does with a warning on fd 2."""
+    png = cap / "frame_000" / "STEREO_1A_000.png"
+    jpg = png.with_suffix(".jpg")
+    cv2.imwrite(str(jpg), cv2.imread(str(png), -1))
+    png.unlink()
+    jpg.write_bytes(jpg.read_bytes()[:len(jpg.read_bytes()) // 2])
+    assert main(["validate-rig", str(cap)]) == 2
+    _, err = capfd.readouterr()
+    assert err.strip().splitlines() == [f"error: {jpg}: field 'image': JPEG has no end-of-image marker (file "
+                                        f"truncated)"], err
+
+
+def test_skip_camera_gives_a_run_of_one_frame_the_rig_of_the_whole_run(cap):
+    """A batch task and a frame's import load one frame; the camera left out must be left out there too."""
+    second = _second_frame(cap)
+    (second / "STEREO_1B_001.png").unlink()
+    one = load_capture(cap, CaptureOptions(frames=("000",), missing=MissingPolicy.SKIP_CAMERA))
+    assert "1B" not in one.rig.names and "1B" not in one.frames[0].images
+    assert one.check_notes == ["camera 1B left out (--missing skip-camera): no image in frame 001"]
+    # under "fail", choosing the frames that are whole is the way round a broken one
+    assert len(load_capture(cap, CaptureOptions(frames=("000",))).frames[0].images) == 6
+
+
+def test_import_takes_16_bit_and_colour_images_for_grey_cameras_and_says_so(cap, tmp_path, capsys):
+    """Through COLMAP: the converted images still give a model with sparse points."""
+    deep = cap / "frame_000" / "STEREO_2A_000.png"
+    cv2.imwrite(str(deep), cv2.imread(str(deep), -1).astype(np.uint16) * 257)
+    colour = cap / "frame_000" / "STEREO_1B_000.png"
+    cv2.imwrite(str(colour), cv2.cvtColor(cv2.imread(str(colour), -1), cv2.COLOR_GRAY2BGR))
+    ws = tmp_path / "ws"
+    assert main(["import-rig", str(cap), "-o", str(ws), "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "note: camera 2A: 1 16-bit image(s), read as 8-bit for matching" in out
+    assert "note: camera 1B: 1 colour image(s) for a grey (stereo) camera, converted to grey for matching" in out
+    points = int(out.split(" sparse points")[0].split()[-1])
+    assert points > 100, out
+    report = (ws / "rig_report.txt").read_text()
+    assert "decode whole" in report and "camera 2A: 1 16-bit image(s)" in report
+    from colmap_bridge.workspace.images import read_grey
+
+    undistorted = read_grey(next((ws / "images").rglob("STEREO_2A_000.png")))
+    assert undistorted.dtype == np.uint8 and undistorted.std() > 5  # the grey levels came through, not a blank

@@ -31,8 +31,6 @@ class ImportOptions:
     tolerance_px: float = DEFAULT_TOLERANCE_PX  # largest residual of the COLMAP camera fit against the calibration
     working_radius_mm: float | None = None  # None: from the rig
     allow_invalid_rig: bool = False
-    # decode every image first (capture_check); False where the caller has just checked them
-    check_images: bool = True
 
     def validate(self) -> "ImportOptions":
         check_fields(self)
@@ -48,6 +46,7 @@ class ImportResult:
     num_points3D: int
     median_reprojection_px: float
     summary: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)  # what the capture check converted or left out
 
 
 def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOptions = ImportOptions(), *,
@@ -70,10 +69,11 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
     capture = load_capture(capture_dir, options.capture)
     stage("validate rig")
     # the images before the geometry: a damaged file is the cause of whatever the rest would report
-    check = check_capture(capture) if options.check_images else None
+    # (a run has checked every frame already; this frame's images again are cheap beside its import,
+    # and put the check in the workspace's own rig report)
+    check = check_capture(capture)
     report = validate_rig(capture.rig, working_radius_mm=options.working_radius_mm, tolerance_px=options.tolerance_px)
-    if check is not None:
-        report.findings[:0] = report_findings(check, capture)
+    report.findings[:0] = report_findings(check, capture)
     errors = [f for f in report.findings if f.level is Level.ERROR]
     if errors and not options.allow_invalid_rig:
         raise RigError(f"rig validation failed: {errors[0].subject}: {errors[0].message}"
@@ -110,4 +110,4 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
         summary = meta.to_dict()
         steps.finish()
     return ImportResult(workspace=workspace, capture=capture, report=report, num_points3D=summary["sparse"]["num_points3D"],
-                        median_reprojection_px=median, summary=summary)
+                        median_reprojection_px=median, summary=summary, notes=check.notes)

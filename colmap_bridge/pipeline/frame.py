@@ -57,11 +57,10 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
 
     # --- import: calibrated rig + this frame's images -> COLMAP workspace with sparse points
     steps.start("import")
-    # the images were checked when the run began (pipeline.run.prepare)
     import_options = ImportOptions(capture=CaptureOptions(reader=options.reader, frames=(frame.key,),
                                                           missing=options.missing),
                                    sparse=options.sparse, working_radius_mm=options.working_radius_mm,
-                                   allow_invalid_rig=options.allow_invalid_rig, check_images=False)
+                                   allow_invalid_rig=options.allow_invalid_rig)
     runner.run("import", lambda resume: _import(capture, ws_path, import_options, cancel),
                inputs=list(capture.calibration_files) + list(frame.images.values()),
                params={"reader": asdict(options.reader), "sparse": asdict(options.sparse),

@@ -168,19 +168,24 @@ def load_capture(root: str | Path, options: CaptureOptions = CaptureOptions()) -
                     raise CaptureError(f"camera {cam} is {role} here but {prev[0]} in {prev[1]}", file=path, field="image name prefix")
     if not frames:
         raise CaptureError("no images found for the calibrated cameras", file=root)
-    keys = sorted(frames, key=lambda k: (len(k), k))
+    keys = every_key = sorted(frames, key=lambda k: (len(k), k))
     if options.frames is not None:
         missing = [k for k in options.frames if k not in frames]
         if missing:
             raise CaptureError(f"no frame {missing[0]!r} (the capture has {', '.join(keys)})", file=root, field="frames")
         keys = [k for k in keys if k in options.frames]
+
     def hint(key: str, cam: str) -> str:
         example = next(iter(frames[key].values())).name
         role = prefix_roles.get(cam, (_default_role(cam),))[0].value
         return (f" (expected a file like {image_names.image_name(role, cam, key, Path(example).suffix)})"
                 if image_names.parse_stem(Path(example).stem) else "")
 
-    keys, left_out, notes = resolve_missing(frames, keys, list(cameras), options.missing, hint)
+    # skip-camera judges every frame of the capture, not only those selected, so that a run of one
+    # frame (a batch task, a frame's import) has the same rig as the run over all of them
+    judged = every_key if MissingPolicy(options.missing) is MissingPolicy.SKIP_CAMERA else keys
+    kept, left_out, notes = resolve_missing(frames, judged, list(cameras), options.missing, hint)
+    keys = [k for k in keys if k in kept]
     if left_out:
         cameras_list = [c for c in cameras_list if c.name not in left_out]
         for key in keys:

@@ -28,7 +28,10 @@ def image_size(path: Path) -> tuple[int, int]:
         return w, abs(h)
     import cv2
 
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    from .capture_check import quiet_fd2
+
+    with quiet_fd2():  # libjpeg's "Premature end of JPEG file" names no file; the capture check names it
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise CaptureError("not a readable image", file=path)
     return img.shape[1], img.shape[0]
