@@ -10,6 +10,7 @@ naming no file, a written file) is a finding.
 """
 from __future__ import annotations
 
+import faulthandler
 import hashlib
 import json
 import re
@@ -33,6 +34,9 @@ BAD_TOKENS = [b"nan", b"inf", b"-inf", b"1e400", b"-1", b"0", b"9999999999999999
               b"0x10", b"[]", b'"x"', b"true"]
 BAD_JSON = [None, "x", -1, 0, 1e308, float("nan"), float("inf"), [], {}, True, 2**70, [1, 2], {"a": 1}, ""]
 HUGE = [2**31 - 1, 2**32 - 1, 2**63 - 1, 2**64 - 1, 2**40, 10**9]
+# a reader still busy after this long is a hang (pycolmap loops past a file's end on a bad count):
+# the process stops with every thread's traceback, the reader's among them, rather than never ending
+CASE_TIMEOUT_S = 60
 
 
 @dataclass(frozen=True)
@@ -74,14 +78,18 @@ def mutation(draw, data: bytes, kind: str):
     kinds = ["truncate", "flip", "insert"]
     if kind in ("text", "ply"):
         kinds += ["token", "drop-line", "repeat-line"]
-    if kind in ("binary", "ply"):
+    if kind in ("binary", "ply", "map"):
         kinds += ["huge-count"]
+    if kind == "map":  # the W&H&C& header is text
+        kinds += ["token", "token"]
     if kind == "json":
         kinds += ["json-drop", "json-retype", "json-drop", "json-retype"]
     how = draw(st.sampled_from(kinds))
     limit = len(data)
     if kind == "ply":  # the header is where a reader can go wrong; the body is bytes it copies
         limit = min(len(data), data.find(b"end_header") + 16 if b"end_header" in data else len(data))
+    if kind == "map":  # likewise a depth map's "W&H&C&" header, and the first values after it
+        limit = min(len(data), _nth(data, b"&", 3) + 9)
     if how == "truncate":
         cut = draw(st.integers(0, max(len(data) - 1, 0)))
         return f"truncate at {cut}", data[:cut]
@@ -97,11 +105,12 @@ def mutation(draw, data: bytes, kind: str):
         junk = draw(st.binary(min_size=1, max_size=16))
         return f"insert {junk!r} at {at}", data[:at] + junk + data[at:]
     if how == "huge-count":
-        at = draw(st.integers(0, max(limit - 8, 0)))
+        # half the time in the first records, where a file's counts (and its first nested ones) are
+        at = draw(st.one_of(st.integers(0, max(min(limit, 256) - 8, 0)), st.integers(0, max(limit - 8, 0))))
         value = draw(st.sampled_from(HUGE))
         width = draw(st.sampled_from([4, 8]))
         packed = struct.pack("<Q", value % 2**64)[:width]
-        if kind == "ply":  # counts are ASCII in a PLY header
+        if kind in ("ply", "map"):  # counts are ASCII in a PLY or map header
             numbers = list(NUMBER.finditer(data[:limit]))
             if not numbers:
                 return "no number", data
@@ -141,6 +150,15 @@ def mutation(draw, data: bytes, kind: str):
     return desc, json.dumps(doc).encode()
 
 
+def _nth(data: bytes, byte: bytes, n: int) -> int:
+    pos = -1
+    for _ in range(n):
+        pos = data.find(byte, pos + 1)
+        if pos < 0:
+            return len(data)
+    return pos
+
+
 def _json_paths(doc, prefix=()):
     items = doc.items() if isinstance(doc, dict) else enumerate(doc) if isinstance(doc, list) else ()
     for key, value in items:
@@ -158,6 +176,7 @@ def run_case(target: Target, work: Path, description: str, data: bytes) -> tuple
     path.write_bytes(data)
     before = tree_state(work)
     problem, outcome = None, "read"
+    faulthandler.dump_traceback_later(CASE_TIMEOUT_S, exit=True)
     try:
         target.read(path)
     except ERRORS as e:
@@ -170,6 +189,8 @@ def run_case(target: Target, work: Path, description: str, data: bytes) -> tuple
     except Exception as e:  # noqa: BLE001 - any other exception is the finding
         where = traceback.extract_tb(e.__traceback__)[-1]
         problem = f"{type(e).__name__}: {e} (at {Path(where.filename).name}:{where.lineno})"
+    finally:
+        faulthandler.cancel_dump_traceback_later()
     if problem is None and tree_state(work) != before:
         problem = "the reader changed its folder"
     if problem is None:
@@ -210,7 +231,6 @@ def build_targets(root: Path, capture: Path, workspace: Path, data: Path) -> lis
     import numpy as np
     import pycolmap
 
-    from blender_addon.io.colmap_files import check_model
     from blender_addon.io.manifest import read_manifest
     from blender_addon.io.ply import read_points
     from blender_addon.io.ply_mesh import read_ply_mesh
@@ -219,7 +239,9 @@ def build_targets(root: Path, capture: Path, workspace: Path, data: Path) -> lis
     from colmap_bridge.contract.workspace_meta import read_workspace_meta
     from colmap_bridge.meshio import read_mesh, read_ply, write_ply
     from colmap_bridge.rig import load_capture, read_rig, write_rig
+    from colmap_bridge.workspace.dense import read_sparse_model
     from colmap_bridge.workspace.maps import read_map, write_map
+    from blender_addon.io.colmap_model import read_views
 
     def place(name: str, src: Path, as_name: str | None = None) -> Path:
         (root / name).mkdir(parents=True, exist_ok=True)
@@ -227,8 +249,9 @@ def build_targets(root: Path, capture: Path, workspace: Path, data: Path) -> lis
 
     rig = load_capture(capture).rig
     write_rig(root / "rig" / "rig.toml", rig)
-    for f in ("cameras", "images", "points3D"):
-        place("model_bin", workspace / "sparse" / f"{f}.bin")
+    for f in ("cameras", "images", "points3D", "rigs", "frames"):
+        if (workspace / "sparse" / f"{f}.bin").is_file():
+            place("model_bin", workspace / "sparse" / f"{f}.bin")
     (root / "model_txt").mkdir()
     pycolmap.Reconstruction(str(workspace / "sparse")).write_text(str(root / "model_txt"))
     place("workspace_meta", workspace / "workspace.json")
@@ -262,11 +285,22 @@ def build_targets(root: Path, capture: Path, workspace: Path, data: Path) -> lis
         Target("tka", place("tka", capture / "calib" / "calib_1A.tka"), read_calibration),
         Target("krt", place("krt", data / "middlebury" / "dinoSparseRing" / "dinoSR_par.txt"), read_calibration),
         Target("rig.toml", root / "rig" / "rig.toml", read_rig),
-        Target("cameras.bin", root / "model_bin" / "cameras.bin", lambda p: check_model(p.parent), "binary"),
-        Target("images.bin", root / "model_bin" / "images.bin", lambda p: check_model(p.parent), "binary"),
-        Target("cameras.txt", root / "model_txt" / "cameras.txt", lambda p: check_model(p.parent)),
-        Target("images.txt", root / "model_txt" / "images.txt", lambda p: check_model(p.parent)),
+        Target("cameras.bin", root / "model_bin" / "cameras.bin", lambda p: read_views(p.parent), "binary"),
+        Target("images.bin", root / "model_bin" / "images.bin", lambda p: read_views(p.parent), "binary"),
+        Target("cameras.txt", root / "model_txt" / "cameras.txt", lambda p: read_views(p.parent)),
+        Target("images.txt", root / "model_txt" / "images.txt", lambda p: read_views(p.parent)),
+        Target("cameras.txt (bridge)", root / "model_txt" / "cameras.txt", lambda p: read_sparse_model(p.parent)),
+        Target("images.txt (bridge)", root / "model_txt" / "images.txt", lambda p: read_sparse_model(p.parent)),
+        # the whole reads, checks then pycolmap: what passes the checks must not hang or crash pycolmap
+        Target("points3D.bin (add-on)", root / "model_bin" / "points3D.bin", lambda p: read_views(p.parent), "binary"),
+        Target("cameras.bin (bridge)", root / "model_bin" / "cameras.bin", lambda p: read_sparse_model(p.parent),
+               "binary"),
+        Target("images.bin (bridge)", root / "model_bin" / "images.bin", lambda p: read_sparse_model(p.parent),
+               "binary"),
+        Target("points3D.bin (bridge)", root / "model_bin" / "points3D.bin", lambda p: read_sparse_model(p.parent),
+               "binary"),
         Target("depth map", root / "maps" / "STEREO_1A_000.png.geometric.bin", read_map, "binary"),
+        Target("depth map header", root / "maps" / "STEREO_1A_000.png.geometric.bin", read_map, "map"),
         Target("normal map", root / "maps" / "STEREO_1A_000.png.normal.bin", read_map, "binary"),
         Target("workspace.json", root / "workspace_meta" / "workspace.json", lambda p: read_workspace_meta(p.parent),
                "json"),

@@ -6,11 +6,12 @@ runs the same targets longer and prints what it found.
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from .conftest import DATA, tree_digest
-from .fuzz_support import build_targets, fuzz
+from .fuzz_support import ERRORS, build_targets, fuzz
 
 EXAMPLES = 40
 
@@ -21,8 +22,9 @@ def targets(small_capture, small_workspace, tmp_path_factory):
                                              DATA)}
 
 
-NAMES = ["tsai", "tka", "krt", "rig.toml", "cameras.bin", "images.bin", "cameras.txt", "images.txt", "depth map",
-         "normal map", "workspace.json", "manifest.json", "fused.ply (add-on)", "fused.ply (bridge)",
+NAMES = ["tsai", "tka", "krt", "rig.toml", "cameras.bin", "images.bin", "cameras.txt", "images.txt",
+         "cameras.txt (bridge)", "images.txt (bridge)", "points3D.bin (add-on)", "cameras.bin (bridge)", "images.bin (bridge)", "points3D.bin (bridge)", "depth map",
+         "depth map header", "normal map", "workspace.json", "manifest.json", "fused.ply (add-on)", "fused.ply (bridge)",
          "mesh.ply (add-on)", "mesh.ply (bridge)", "ascii mesh.ply (add-on)"]
 
 
@@ -64,3 +66,38 @@ def test_a_mutated_ply_through_the_real_process(targets, tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and str(mesh) in lines[0] and "Traceback" not in proc.stderr, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mesh.ply"]
+
+
+@pytest.mark.parametrize("reader", ["bridge", "add-on"])
+@pytest.mark.parametrize("file, offset", [("points3D.bin", 8 + 43), ("images.bin", None)])
+def test_a_huge_nested_count_is_refused_before_pycolmap_loops_past_the_end(small_workspace, tmp_path, reader, file,
+                                                                           offset):
+    """What the fuzzing found: pycolmap trusts a point's track length (an image's 2D point count) and,
+    given 10^12, reads past the file's end for hours. Both readers now walk the counts first."""
+    import struct
+
+    from blender_addon.io.colmap_model import read_views
+    from colmap_bridge.workspace.dense import read_sparse_model
+
+    model = shutil.copytree(small_workspace.workspace / "sparse", tmp_path / "sparse")
+    data = bytearray((model / file).read_bytes())
+    if offset is None:  # images.bin: the first image's 2D point count follows its NUL-terminated name
+        offset = data.index(b"\0", 8 + 4 + 56 + 4) + 1
+    data[offset:offset + 8] = struct.pack("<Q", 10**12)
+    (model / file).write_bytes(bytes(data))
+    before = tree_digest(model)
+    with pytest.raises(ERRORS) as e:
+        (read_sparse_model if reader == "bridge" else read_views)(model)
+    assert str(model / file) in str(e.value) and "\n" not in str(e.value)
+    assert tree_digest(model) == before
+
+
+def test_a_hanging_reader_stops_the_run_with_its_traceback(tmp_path):
+    """The per-case watchdog: a reader stuck in C code cannot be interrupted from Python, so the
+    process ends, printing where it was, instead of holding CI for ever."""
+    script = ("import time, pathlib\nfrom tests import fuzz_support as f\nf.CASE_TIMEOUT_S = 1\n"
+              f"p = pathlib.Path({str(tmp_path)!r}) / 'a' / 'x.txt'\np.parent.mkdir()\np.write_text('1')\n"
+              "f.run_case(f.Target('stuck', p, lambda q: time.sleep(30)), p.parent.parent / 'w', 'none', b'1')\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode != 0 and "Timeout" in proc.stderr and "<lambda>" in proc.stderr, proc.stderr

@@ -167,10 +167,24 @@ def _check_binary(summary: ModelSummary) -> None:
     if summary.has_rigs:
         _check_rigs_frames_binary(summary)
 
-    r = _Reader(folder / "points3D.bin")
-    # Walking every track would be a Python loop over all points; the count against the file size
-    # catches truncation, and pycolmap's own read is wrapped by the caller.
-    r.count("points", MIN_POINT_BYTES)
+    _check_points_binary(folder / "points3D.bin")
+
+
+def _check_points_binary(path: Path) -> None:
+    """Walk the points' track lengths to the file's end. pycolmap reads a track entry by entry
+    and, past the end of the file, keeps going: one flipped byte in a track length (or a shifted
+    record whose next "length" is other bytes) holds Blender for hours. The walk reads one
+    number per point (about a second for a million points)."""
+    r = _Reader(path)
+    length = struct.Struct("<Q")
+    data, end = r.data, len(r.data)
+    for i in range(r.count("points", MIN_POINT_BYTES)):
+        if r.pos + MIN_POINT_BYTES > end:
+            r.skip(MIN_POINT_BYTES, f"point #{i}")
+        (track,) = length.unpack_from(data, r.pos + MIN_POINT_BYTES - 8)
+        r.pos += MIN_POINT_BYTES
+        r.skip(8 * track, f"point #{i}'s track of {track} entries")
+    r.finish()
 
 
 def _check_rigs_frames_binary(summary: ModelSummary) -> None:

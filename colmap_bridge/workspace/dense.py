@@ -19,7 +19,19 @@ import numpy as np
 from ..contract.workspace_meta import WorkspaceMeta, read_workspace_meta
 from ..errors import WorkspaceError
 from . import config, images, maps
+from .model_guard import check_binary_model
 from .view import View
+
+
+def read_sparse_model(sparse: Path):
+    """The COLMAP model in ``sparse`` (pycolmap.Reconstruction); a WorkspaceError naming the file if broken."""
+    import pycolmap
+
+    check_binary_model(sparse)  # pycolmap trusts the counts: a wrong one loops past the file's end
+    try:
+        return pycolmap.Reconstruction(str(sparse))
+    except Exception as e:  # pycolmap raises plain RuntimeError/ValueError for broken models
+        raise WorkspaceError(f"cannot read the sparse model ({' '.join(str(e).split())})", file=sparse) from None
 
 
 class DenseWorkspace:
@@ -35,15 +47,10 @@ class DenseWorkspace:
     @cached_property
     def reconstruction(self):
         """The sparse model (pycolmap.Reconstruction)."""
-        import pycolmap
-
         sparse = self.path / "sparse"
         if not sparse.is_dir():
             raise WorkspaceError("not a COLMAP dense workspace (no sparse/ model)", file=self.path)
-        try:
-            return pycolmap.Reconstruction(str(sparse))
-        except Exception as e:  # pycolmap raises plain RuntimeError/ValueError for broken models
-            raise WorkspaceError(f"cannot read the sparse model ({e})", file=sparse) from None
+        return read_sparse_model(sparse)
 
     @cached_property
     def meta(self) -> WorkspaceMeta:
