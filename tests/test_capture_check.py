@@ -307,7 +307,7 @@ def test_skip_camera_gives_a_run_of_one_frame_the_rig_of_the_whole_run(cap):
     assert len(load_capture(cap, CaptureOptions(frames=("000",))).frames[0].images) == 6
 
 
-def test_import_takes_16_bit_and_colour_images_for_grey_cameras_and_says_so(cap, tmp_path, capsys):
+def test_import_takes_16_bit_and_colour_images_for_grey_cameras_and_says_so(cap, tmp_path, capfd):
     """Through COLMAP: the converted images still give a model with sparse points."""
     deep = cap / "frame_000" / "STEREO_2A_000.png"
     cv2.imwrite(str(deep), cv2.imread(str(deep), -1).astype(np.uint16) * 257)
@@ -315,7 +315,8 @@ def test_import_takes_16_bit_and_colour_images_for_grey_cameras_and_says_so(cap,
     cv2.imwrite(str(colour), cv2.cvtColor(cv2.imread(str(colour), -1), cv2.COLOR_GRAY2BGR))
     ws = tmp_path / "ws"
     assert main(["import-rig", str(cap), "-o", str(ws), "-q"]) == 0
-    out = capsys.readouterr().out
+    out, err = capfd.readouterr()
+    assert err.strip() == "", err  # neither our words nor any decoder's: the images are fine
     assert "note: camera 2A: 1 16-bit image(s), read as 8-bit for matching" in out
     assert "note: camera 1B: 1 colour image(s) for a grey (stereo) camera, converted to grey for matching" in out
     points = int(out.split(" sparse points")[0].split()[-1])
