@@ -243,6 +243,11 @@ def build_targets(root: Path, capture: Path, workspace: Path, data: Path) -> lis
     from colmap_bridge.workspace.maps import read_map, write_map
     from blender_addon.io.colmap_model import read_views
 
+    def bridge_model(p: Path):
+        """As the bridge reads a model: pycolmap's, then the names and parameters of what it holds."""
+        rec = read_sparse_model(p.parent)
+        return [im.name for im in rec.images.values()], [list(c.params) for c in rec.cameras.values()]
+
     def place(name: str, src: Path, as_name: str | None = None) -> Path:
         (root / name).mkdir(parents=True, exist_ok=True)
         return Path(shutil.copy(src, root / name / (as_name or src.name)))
@@ -289,15 +294,15 @@ def build_targets(root: Path, capture: Path, workspace: Path, data: Path) -> lis
         Target("images.bin", root / "model_bin" / "images.bin", lambda p: read_views(p.parent), "binary"),
         Target("cameras.txt", root / "model_txt" / "cameras.txt", lambda p: read_views(p.parent)),
         Target("images.txt", root / "model_txt" / "images.txt", lambda p: read_views(p.parent)),
-        Target("cameras.txt (bridge)", root / "model_txt" / "cameras.txt", lambda p: read_sparse_model(p.parent)),
-        Target("images.txt (bridge)", root / "model_txt" / "images.txt", lambda p: read_sparse_model(p.parent)),
+        Target("cameras.txt (bridge)", root / "model_txt" / "cameras.txt", bridge_model),
+        Target("images.txt (bridge)", root / "model_txt" / "images.txt", bridge_model),
         # the whole reads, checks then pycolmap: what passes the checks must not hang or crash pycolmap
         Target("points3D.bin (add-on)", root / "model_bin" / "points3D.bin", lambda p: read_views(p.parent), "binary"),
-        Target("cameras.bin (bridge)", root / "model_bin" / "cameras.bin", lambda p: read_sparse_model(p.parent),
+        Target("cameras.bin (bridge)", root / "model_bin" / "cameras.bin", bridge_model,
                "binary"),
-        Target("images.bin (bridge)", root / "model_bin" / "images.bin", lambda p: read_sparse_model(p.parent),
+        Target("images.bin (bridge)", root / "model_bin" / "images.bin", bridge_model,
                "binary"),
-        Target("points3D.bin (bridge)", root / "model_bin" / "points3D.bin", lambda p: read_sparse_model(p.parent),
+        Target("points3D.bin (bridge)", root / "model_bin" / "points3D.bin", bridge_model,
                "binary"),
         Target("depth map", root / "maps" / "STEREO_1A_000.png.geometric.bin", read_map, "binary"),
         Target("depth map header", root / "maps" / "STEREO_1A_000.png.geometric.bin", read_map, "map"),

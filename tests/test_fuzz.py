@@ -101,3 +101,28 @@ def test_a_hanging_reader_stops_the_run_with_its_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
                           cwd=Path(__file__).resolve().parents[1])
     assert proc.returncode != 0 and "Timeout" in proc.stderr and "<lambda>" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("kind", ["bin", "txt"])
+def test_an_image_name_that_is_not_utf8_is_refused_by_both_readers(small_workspace, tmp_path, kind):
+    """What the fuzzing found: pycolmap reads such a name and fails only when Python asks for it
+    (a UnicodeDecodeError deep in the add-on's import)."""
+    import pycolmap
+
+    from blender_addon.io.colmap_model import read_views
+    from colmap_bridge.workspace.dense import read_sparse_model
+
+    model = tmp_path / "sparse"
+    if kind == "bin":
+        model = shutil.copytree(small_workspace.workspace / "sparse", model)
+    else:
+        model.mkdir()
+        pycolmap.Reconstruction(str(small_workspace.workspace / "sparse")).write_text(str(model))
+    images = model / f"images.{kind}"
+    data = images.read_bytes()
+    name = b"frame_000/STEREO_1A_000.png"
+    images.write_bytes(data.replace(name, name.replace(b"1A", b"\xe41"), 1))
+    for read in (read_sparse_model, read_views):
+        with pytest.raises(ERRORS) as e:
+            read(model)
+        assert str(images) in str(e.value) and "not UTF-8" in str(e.value), str(e.value)

@@ -112,7 +112,11 @@ class _Reader:
         end = self.data.find(b"\0", self.pos)
         if end < 0:
             raise ReconstructionError(self.path, f"truncated: {what} has no terminating NUL byte")
-        text = self.data[self.pos:end].decode("utf-8", errors="replace")
+        try:  # pycolmap hands names to Python as UTF-8 and fails on anything else
+            text = self.data[self.pos:end].decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ReconstructionError(self.path, f"{what} is not UTF-8 text (byte {self.pos + e.start}: "
+                                      f"{self.data[self.pos:end][:40]!r})") from None
         self.pos = end + 1
         return text
 
@@ -218,11 +222,25 @@ def _check_rigs_frames_binary(summary: ModelSummary) -> None:
     r.finish()
 
 
+def _utf8_text(path: Path) -> str:
+    """The file as text, strictly: pycolmap hands image names to Python as UTF-8 and fails on anything else."""
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise ReconstructionError(path, f"line {line}: not UTF-8 text (byte {e.start})") from None
+
+
 def _data_lines(path: Path):
     """(line number, stripped text) of a COLMAP text file, comments and blank lines skipped."""
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        for number, line in enumerate(fh, 1):
-            line = line.strip()
+    with open(path, "rb") as fh:
+        for number, raw in enumerate(fh, 1):
+            try:  # strictly: pycolmap hands image names to Python as UTF-8 and fails on anything else
+                line = raw.decode("utf-8").strip()
+            except UnicodeDecodeError as e:
+                raise ReconstructionError(path, f"line {number}: not UTF-8 text (byte {e.start} of the line: "
+                                          f"{raw[:40]!r})") from None
             if line and not line.startswith("#"):
                 yield number, line
 
@@ -260,8 +278,7 @@ def _check_text(summary: ModelSummary) -> None:
 
     # images.txt: one pose line, then one line of 2D points that may be empty (COLMAP reads it raw).
     path = folder / "images.txt"
-    with open(path, encoding="utf-8", errors="replace") as fh:
-        lines = fh.read().splitlines()
+    lines = _utf8_text(path).splitlines()
     i = 0
     while i < len(lines):
         line = lines[i].strip()

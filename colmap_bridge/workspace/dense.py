@@ -19,7 +19,7 @@ import numpy as np
 from ..contract.workspace_meta import WorkspaceMeta, read_workspace_meta
 from ..errors import WorkspaceError
 from . import config, images, maps
-from .model_guard import check_binary_model
+from .model_guard import check_model_files
 from .view import View
 
 
@@ -27,7 +27,7 @@ def read_sparse_model(sparse: Path):
     """The COLMAP model in ``sparse`` (pycolmap.Reconstruction); a WorkspaceError naming the file if broken."""
     import pycolmap
 
-    check_binary_model(sparse)  # pycolmap trusts the counts: a wrong one loops past the file's end
+    check_model_files(sparse)  # pycolmap trusts the counts: a wrong one loops past the file's end
     try:
         return pycolmap.Reconstruction(str(sparse))
     except Exception as e:  # pycolmap raises plain RuntimeError/ValueError for broken models

@@ -1,11 +1,12 @@
-"""The binary sparse model's counts checked against its files' sizes before pycolmap reads them.
+"""A sparse model's counts checked against its files' sizes before pycolmap reads them.
 
 pycolmap reads a COLMAP binary model entry by entry and trusts every count: a huge number of
 points, 2D points or track entries (a flipped byte, a truncated copy, a record shifted so that
 its next "count" is other bytes) makes it loop past the end of the file for hours or allocate
-gigabytes. This walk reads only the counts, one per record, and the record sizes they imply,
-and stops at the first that the file cannot hold, naming the file and the record. The values
-themselves (ids, models, poses) are pycolmap's to judge; it raises on those.
+gigabytes; an image name that is not UTF-8 fails only when Python first asks for it. This walk
+reads the counts, one per record, the record sizes they imply and the names, and stops at the
+first that the file cannot hold, naming the file and the record. The other values (ids, models,
+poses) are pycolmap's to judge; it raises on those.
 """
 from __future__ import annotations
 
@@ -54,6 +55,11 @@ class _Walk:
         end = self.data.find(b"\0", self.pos)
         if end < 0:
             self.fail(f"{what} (NUL-terminated)", len(self.data) - self.pos + 1)
+        try:  # pycolmap hands names to Python as UTF-8 and fails on anything else, late
+            self.data[self.pos:end].decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise WorkspaceError(f"{what} is not UTF-8 text (byte {self.pos + e.start}: "
+                                 f"{self.data[self.pos:end][:40]!r})", file=self.path, field="sparse model") from None
         self.pos = end + 1
 
     def finish(self) -> None:
@@ -62,10 +68,23 @@ class _Walk:
                                  f"more (corrupt model)", file=self.path, field="sparse model")
 
 
-def check_binary_model(sparse: Path) -> None:
-    """Raise a WorkspaceError naming the file whose counts its size cannot hold (text models and
-    missing files are left to pycolmap, whose reads of them end with the file)."""
+def _check_utf8_lines(path: Path) -> None:
+    data = path.read_bytes()
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise WorkspaceError(f"line {line}: not UTF-8 text (byte {e.start})", file=path, field="sparse model") from None
+
+
+def check_model_files(sparse: Path) -> None:
+    """Raise a WorkspaceError naming the file whose counts its size cannot hold, or whose names are
+    not UTF-8 (text files are otherwise left to pycolmap, whose reads of them end with the file;
+    missing files too)."""
     sparse = Path(sparse)
+    for name in ("cameras.txt", "images.txt", "points3D.txt"):
+        if (sparse / name).is_file():
+            _check_utf8_lines(sparse / name)
     if (sparse / "cameras.bin").is_file():
         w = _Walk(sparse / "cameras.bin")
         w.count("cameras", CAMERA_MIN_B)
