@@ -7,7 +7,8 @@ file, a reader that wrote into its folder).
 The files are the real ones the tests use: the synthetic capture (640x512, made here) with its .tka
 files and rig.toml, the workspace import-rig makes of it (model .bin and .txt, workspace.json), a
 depth and a normal map, an output manifest and PLY files as the bridge writes them, Willson's Tsai
-file and dinoSparseRing's K/R/t file from tests/data. Exit code 1 when anything was found.
+file and dinoSparseRing's K/R/t file from tests/data. Exit code 1 when anything was found; a
+reader that hangs (CASE_TIMEOUT_S in tests/fuzz_support.py) ends the run with its traceback.
 """
 from __future__ import annotations
 
