@@ -77,6 +77,17 @@ def _check_utf8_lines(path: Path) -> None:
         raise WorkspaceError(f"line {line}: not UTF-8 text (byte {e.start})", file=path, field="sparse model") from None
 
 
+def _walk_records(w: _Walk, record: str, head: int, named: bool, count: struct.Struct, entry: int) -> None:
+    """A file of records, each a fixed head, maybe a name, and a counted run of fixed-size entries."""
+    for i in range(w.count(f"{record}s", head + named + count.size)):
+        w.skip(head, f"{record} #{i}")
+        if named:
+            w.name(f"{record} #{i}'s name")
+        n = w.number(count, f"{record} #{i}'s number of entries")
+        w.skip(n * entry, f"{record} #{i}'s {n} entries")
+    w.finish()
+
+
 def check_model_files(sparse: Path) -> None:
     """Raise a WorkspaceError naming the file whose counts its size cannot hold, or whose names are
     not UTF-8 (text files are otherwise left to pycolmap, whose reads of them end with the file;
@@ -88,28 +99,13 @@ def check_model_files(sparse: Path) -> None:
     if (sparse / "cameras.bin").is_file():
         w = _Walk(sparse / "cameras.bin")
         w.count("cameras", CAMERA_MIN_B)
-    if (sparse / "images.bin").is_file():
-        w = _Walk(sparse / "images.bin")
-        for i in range(w.count("images", IMAGE_HEAD_B + 1 + 8)):
-            w.skip(IMAGE_HEAD_B, f"image #{i}")
-            w.name(f"image #{i}'s name")
-            n = w.number(U64, f"image #{i}'s number of 2D points")
-            w.skip(n * POINT2D_B, f"image #{i}'s {n} 2D points")
-        w.finish()
-    if (sparse / "points3D.bin").is_file():
-        w = _Walk(sparse / "points3D.bin")
-        for i in range(w.count("points", POINT_HEAD_B + 8)):
-            w.skip(POINT_HEAD_B, f"point #{i}")
-            n = w.number(U64, f"point #{i}'s track length")
-            w.skip(n * TRACK_ENTRY_B, f"point #{i}'s track of {n} entries")
-        w.finish()
-    if (sparse / "frames.bin").is_file():
-        w = _Walk(sparse / "frames.bin")
-        for i in range(w.count("frames", FRAME_HEAD_B + 4)):
-            w.skip(FRAME_HEAD_B, f"frame #{i}")
-            n = w.number(U32, f"frame #{i}'s number of data ids")
-            w.skip(n * DATA_ID_B, f"frame #{i}'s {n} data ids")
-        w.finish()
+    # (file, record, its fixed head, a NUL-terminated name after it?, the count after that, bytes per entry)
+    for file, record, head, named, count, entry in (
+            ("images.bin", "image", IMAGE_HEAD_B, True, U64, POINT2D_B),
+            ("points3D.bin", "point", POINT_HEAD_B, False, U64, TRACK_ENTRY_B),
+            ("frames.bin", "frame", FRAME_HEAD_B, False, U32, DATA_ID_B)):
+        if (sparse / file).is_file():
+            _walk_records(_Walk(sparse / file), record, head, named, count, entry)
     if (sparse / "rigs.bin").is_file():
         w = _Walk(sparse / "rigs.bin")
         for i in range(w.count("rigs", 4 + 4)):
