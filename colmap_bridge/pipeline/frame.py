@@ -57,7 +57,8 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
 
     # --- import: calibrated rig + this frame's images -> COLMAP workspace with sparse points
     steps.start("import")
-    import_options = ImportOptions(capture=CaptureOptions(reader=options.reader, frames=(frame.key,)),
+    import_options = ImportOptions(capture=CaptureOptions(reader=options.reader, frames=(frame.key,),
+                                                          missing=options.missing),
                                    sparse=options.sparse, working_radius_mm=options.working_radius_mm,
                                    allow_invalid_rig=options.allow_invalid_rig)
     runner.run("import", lambda resume: _import(capture, ws_path, import_options, cancel),
