@@ -6,7 +6,7 @@ import pytest
 
 from colmap_bridge.cli import main
 from colmap_bridge.evaluate import MeshDistance, sample_surface, score_depth, score_points
-from colmap_bridge.evaluate.distance import closest_on_triangles, triangle_areas
+from colmap_bridge.evaluate.distance import brute_force_distance, closest_on_triangles, triangle_areas
 from colmap_bridge.exr import write_exr
 from colmap_bridge.meshio import write_ply
 
@@ -55,6 +55,42 @@ def test_mesh_distance_is_exact_against_all_triangles():
                       for x in q])
     np.testing.assert_allclose(d, brute, atol=1e-12)
 
+
+def random_soup(rng, n_vertices=200, n_faces=400):
+    """Triangles between random vertices (long, crossing, overlapping), some collapsed to an edge or a point."""
+    v = rng.normal(size=(n_vertices, 3)) * rng.uniform(0.5, 20, 3)
+    f = rng.integers(0, n_vertices, (n_faces, 3))
+    f[:15, 1] = f[:15, 0]  # two corners the same
+    f[15:25] = f[15:25, :1]  # all three the same: a point
+    mid = 0.5 * (v[f[25:40, 0]] + v[f[25:40, 1]])  # three distinct but collinear corners
+    f[25:40, 2] = np.arange(len(v), len(v) + 15)
+    return np.vstack([v, mid]), f
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_mesh_distance_equals_brute_force_on_random_meshes(seed):
+    rng = np.random.default_rng(seed)
+    v, f = random_soup(rng)
+    on, tri = sample_surface(v, f[40:], 2.0, seed=seed)
+    q = np.vstack([rng.normal(size=(300, 3)) * 25,  # around and inside
+                   rng.normal(size=(30, 3)) * 1e4,  # far away: every box is about as near
+                   on[:200], v[f[:40]].reshape(-1, 3)])  # on the surface, on the degenerate triangles
+    d, nearest = MeshDistance(v, f).query(q, return_faces=True)
+    brute = brute_force_distance(q, v, f)
+    np.testing.assert_allclose(d, brute, rtol=1e-12, atol=1e-9)
+    assert np.all(d[330:] < 1e-6)
+    # the face it names is at that distance
+    own = np.array([brute_force_distance(q[i:i + 1], v, f[nearest[i]:nearest[i] + 1])[0] for i in range(0, len(q), 7)])
+    np.testing.assert_allclose(own, d[::7], rtol=1e-12, atol=1e-9)
+
+
+def test_mesh_distance_of_a_single_sliver_and_no_points():
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])  # zero area: its distance is the segment's
+    md = MeshDistance(v, [[0, 1, 2]])
+    np.testing.assert_allclose(md.query([[1, 3, 4], [-3, 0, 4], [2.5, 0, 0]]), [5, 5, 0.5])
+    assert md.query(np.zeros((0, 3))).shape == (0,)
+    with pytest.raises(ValueError):
+        MeshDistance(v, np.zeros((0, 3), int))
 
 def test_ground_truth_against_itself_is_perfect():
     v, f = uv_sphere()
