@@ -6,6 +6,13 @@ is skipped when all three still hold; ``force`` redoes it. The record is rewritt
 "running" before a stage starts, so an interrupted stage is never taken for finished; stages
 that keep finished pieces (PatchMatch's per-image maps) may resume only when the interrupted
 run had the same inputs and parameters.
+
+Digests are remembered in ``stages/digests.json`` beside what identifies the version of the file
+they were taken of (size, modification and change times in ns, inode): a file whose four are
+unchanged is not read again, so checking a finished frame costs a few ``stat`` calls instead of
+hashing every map. The change time cannot be set from user space and moves on every write or
+rename, so a rewritten file is always hashed again; a file changed less than RACY_NS before its
+digest is not remembered (a write in the same clock tick would leave the four unchanged).
 """
 from __future__ import annotations
 
@@ -21,6 +28,8 @@ from ..cancel import CancelToken
 
 RECORD_DIR = "stages"
 RECORD_FORMAT = 1
+DIGEST_CACHE = "digests.json"
+RACY_NS = 1_000_000_000
 
 
 def file_digest(path: Path) -> str:
@@ -28,14 +37,49 @@ def file_digest(path: Path) -> str:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
 
-def digest_paths(paths: Iterable[Path], root: Path) -> dict[str, str | None]:
+class DigestCache:
+    """sha256 of files, reused while a file's (size, mtime_ns, ctime_ns, inode) stay the same."""
+
+    def __init__(self, path: Path | None = None):
+        self.path = path
+        self.dirty = False
+        self.entries: dict[str, list] = {}
+        if path is not None:
+            try:
+                self.entries = json.loads(path.read_text())
+            except (FileNotFoundError, json.JSONDecodeError):
+                pass
+
+    def digest(self, path: Path, key: str) -> str:
+        st = path.stat()
+        ident = [st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino]
+        old = self.entries.get(key)
+        if old is not None and old[:4] == ident:
+            return old[4]
+        digest = file_digest(path)
+        if time.time_ns() - max(st.st_mtime_ns, st.st_ctime_ns) > RACY_NS:
+            self.entries[key] = ident + [digest]
+            self.dirty = True
+        elif old is not None:
+            del self.entries[key]
+            self.dirty = True
+        return digest
+
+    def save(self) -> None:
+        if self.dirty and self.path is not None:
+            atomic.write_text(self.path, json.dumps(self.entries) + "\n")
+            self.dirty = False
+
+
+def digest_paths(paths: Iterable[Path], root: Path, cache: DigestCache | None = None) -> dict[str, str | None]:
     """{path relative to root: sha256} for files, and for every file under folders; None if missing."""
+    cache = cache or DigestCache()
     out: dict[str, str | None] = {}
     for p in sorted({Path(p) for p in paths}):
         files = sorted(q for q in p.rglob("*") if q.is_file()) if p.is_dir() else [p]
         for q in files:
             key = _relative(q, root)
-            out[key] = file_digest(q) if q.is_file() else None
+            out[key] = cache.digest(q, key) if q.is_file() else None
     return out
 
 
@@ -64,6 +108,7 @@ class StageRunner:
         self.cancel = cancel or CancelToken()
         self.log = log or (lambda _: None)
         self.results: list[StageResult] = []
+        self.digests = DigestCache(self.root / RECORD_DIR / DIGEST_CACHE)
 
     def record_path(self, name: str) -> Path:
         return self.root / RECORD_DIR / f"{name}.json"
@@ -82,15 +127,19 @@ class StageRunner:
         """Run ``fn(resume=bool)`` unless its record says the same inputs and parameters made the
         outputs that are there now. ``outputs`` may be a callable when only the stage knows them."""
         self.cancel.check()
-        key = {"bridge_version": __version__, "params": _jsonable(params), "inputs": digest_paths(inputs, self.root)}
+        key = {"bridge_version": __version__, "params": _jsonable(params),
+               "inputs": digest_paths(inputs, self.root, self.digests)}
         old = self.read_record(name)
         forced = self._forced(name)
         if (not forced and old and old.get("status") == "done" and old.get("key") == key
-                and digest_paths([self.root / p for p in old.get("outputs", {})], self.root) == old["outputs"]):
+                and digest_paths([self.root / p for p in old.get("outputs", {})], self.root,
+                                 self.digests) == old["outputs"]):
+            self.digests.save()
             self.log(f"{name}: unchanged, skipped")
             result = StageResult(name, False, 0.0, old.get("stats", {}))
             self.results.append(result)
             return result
+        self.digests.save()
         resume = bool(not forced and old and old.get("status") == "running" and old.get("key") == key)
         self._write(name, {"format": RECORD_FORMAT, "stage": name, "status": "running", "key": key})
         self.log(f"{name}: running" + (" (resuming)" if resume else ""))
@@ -99,7 +148,8 @@ class StageRunner:
         seconds = time.perf_counter() - t0
         outs = outputs() if callable(outputs) else outputs
         self._write(name, {"format": RECORD_FORMAT, "stage": name, "status": "done", "key": key, "seconds": seconds,
-                           "outputs": digest_paths(outs, self.root), "stats": _jsonable(stats)})
+                           "outputs": digest_paths(outs, self.root, self.digests), "stats": _jsonable(stats)})
+        self.digests.save()
         self.log(f"{name}: done in {seconds:.1f} s")
         result = StageResult(name, True, seconds, stats)
         self.results.append(result)
