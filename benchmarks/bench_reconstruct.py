@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_reconstruct.py [--max-image-size -1] [--no-compare]
 
-Prints: per-stage times of one full-resolution frame (after a small warm-up run so numba's
+Prints: per-stage wall and CPU times (with the load average: the machine is shared) of one full-resolution frame (after a small warm-up run so numba's
 compiled kernels are cached, as in any run after the first), the rerun time (every stage
 unchanged), the mesh's accuracy and completeness and the fused cloud's F1 over ground truth two
 stereo cameras see, F1 of the fused cloud from PatchMatch only, seed-and-grow only and both,
@@ -14,10 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -25,6 +23,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from clock import Clock, load  # noqa: E402
 
 from colmap_bridge import load_capture  # noqa: E402
 from colmap_bridge.evaluate import sample_surface, score_mesh, score_points  # noqa: E402
@@ -71,8 +72,7 @@ def main() -> None:
     args = ap.parse_args()
     import numba
 
-    print(f"numba threads {numba.get_num_threads()}, cpus {os.cpu_count()}, load average before "
-          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (other jobs share this machine)")
+    print(f"numba threads {numba.get_num_threads()}, {load()} before (other jobs share this machine)")
     gv, gf, views = load_gt()
     visible = views >= 2
     matchers = MATCHER_NAMES
@@ -80,28 +80,28 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         reconstruct(SAMPLE, tmp / "warm", ReconstructOptions(max_image_size=200, gt=None))
-        t0 = time.perf_counter()
         options = ReconstructOptions(max_image_size=max_image_size, gt=None)
-        result = reconstruct(SAMPLE, tmp / "out", options)
-        wall = time.perf_counter() - t0
+        with Clock() as clock:
+            result = reconstruct(SAMPLE, tmp / "out", options)
         frame = result.frames[0]
         timings = json.loads((frame.folder / "timings.json").read_text())["stages"]
         size = "full resolution" if max_image_size is None else f"max_image_size {max_image_size}"
-        print(f"\n== reconstruct, one frame, {size}, matchers {', '.join(matchers)}: {wall:.1f} s wall")
+        print(f"\n== reconstruct, one frame, {size}, matchers {', '.join(matchers)}: {clock}")
         for name, t in timings.items():
-            print(f"  {name:<11} {t['seconds']:6.1f} s")
-        print(f"  load average after {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-        t0 = time.perf_counter()
-        rerun = reconstruct(SAMPLE, tmp / "out", options)
+            print(f"  {name:<11} {t['seconds']:6.1f} s wall {t.get('cpu_s', float('nan')):6.1f} s CPU")
+        print(f"  {load()} after")
+        with Clock() as clock:
+            rerun = reconstruct(SAMPLE, tmp / "out", options)
         ran = [n for n, t in rerun.frames[0].timings["stages"].items() if t["ran"]]
-        print(f"  rerun: {time.perf_counter() - t0:.1f} s, stages run: {ran or 'none'}")
+        print(f"  rerun: {clock}, stages run: {ran or 'none'}")
 
         mv, mf = read_mesh(frame.mesh)
-        m1 = score_mesh(mv, mf, gv, gf, tolerance_mm=1.0, gt_visible_faces=visible)
         fused = read_fused(frame.fused)
-        f05 = score_points(fused.xyz, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
+        with Clock() as clock:
+            m1 = score_mesh(mv, mf, gv, gf, tolerance_mm=1.0, gt_visible_faces=visible)
+            f05 = score_points(fused.xyz, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
         mesh_stats = (json.loads((frame.folder / "report.json").read_text())["mesh"])
-        print(f"\n== quality over ground truth seen by >= 2 stereo cameras")
+        print(f"\n== quality over ground truth seen by >= 2 stereo cameras (scoring mesh and cloud: {clock})")
         print(f"  mesh: accuracy {m1.accuracy_mm:.4f} mm (mean), 90 % within {m1.accuracy90_mm:.4f} mm; completeness "
               f"{m1.recall_pct:.2f} % within 1 mm; {len(mf)} faces, Poisson depth "
               f"{mesh_stats['poisson_depth']} ({mesh_stats['poisson_cell_mm']:.2f} mm cells), manifold "
@@ -126,16 +126,15 @@ def compare(ws: Path, gv, gf, views, max_image_size: int | None, matchers) -> No
     base = FusionOptions(max_image_size=max_image_size)
     for combo in (("patchmatch",), ("seedgrow",), ("patchmatch", "seedgrow")):
         for mnp in ((2, 5) if combo == ("patchmatch",) else (2,)):  # 5: COLMAP's default
-            t0 = time.perf_counter()
-            cloud, stats = fuse_and_clean(ws, combo, replace(base, min_num_pixels=mnp))
-            sec = time.perf_counter() - t0
+            with Clock() as clock:
+                cloud, stats = fuse_and_clean(ws, combo, replace(base, min_num_pixels=mnp))
             if len(cloud) == 0:
                 print(f"  {'+'.join(combo):<20} min_num_pixels {mnp}: no points")
                 continue
             s = score_points(cloud.xyz, gv, gf, tolerance_mm=0.5, gt_visible_faces=visible)
             print(f"  {'+'.join(combo):<20} min_num_pixels {mnp}: F1 {s.f1_pct:6.2f} % (precision {s.precision_pct:6.2f}, "
                   f"recall {s.recall_pct:6.2f}), accuracy {s.accuracy_mm:.4f} mm, {len(cloud)} points, "
-                  f"single-pair surface kept {recall_on(cloud.xyz, gv, gf, one_pair):6.2f} % ({sec:.1f} s)")
+                  f"single-pair surface kept {recall_on(cloud.xyz, gv, gf, one_pair):6.2f} % (fusion {clock})")
             if len(combo) == 2:
                 mesh_of(cloud, ws, gv, gf, visible)
 

@@ -1,4 +1,5 @@
-"""The sample capture and the scoring: the numbers issue 3 names, printed.
+"""The sample capture and the scoring: the numbers issue 3 names, printed (times with CPU time and
+the load average: the machine is shared).
 
     .venv/bin/python benchmarks/bench_sample.py
 """
@@ -6,7 +7,6 @@ from __future__ import annotations
 
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import cv2
@@ -14,6 +14,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from clock import Clock  # noqa: E402
 
 from colmap_bridge.calibration import read_calibration  # noqa: E402
 from colmap_bridge.evaluate import sample_surface, score_points  # noqa: E402
@@ -27,9 +30,9 @@ SAMPLE = REPO / "samples" / "face_rig"
 
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
-        gt = ensure_ground_truth(SAMPLE, cache=tmp)
-        print(f"== ground truth regenerated from sample.json in {time.perf_counter() - t:.1f} s")
+        with Clock() as clock:
+            gt = ensure_ground_truth(SAMPLE, cache=tmp)
+        print(f"== ground truth regenerated from sample.json in {clock}")
         points = np.loadtxt(SAMPLE / "markers" / "markers.txt")
         print("== marker reprojection through the calibration files read back (px): mean / max over all markers")
         for name in ("1A", "1B", "1C", "2A", "2B", "2C"):
@@ -50,10 +53,10 @@ def main() -> None:
         v, f = read_mesh(gt / "ground_truth" / "frame_000" / "mesh.ply")
         print(f"== metrics on the sample's true mesh ({len(f)} triangles)")
         pts, tri = sample_surface(v, f, 0.5, seed=0)
-        t = time.perf_counter()
-        s = score_points(pts, v, f, tolerance_mm=2.5, sample_spacing_mm=0.5, seed=0)
+        with Clock() as clock:
+            s = score_points(pts, v, f, tolerance_mm=2.5, sample_spacing_mm=0.5, seed=0)
         print(f"  truth vs itself: accuracy {s.accuracy_mm:.2e} mm, completeness {s.completeness_mm:.2e} mm, "
-              f"F1 {s.f1_pct:.1f} % ({len(pts)} points, {time.perf_counter() - t:.1f} s)")
+              f"F1 {s.f1_pct:.1f} % ({len(pts)} points, {clock})")
         n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         s = score_points(pts + 0.1 * n[tri], v, f, tolerance_mm=2.5, sample_spacing_mm=0.5, seed=0)

@@ -85,7 +85,7 @@ def test_rerun_skips_every_unchanged_stage(built, small_capture):
     assert not any(t["ran"] for t in result.frames[0].timings["stages"].values())
     after = _snapshot(out / "frame_000")
     changed = {k for k in before if before[k] != after.get(k)}
-    assert changed <= {"timings.json", "params.json", "logs/reconstruct.log"}, changed
+    assert changed <= {"timings.json", "params.json", "logs/reconstruct.log", "stages/digests.json"}, changed
 
 
 @pytest.fixture

@@ -51,23 +51,24 @@ def _mean_below(d: np.ndarray, limit: float) -> float:
 
 def score_points(points: np.ndarray, gt_vertices: np.ndarray, gt_faces: np.ndarray, *, tolerance_mm: float = 0.5,
                  gt_visible_faces: np.ndarray | None = None, sample_spacing_mm: float | None = None, seed: int = 0,
-                 return_distances: bool = False):
+                 return_distances: bool = False, distance: MeshDistance | None = None):
     """Score a point cloud (N, 3 mm) against a ground-truth mesh.
 
     Only ground truth the cameras could see counts: ``gt_visible_faces`` (bool per face)
     restricts the ground-truth side (completeness, recall); reconstruction points are
     measured to the whole mesh (exact point-to-surface distances). Ground truth is sampled
     every ``sample_spacing_mm`` (default tolerance / 5). With ``return_distances`` also
-    returns the per-point distances (for heat maps).
+    returns the per-point distances (for heat maps). ``distance``: the ground truth's MeshDistance when
+    the caller scores several clouds against it (built here otherwise).
     """
     points = np.asarray(points, dtype=np.float64)
     faces = np.asarray(gt_faces)
     if len(points) == 0:
         raise ValueError("no points to score")
-    to_gt = MeshDistance(gt_vertices, faces).query(points)
+    to_gt = (distance or MeshDistance(gt_vertices, faces)).query(points)
     seen = faces if gt_visible_faces is None else faces[np.asarray(gt_visible_faces, bool)]
     gt_samples, _ = sample_surface(gt_vertices, seen, sample_spacing_mm or tolerance_mm / 5, seed=seed)
-    to_rec, _ = cKDTree(points).query(gt_samples)
+    to_rec, _ = cKDTree(points).query(gt_samples, workers=-1)
     acc, comp = _mean_below(to_gt, DTU_MAX_DISTANCE_MM), _mean_below(to_rec, DTU_MAX_DISTANCE_MM)
     precision = 100 * float(np.mean(to_gt <= tolerance_mm))
     recall = 100 * float(np.mean(to_rec <= tolerance_mm))

@@ -114,7 +114,8 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
                outputs=[folder / "report.json", folder / "report.html"])
     steps.advance()
     report = json.loads((folder / "report.json").read_text())
-    timings = {r.name: {"seconds": round(r.seconds, 3), "ran": r.ran} for r in runner.results}
+    timings = {r.name: {"seconds": round(r.seconds, 3), "cpu_s": round(r.cpu_seconds, 3), "ran": r.ran}
+               for r in runner.results}
     timings_doc = {"stages": timings, "total_s": round(sum(t["seconds"] for t in timings.values()), 3),
                    "recorded_s": {r.name: round((runner.read_record(r.name) or {}).get("seconds", 0.0), 3)
                                   for r in runner.results}}

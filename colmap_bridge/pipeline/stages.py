@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import resource
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -30,6 +31,12 @@ RECORD_DIR = "stages"
 RECORD_FORMAT = 1
 DIGEST_CACHE = "digests.json"
 RACY_NS = 1_000_000_000
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process (all its threads) and of its waited-for children."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def file_digest(path: Path) -> str:
@@ -96,6 +103,7 @@ class StageResult:
     ran: bool
     seconds: float
     stats: dict = field(default_factory=dict)
+    cpu_seconds: float = 0.0  # beside the wall time: on a shared machine it says what the stage cost
 
 
 class StageRunner:
@@ -143,15 +151,16 @@ class StageRunner:
         resume = bool(not forced and old and old.get("status") == "running" and old.get("key") == key)
         self._write(name, {"format": RECORD_FORMAT, "stage": name, "status": "running", "key": key})
         self.log(f"{name}: running" + (" (resuming)" if resume else ""))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         stats = fn(resume=resume) or {}
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, cpu_seconds() - c0
         outs = outputs() if callable(outputs) else outputs
         self._write(name, {"format": RECORD_FORMAT, "stage": name, "status": "done", "key": key, "seconds": seconds,
+                           "cpu_seconds": cpu,
                            "outputs": digest_paths(outs, self.root, self.digests), "stats": _jsonable(stats)})
         self.digests.save()
         self.log(f"{name}: done in {seconds:.1f} s")
-        result = StageResult(name, True, seconds, stats)
+        result = StageResult(name, True, seconds, stats, cpu)
         self.results.append(result)
         return result
 

@@ -85,18 +85,19 @@ def _triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> dict:
 
 
 def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions, frame) -> tuple[dict, dict]:
-    from ..evaluate import score_points
+    from ..evaluate import MeshDistance, score_points
 
     gt = read_ply(gt_mesh)
     gv = np.stack([gt["vertex"][k] for k in "xyz"], axis=1).astype(np.float64)
     gf = gt["face"]["vertex_indices"].astype(np.int64)
     visible = gt["face"]["stereo_views"] >= options.min_stereo_views if "stereo_views" in gt["face"] else None
     spacing = options.sample_spacing_mm
+    truth = MeshDistance(gv, gf)
     fused, to_gt = score_points(cloud.xyz, gv, gf, tolerance_mm=options.cloud_tolerance_mm, gt_visible_faces=visible,
-                                sample_spacing_mm=spacing, return_distances=True)
+                                sample_spacing_mm=spacing, return_distances=True, distance=truth)
     samples, _ = sample_surface(vertices, faces, spacing or options.mesh_tolerance_mm / 5, seed=1)
     mesh, mesh_d = score_points(samples, gv, gf, tolerance_mm=options.mesh_tolerance_mm, gt_visible_faces=visible,
-                                sample_spacing_mm=spacing, return_distances=True)
+                                sample_spacing_mm=spacing, return_distances=True, distance=truth)
     cams = cloud.visibility_counts()
     regions = {}
     for label, sel in (("seen_by_1_camera", cams <= 1), ("seen_by_2_cameras", cams == 2), ("seen_by_3+_cameras", cams >= 3)):
