@@ -4,6 +4,8 @@
 """
 from __future__ import annotations
 
+import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -18,6 +20,9 @@ from colmap_bridge.calibration.tsai import parse_tsai
 from colmap_bridge.colmap_model import reprojection_errors
 from samples.synthetic import face_rig, synthesize_capture
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from clock import Clock, load  # noqa: E402
+
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "tsai-willson"
 
 
@@ -29,6 +34,7 @@ def colmap_vs_exact(cam, fit):
 
 
 def main() -> None:
+    print(f"== {load()} (the machine is shared: times at high load are indicative)")
     print("== Willson's sample data: reprojection of the calibration points (px)")
     for params, points in (("cc_cpcc", "cc_cd"), ("ncc_cpcc", "ncc_cd")):
         p = parse_tsai((DATA / f"{params}.dat").read_text(), DATA / params)
@@ -43,16 +49,14 @@ def main() -> None:
         t = time.perf_counter()
         fit = fit_colmap_camera(cam)
         dt = time.perf_counter() - t
-        print(f"  {name:<28} {fit.model:<12} fit {fit.max_residual_px:.2e}  pycolmap {colmap_vs_exact(cam, fit):.2e}  ({dt * 1000:.0f} ms)")
+        print(f"  {name:<28} {fit.model:<12} fit {fit.max_residual_px:.2e}  pycolmap {colmap_vs_exact(cam, fit):.2e}  ({dt * 1000:.0f} ms, load {os.getloadavg()[0]:.1f})")
 
     print("== import-rig on a synthetic 1280x1024 six-camera face rig")
     with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
-        cap = synthesize_capture(Path(tmp) / "cap")
-        t_syn = time.perf_counter() - t
-        t = time.perf_counter()
-        result = import_rig(cap, Path(tmp) / "ws")
-        t_imp = time.perf_counter() - t
+        with Clock() as synthesis:
+            cap = synthesize_capture(Path(tmp) / "cap")
+        with Clock() as importing:
+            result = import_rig(cap, Path(tmp) / "ws")
         rec = pycolmap.Reconstruction(str(Path(tmp) / "ws" / "distorted" / "sparse"))
         worst = 0.0
         for image in rec.images.values():
@@ -60,7 +64,7 @@ def main() -> None:
             m = image.cam_from_world().matrix()
             worst = max(worst, np.abs(m[:, :3] - cam.rotation).max(), np.abs(m[:, 3] - cam.translation).max())
         e = reprojection_errors(rec)
-        print(f"  synthesize {t_syn:.1f} s, import {t_imp:.1f} s; {rec.num_points3D()} sparse points, "
+        print(f"  synthesize {synthesis}; import {importing}; {rec.num_points3D()} sparse points, "
               f"reprojection median {np.median(e):.3f} px; max pose deviation from calibration {worst:.1e}")
 
 

@@ -21,7 +21,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
 
+from clock import load, timed  # noqa: E402
 from blender_addon.geometry import clean_mesh, fill_holes, find_boundary_loops, shapes, smooth  # noqa: E402
 from samples.holes import (fill_truth, hole_metrics, large_scan_with_holes, noisy_sphere,  # noqa: E402
                           poisson_face_scan, punched_face_scan, sphere_rms)
@@ -32,9 +34,7 @@ def main() -> None:
     parser.add_argument("--skip-large", action="store_true", help="skip the 200k-triangle timing")
     args = parser.parse_args()
 
-    import os
-
-    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"== {load()} (the machine is shared: times at high load are indicative)")
     for scan in ("grid", "poisson"):
         what = {"grid": "the sample's true mesh (regular grid)",
                 "poisson": "a Poisson mesh of the true surface (uneven triangles, as a reconstruction's)"}[scan]
@@ -45,8 +45,8 @@ def main() -> None:
         elapsed, cpu = time.perf_counter() - t, time.process_time() - c
         loops_left = find_boundary_loops(f, len(v))
         print(f"   scan: {len(v0)} vertices, {len(f0)} triangles; {report.summary().splitlines()[0]}")
-        print(f"   boundary loops after filling: {len(loops_left)} (outer border); fill time {elapsed:.2f} s wall, "
-              f"{cpu:.2f} s CPU; patches: {sum(h.method == 'planar' for h in report.filled)} planar, "
+        print(f"   boundary loops after filling: {len(loops_left)} (outer border); fill time {timed(elapsed, cpu)}; "
+              f"patches: {sum(h.method == 'planar' for h in report.filled)} planar, "
               f"{sum(h.method == 'spatial' for h in report.filled)} spatial")
         rows = hole_metrics(v0, f0, punched, v, f, report, centres, diameters)
         truth_rows, totals = fill_truth(v, f, punched, report, centres, diameters)
@@ -98,16 +98,16 @@ def main() -> None:
                       ("smooth preset 0", lambda: smooth(v, f, preset=0))]:
         times = []
         for _ in range(3):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             result = fn()
-            times.append(time.perf_counter() - t)
+            times.append((time.perf_counter() - t, time.process_time() - c))
         extra = ""
         if label == "fill_holes":
             _, f2, rep = result
             extra = (f"; {rep.holes_found} holes found, {len(rep.filled)} filled, "
                      f"loops left {len(find_boundary_loops(f2))}")
-        print(f"   {label:16s} {len(f)} triangles: best {min(times):.2f} s, runs "
-              + ", ".join(f"{x:.2f}" for x in times) + extra)
+        print(f"   {label:16s} {len(f)} triangles: best {timed(*min(times))}; runs "
+              + ", ".join(f"{w:.2f}" for w, _ in times) + " s" + extra)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,9 @@
 """Timings that mean something on a shared machine: wall time, CPU time (this process and its
-finished children: a stage that runs Blender or COLMAP in a subprocess counts) and the load average."""
+finished children: a stage that runs Blender or COLMAP in a subprocess counts) and the load average.
+
+Every benchmark prints its times through this module, so that each figure carries the load it was
+measured at (``Clock`` for a block, ``timed`` for seconds measured elsewhere, ``load`` for a header).
+"""
 from __future__ import annotations
 
 import os
@@ -16,6 +20,11 @@ def cpu_seconds() -> float:
 def load() -> str:
     one, five, _ = os.getloadavg()
     return f"load {one:.1f} (5 min {five:.1f}) on {os.cpu_count()} cores"
+
+
+def timed(wall: float, cpu: float | None = None) -> str:
+    """``wall`` (and ``cpu``) seconds measured just now, with the present 1-minute load average."""
+    return f"{wall:.2f} s wall{'' if cpu is None else f', {cpu:.2f} s CPU'}, load {os.getloadavg()[0]:.1f}"
 
 
 class Clock:
