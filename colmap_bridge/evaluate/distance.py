@@ -107,8 +107,9 @@ def _split(codes, lo, hi):
 
 
 @njit(cache=True)
-def _build(codes, tri_lo, tri_hi, leaf):
-    """Nodes over triangles already in code order: (range start, end, left child (-1 = leaf), box min, max).
+def build_tree(codes, tri_lo, tri_hi, leaf):
+    """Nodes over primitives (triangles, points) already in code order, each with its box (lo, hi):
+    (range start, end, left child (-1 = leaf), box min, max).
     Children are numbered after their parent, so one backward pass computes every box."""
     n = len(codes)
     cap = max(2 * n, 1)
@@ -151,7 +152,7 @@ def _build(codes, tri_lo, tri_hi, leaf):
 
 
 @njit(cache=True, inline="always")
-def _box_d2(p0, p1, p2, bmin, bmax, i):
+def box_d2(p0, p1, p2, bmin, bmax, i):
     d = 0.0
     g = max(bmin[i, 0] - p0, 0.0, p0 - bmax[i, 0])
     d += g * g
@@ -225,7 +226,7 @@ def _query(points, order, start, end, left, bmin, bmax, tri, out_d2, out_tri):
             i = order[k]
             p0, p1, p2 = points[i, 0], points[i, 1], points[i, 2]
             best, best_t = np.inf, -1
-            stack[0], lower[0] = 0, _box_d2(p0, p1, p2, bmin, bmax, 0)
+            stack[0], lower[0] = 0, box_d2(p0, p1, p2, bmin, bmax, 0)
             top = 1
             while top:
                 top -= 1
@@ -239,8 +240,8 @@ def _query(points, order, start, end, left, bmin, bmax, tri, out_d2, out_tri):
                         if d < best:
                             best, best_t = d, t
                     continue
-                dl = _box_d2(p0, p1, p2, bmin, bmax, c)
-                dr = _box_d2(p0, p1, p2, bmin, bmax, c + 1)
+                dl = box_d2(p0, p1, p2, bmin, bmax, c)
+                dr = box_d2(p0, p1, p2, bmin, bmax, c + 1)
                 # push the farther child first so that the nearer one is searched first
                 if dl <= dr:
                     if dr < best:
@@ -278,7 +279,7 @@ class MeshDistance:
         cross2 = np.einsum("ij,ij->i", *(np.cross(ab, ac),) * 2)
         sliver = cross2 <= SLIVER_SIN2 * bb * cc
         self.tri = np.ascontiguousarray(np.column_stack([a, ab, ac, bb, bc, cc, sliver.astype(np.float64)]))
-        self.start, self.end, self.left, self.bmin, self.bmax = _build(
+        self.start, self.end, self.left, self.bmin, self.bmax = build_tree(
             codes[self.face_order], np.ascontiguousarray(v.min(axis=1)), np.ascontiguousarray(v.max(axis=1)),
             LEAF_TRIANGLES)
 

@@ -4,9 +4,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
-
 from .distance import MeshDistance, sample_surface
+from .nearest import NearestPoints
 
 DTU_MAX_DISTANCE_MM = 20.0
 MIDDLEBURY_ACCURACY_SHARE = 0.9
@@ -68,7 +67,7 @@ def score_points(points: np.ndarray, gt_vertices: np.ndarray, gt_faces: np.ndarr
     to_gt = (distance or MeshDistance(gt_vertices, faces)).query(points)
     seen = faces if gt_visible_faces is None else faces[np.asarray(gt_visible_faces, bool)]
     gt_samples, _ = sample_surface(gt_vertices, seen, sample_spacing_mm or tolerance_mm / 5, seed=seed)
-    to_rec, _ = cKDTree(points).query(gt_samples, workers=-1)
+    to_rec, _ = NearestPoints(points).query(gt_samples)
     acc, comp = _mean_below(to_gt, DTU_MAX_DISTANCE_MM), _mean_below(to_rec, DTU_MAX_DISTANCE_MM)
     precision = 100 * float(np.mean(to_gt <= tolerance_mm))
     recall = 100 * float(np.mean(to_rec <= tolerance_mm))
