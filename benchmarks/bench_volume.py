@@ -1,5 +1,5 @@
 """Silhouettes, visual hull and space carving, measured on the sample, its textureless variant
-and Middlebury's dinoSparseRing (the reduced copy in tests/data: 8 views at 320x240).
+and Middlebury's dinoSparseRing (the copy in tests/data/middlebury: 16 views at 640x480).
 
     .venv/bin/python benchmarks/bench_volume.py [--only sample,pipeline,textureless,dino,dino-pipeline]
         [--pm-size 640] [--textureless-width 640] [--voxel 0.5] [--dino-size N]
@@ -48,8 +48,8 @@ from colmap_bridge.volume import (CarveOptions, HullOptions, PinholeCamera, Silh
 from colmap_bridge.volume.raster import rasterize  # noqa: E402
 
 SAMPLE = REPO / "samples" / "face_rig"
-# the reduced copy the tests carry (8 good-silhouette views at 320x240); never ../shared
-DINO = REPO / "tests" / "data" / "dinoSparseRing"
+# the copy the tests carry (all 16 views at 640x480); never ../shared
+DINO = REPO / "tests" / "data" / "middlebury" / "dinoSparseRing"
 ROWS: list[tuple[str, str, str]] = []
 
 
