@@ -192,7 +192,19 @@ def test_a_worker_killed_mid_frame_loses_nothing_and_the_frame_runs_again(sequen
     _no_temporaries(out)
 
 
-def test_a_frame_that_always_fails_is_recorded_and_the_others_finish(sequence, sequential, scheduler, tmp_path):
+@pytest.fixture
+def past_the_capture_check(monkeypatch):
+    """batch refuses a damaged image before any frame runs (rig/capture_check.py); to see a frame fail
+    in its task, as one whose file is damaged after that check would, the up-front check is skipped
+    here (the task's own check, on its worker, still runs)."""
+    from colmap_bridge.cluster import run as cluster_run
+    from colmap_bridge.rig.capture_check import CaptureCheck
+
+    monkeypatch.setattr(cluster_run, "check_before_work", lambda *a, **k: CaptureCheck())
+
+
+def test_a_frame_that_always_fails_is_recorded_and_the_others_finish(sequence, sequential, scheduler, tmp_path,
+                                                                     past_the_capture_check):
     cap = shutil.copytree(sequence, tmp_path / "cap")
     image = cap / "frame_003" / "STEREO_1B_003.png"
     image.write_bytes(image.read_bytes()[:300])  # a truncated copy: the header is whole, the pixels are not
@@ -201,7 +213,7 @@ def test_a_frame_that_always_fails_is_recorded_and_the_others_finish(sequence, s
     assert [f["name"] for f in summary.frames] == ["002"] and not summary.ok
     (failure,) = summary.failed
     assert failure["name"] == "003" and failure["stage"] == "reconstruct" and failure["attempts"] == 2
-    assert "CaptureError" in failure["error"] and "STEREO_1B_003.png" in failure["error"]
+    assert "CaptureCheckError" in failure["error"] and "STEREO_1B_003.png" in failure["error"]
     assert "truncated" in failure["error"]
     log = out / failure["log"]
     assert "Traceback" in log.read_text() and "STEREO_1B_003.png" in log.read_text()
@@ -218,7 +230,7 @@ def test_a_frame_that_always_fails_is_recorded_and_the_others_finish(sequence, s
     assert "failed" not in doc and [f["name"] for f in doc["frames"]] == ["002", "003"]
 
 
-def test_cli_exit_code_3_when_a_frame_failed(sequence, scheduler, tmp_path, capsys):
+def test_cli_exit_code_3_when_a_frame_failed(sequence, scheduler, tmp_path, capsys, past_the_capture_check):
     cap = shutil.copytree(sequence, tmp_path / "cap")
     image = cap / "frame_001" / "TEXTURE_2C_001.png"
     image.write_bytes(image.read_bytes()[:300])
