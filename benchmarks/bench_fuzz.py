@@ -8,7 +8,7 @@ The files are the real ones the tests use: the synthetic capture (640x512, made 
 files and rig.toml, the workspace import-rig makes of it (model .bin and .txt, workspace.json), a
 depth and a normal map, an output manifest and PLY files as the bridge writes them, Willson's Tsai
 file and dinoSparseRing's K/R/t file from tests/data. Exit code 1 when anything was found; a
-reader that hangs (CASE_TIMEOUT_S in tests/fuzz_support.py) ends the run with its traceback.
+reader that hangs (CASE_TIMEOUT_S in tests/fixtures/fuzz_support.py) ends the run with its traceback.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 os.environ.setdefault("GLOG_minloglevel", "2")
 
-from tests.fuzz_support import build_targets, fuzz  # noqa: E402
+from tests.fixtures.fuzz_support import build_targets, fuzz  # noqa: E402
 
 
 def main() -> int:

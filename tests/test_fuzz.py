@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from .conftest import DATA, tree_digest
-from .fuzz_support import ERRORS, build_targets, fuzz
+from .fixtures.fuzz_support import ERRORS, build_targets, fuzz
 
 EXAMPLES = 40
 
@@ -95,7 +95,7 @@ def test_a_huge_nested_count_is_refused_before_pycolmap_loops_past_the_end(small
 def test_a_hanging_reader_stops_the_run_with_its_traceback(tmp_path):
     """The per-case watchdog: a reader stuck in C code cannot be interrupted from Python, so the
     process ends, printing where it was, instead of holding CI for ever."""
-    script = ("import time, pathlib\nfrom tests import fuzz_support as f\nf.CASE_TIMEOUT_S = 1\n"
+    script = ("import time, pathlib\nfrom tests.fixtures import fuzz_support as f\nf.CASE_TIMEOUT_S = 1\n"
               f"p = pathlib.Path({str(tmp_path)!r}) / 'a' / 'x.txt'\np.parent.mkdir()\np.write_text('1')\n"
               "f.run_case(f.Target('stuck', p, lambda q: time.sleep(30)), p.parent.parent / 'w', 'none', b'1')\n")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
