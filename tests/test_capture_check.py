@@ -327,3 +327,12 @@ def test_import_takes_16_bit_and_colour_images_for_grey_cameras_and_says_so(cap,
 
     undistorted = read_grey(next((ws / "images").rglob("STEREO_2A_000.png")))
     assert undistorted.dtype == np.uint8 and undistorted.std() > 5  # the grey levels came through, not a blank
+
+
+def test_a_ring_of_colour_cameras_is_one_note(capsys):
+    """dinoSparseRing: 16 colour images, every camera stereo by default."""
+    from .conftest import MIDDLEBURY
+
+    assert main(["validate-rig", str(MIDDLEBURY)]) in (0, 1)
+    notes = [line for line in capsys.readouterr().out.splitlines() if "converted to grey" in line]
+    assert len(notes) == 1 and "cameras dinoSR0001, dinoSR0002" in notes[0] and "and 10 more: 16 colour" in notes[0]

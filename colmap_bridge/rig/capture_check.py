@@ -229,10 +229,22 @@ def check_capture(capture, *, threads: int | None = None) -> CaptureCheck:
     if problems:
         raise CaptureCheckError(problems)
     notes = list(getattr(capture, "check_notes", []))
-    notes += [f"camera {c}: {n} colour image(s) for a grey (stereo) camera, converted to grey for matching"
-              for c, n in colour_for_grey.items()]
-    notes += [f"camera {c}: {n} 16-bit image(s), read as 8-bit for matching" for c, n in sixteen.items()]
+    if colour_for_grey:
+        notes.append(_per_cameras(colour_for_grey, "colour image(s) for a grey (stereo) camera",
+                                  "colour image(s) for grey (stereo) cameras", "converted to grey for matching"))
+    if sixteen:
+        notes.append(_per_cameras(sixteen, "16-bit image(s)", "16-bit image(s)", "read as 8-bit for matching"))
     return CaptureCheck(images=len(jobs), notes=notes)
+
+
+def _per_cameras(counts: dict[str, int], one: str, several: str, done: str, shown: int = 6) -> str:
+    """One note for every camera it applies to (a ring of colour cameras is one line, not sixteen)."""
+    if len(counts) == 1:
+        ((cam, n),) = counts.items()
+        return f"camera {cam}: {n} {one}, {done}"
+    names = list(counts)
+    listed = ", ".join(names[:shown]) + (f" and {len(names) - shown} more" if len(names) > shown else "")
+    return f"cameras {listed}: {sum(counts.values())} {several}, {done}"
 
 
 def report_findings(check: CaptureCheck, capture) -> list:
