@@ -52,7 +52,7 @@ def single_pair_faces(gv, gf, views) -> np.ndarray:
     seen = {c.name: visible_faces(c, gv, gf) for c in rig.stereo_cameras}
     out = np.zeros(len(gf), bool)
     for p in rig.pairs:
-        out |= (views == 2) & seen[p.top] & seen[p.bottom]
+        out |= (views == 2) & seen[p.reference] & seen[p.source]
     return out
 
 

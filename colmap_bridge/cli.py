@@ -59,7 +59,7 @@ def cmd_describe_rig(args) -> int:
 
     capture = load_capture(args.capture, _capture_options(args))
     out = write_rig(args.output, capture.rig)
-    print(f"wrote {out} ({len(capture.rig.cameras)} cameras, {len(capture.rig.pairs)} vertical pairs)")
+    print(f"wrote {out} ({len(capture.rig.cameras)} cameras, {len(capture.rig.pairs)} stereo pairs)")
     return 0
 
 

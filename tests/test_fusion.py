@@ -37,7 +37,7 @@ def truth(small_capture):
     views = np.sum(list(seen.values()), axis=0)
     one_pair = np.zeros(len(f), bool)
     for p in rig.pairs:
-        one_pair |= (views == 2) & seen[p.top] & seen[p.bottom]
+        one_pair |= (views == 2) & seen[p.reference] & seen[p.source]
     return v, f, views, one_pair
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from colmap_bridge.errors import RigError
-from colmap_bridge.rig import Role, StereoPair, detect_vertical_pairs, load_capture, read_rig, validate_rig, write_rig
+from colmap_bridge.rig import Role, StereoPair, detect_pairs, load_capture, read_rig, validate_rig, write_rig
 from colmap_bridge.rig.model import Rig
 from samples.synthetic import face_rig, look_at
 
@@ -13,25 +13,30 @@ from samples.synthetic import face_rig, look_at
 def test_vertical_pairs_come_from_geometry_not_names():
     cams = [c.replace(name=f"cam{i}") for i, c in enumerate(face_rig())]  # 1A 1B 1C 2A 2B 2C -> cam0..cam5
     stereo = [cams[i] for i in (4, 0, 3, 1)]  # shuffled: 2B 1A 2A 1B
-    assert set(detect_vertical_pairs(stereo)) == {StereoPair("cam0", "cam1"), StereoPair("cam3", "cam4")}
+    assert set(detect_pairs(stereo)) == {StereoPair("cam0", "cam1"), StereoPair("cam3", "cam4")}
 
 
-def test_cameras_side_by_side_are_not_a_vertical_pair():
+def test_cameras_side_by_side_pair_in_their_own_orientation():
+    from colmap_bridge.rig.pairs import orientation
+
     cams = face_rig()
-    a, c = cams[0], cams[2]  # 1A and 1C differ mostly sideways
-    assert detect_vertical_pairs([a, c]) == []
+    a, c = cams[0], cams[2]  # 1A and 1C differ mostly sideways: a pair too, not a vertical one
+    (pair,) = detect_pairs([a, c])
+    assert {pair.reference, pair.source} == {"1A", "1C"} and orientation(a, c) != "vertical"
 
 
 def test_report_numbers(small_capture):
     capture = load_capture(small_capture)
     report = validate_rig(capture.rig)
     assert report.ok
-    assert [(p["top"], p["bottom"]) for p in report.pairs] == [("1A", "1B"), ("2A", "2B")]
+    assert [(p["reference"], p["source"]) for p in report.pairs] == [("1A", "1B"), ("2A", "2B")]
     for p in report.pairs:
         assert p["baseline_mm"] == pytest.approx(200.0, abs=0.5)
         assert 10 < p["convergence_deg"] < 20
         assert p["overlap"] > 0.9
-    assert np.linalg.norm(report.working_volume["centre_mm"]) < 20  # the subject sits at the origin
+    wv = report.working_volume  # the subject sits at the origin, inside the volume the cameras share
+    assert np.all(np.array(wv["box_mm"][0]) < -50) and np.all(np.array(wv["box_mm"][1]) > 50)
+    assert wv["radius_mm"] < 800  # bounded: the cameras converge
     assert {c["name"]: c["role"] for c in report.cameras}["1C"] == "texture"
     assert all(c["colmap_max_residual_px"] <= 0.01 for c in report.cameras)
     assert "1A/1B" in report.format_text()
@@ -72,4 +77,4 @@ def test_rig_toml_round_trip_and_hand_edits(small_capture, tmp_path):
 def test_pairs_absent_from_rig_toml_are_detected(small_capture, tmp_path):
     text = write_rig(tmp_path / "rig.toml", load_capture(small_capture).rig).read_text()
     (tmp_path / "rig.toml").write_text(text[: text.index("[[pairs]]")])
-    assert [(p.top, p.bottom) for p in read_rig(tmp_path / "rig.toml").pairs] == [("1A", "1B"), ("2A", "2B")]
+    assert [(p.reference, p.source) for p in read_rig(tmp_path / "rig.toml").pairs] == [("1A", "1B"), ("2A", "2B")]

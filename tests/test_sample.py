@@ -79,7 +79,7 @@ def test_ground_truth_contents(ground_truth):
 def test_sample_is_a_valid_capture():
     capture = load_capture(SAMPLE)
     assert capture.rig.names == CAMERAS
-    assert [(p.top, p.bottom) for p in capture.rig.pairs] == [("1A", "1B"), ("2A", "2B")]
+    assert [(p.reference, p.source) for p in capture.rig.pairs] == [("1A", "1B"), ("2A", "2B")]
     assert [c.name for c in capture.rig.texture_cameras] == ["1C", "2C"]
     report = validate_rig(capture.rig)
     assert report.ok

@@ -97,7 +97,7 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
             bridge_version=__version__, units="mm", capture=str(Path(capture_dir).resolve()),
             frames={f.key: {c: capture.image_name(p) for c, p in f.images.items()} for f in capture.frames},
             roles={c: r.value for c, r in capture.rig.roles.items()},
-            pairs=[(p.top, p.bottom) for p in capture.rig.pairs],
+            pairs=[(p.reference, p.source) for p in capture.rig.pairs],
             texture_images=texture_image_names(capture),
             cameras={c: {"camera_id": ids.camera_id[c], "model": f.model, "max_residual_px": f.max_residual_px}
                      for c, f in ids.fits.items()},

@@ -17,12 +17,12 @@ MAX_SOURCES = 6
 
 
 def source_views(capture: Capture) -> dict[str, list[str]]:
-    """Per stereo camera, its useful source cameras: the vertical partner first, then other
+    """Per stereo camera, its useful source cameras: the pair partner first, then other
     stereo cameras by increasing angle between the optical axes."""
     rig = capture.rig
     partner = {}
     for p in rig.pairs:
-        partner[p.top], partner[p.bottom] = p.bottom, p.top
+        partner[p.reference], partner[p.source] = p.source, p.reference
     out = {}
     for cam in rig.stereo_cameras:
         others = [(convergence_deg(cam, o), o.name) for o in rig.stereo_cameras if o.name != cam.name]

@@ -10,7 +10,8 @@ Fields, in the order written:
     capture         the capture folder it was imported from (absolute)
     frames          {frame key: {camera: image name}}  image names as in images/ and the sparse model
     roles           {camera: "stereo" | "texture"}
-    pairs           [[top, bottom], ...]  the vertical stereo pairs (camera names)
+    pairs           [[reference, source], ...]  the stereo pairs (camera names), any orientation: the
+                    reference's partner lies towards its image +x or +y (rig/model.py StereoPair)
     texture_images  [image name, ...]  the images of texture cameras
     cameras         {camera: {"camera_id", "model", "max_residual_px"}}  the COLMAP camera fitted per rig camera
     sparse          {"num_points3D", "median_reprojection_px"}
@@ -121,7 +122,7 @@ def read_workspace_meta(workspace: str | Path) -> WorkspaceMeta:
     pairs = doc["pairs"]
     if not isinstance(pairs, list) or not all(isinstance(p, list) and len(p) == 2 and all(isinstance(c, str) for c in p)
                                               for p in pairs):
-        raise bad("pairs", "a list of [top, bottom] camera names")
+        raise bad("pairs", "a list of [reference, source] camera names")
     cameras_in_frames = {c for images in frames.values() for c in images}
     unknown = [c for p in pairs for c in p if cameras_in_frames and c not in cameras_in_frames]
     if unknown:

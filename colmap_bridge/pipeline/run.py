@@ -75,7 +75,7 @@ def write_manifest(out: Path, capture: Capture, frames: list, matchers: tuple[st
     rig = capture.rig
     return manifest.write_manifest(out, up=rig_up(capture),
                                    roles={c.name: rig.roles[c.name].value for c in rig.cameras},
-                                   pairs=[(p.top, p.bottom) for p in rig.pairs], frames=entries, matchers=matchers,
+                                   pairs=[(p.reference, p.source) for p in rig.pairs], frames=entries, matchers=matchers,
                                    capture=capture.root, bridge_version=__version__, failed=failed)
 
 

@@ -19,9 +19,10 @@ from ..calibration import CALIBRATION_SUFFIXES, ReaderOptions, read_calibration,
 from ..calibration.camera import CalibratedCamera
 from ..contract import image_names
 from ..errors import CaptureError
+from . import frame_keys
 from .images import image_size, is_image
 from .model import Rig, Role
-from .pairs import detect_vertical_pairs
+from .pairs import detect_pairs
 from .rig_file import read_rig
 from ..validation import check_fields, require
 
@@ -107,7 +108,7 @@ def _image_folders(root: Path) -> list[Path]:
 
 def _classify(path: Path, root: Path, cameras: dict[str, CalibratedCamera], by_image_name: dict[str, str]):
     """(frame key, camera, role or None) for one image, or None if it is no capture image."""
-    folder_key = path.parent.name if path.parent != root else "0"
+    folder_key = frame_keys.folder_key(path.parent.name) if path.parent != root else frame_keys.ROOT_KEY
     named = image_names.parse_stem(path.stem)
     if named:
         role = Role.parse(named.role, file=path, field="image name prefix")
@@ -202,5 +203,5 @@ def load_capture(root: str | Path, options: CaptureOptions = CaptureOptions()) -
     else:
         roles = {c.name: prefix_roles[c.name][0] if c.name in prefix_roles else _default_role(c.name) for c in resolved}
         stereo = [c for c in resolved if roles[c.name] is Role.STEREO]
-        rig = Rig(cameras=resolved, roles=roles, pairs=detect_vertical_pairs(stereo))
+        rig = Rig(cameras=resolved, roles=roles, pairs=detect_pairs(stereo))
     return Capture(root=root, rig=rig, frames=[CaptureFrame(k, frames[k]) for k in keys], calibration_files=files)

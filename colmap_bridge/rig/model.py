@@ -1,4 +1,4 @@
-"""A rig: calibrated cameras, what each is for, and which form vertical stereo pairs."""
+"""A rig: calibrated cameras, what each is for, and which form stereo pairs."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -22,8 +22,12 @@ class Role(StrEnum):
 
 @dataclass(frozen=True)
 class StereoPair:
-    top: str
-    bottom: str
+    """Two cameras matched as a pair, in any orientation. The reference is the camera whose partner lies
+    towards its image's +x or +y (left of a horizontal pair, top of a vertical one); seed-and-grow
+    matches the reference against the source."""
+
+    reference: str
+    source: str
 
 
 @dataclass(kw_only=True)
@@ -38,7 +42,7 @@ class Rig:
             if cam.name not in self.roles:
                 raise RigError("camera has no role", field=f"{cam.name}.role")
         for pair in self.pairs:
-            for name in (pair.top, pair.bottom):
+            for name in (pair.reference, pair.source):
                 if name not in names:
                     raise RigError(f"pair names camera {name!r}, which the rig does not have", field="pairs")
 

@@ -1,4 +1,20 @@
-"""Rig geometry: vertical stereo pairs, baselines, convergence, the working volume."""
+"""Rig geometry: stereo pairs of any orientation, baselines, convergence.
+
+A pair is two stereo cameras that see the same part of the working volume (rig/volume.py) from
+places far enough apart to triangulate and close enough to match:
+
+- baseline / depth between ``MIN_BASELINE_RATIO`` (0.002: about 0.1 degrees of triangulation angle;
+  below it the two views are one viewpoint, such as a ring's 180-degree-rotated repeat of a view)
+  and ``MAX_BASELINE_RATIO`` (1.0: about 53 degrees; wider, the two images of a surface differ too
+  much for window matching). Depth is the median distance, along each camera's axis, of the volume
+  both see;
+- optical axes at most ``MAX_PAIR_CONVERGENCE_DEG`` apart;
+- at least ``MIN_PAIR_OVERLAP`` of the volume either sees is seen by both.
+
+A camera is in one pair at most (seed-and-grow writes one map per camera), and the shortest
+baselines pair first: the most alike images match best. So a face rig's vertical pairs, a ring's
+neighbours and a parallel pair all come out of the same rule, whatever the layout.
+"""
 from __future__ import annotations
 
 import itertools
@@ -7,11 +23,12 @@ import numpy as np
 
 from ..calibration.camera import CalibratedCamera
 from .model import StereoPair
+from .volume import WorkingVolume, frustum_volume, visibility
 
-# a baseline is "vertical" when at least this share of it runs along both cameras' image y axes
-VERTICAL_SHARE = 0.8
-# stereo partners look roughly the same way
+MIN_BASELINE_RATIO = 0.002
+MAX_BASELINE_RATIO = 1.0
 MAX_PAIR_CONVERGENCE_DEG = 45.0
+MIN_PAIR_OVERLAP = 0.5
 
 
 def baseline_mm(a: CalibratedCamera, b: CalibratedCamera) -> float:
@@ -33,14 +50,76 @@ def vertical_share(a: CalibratedCamera, b: CalibratedCamera) -> float:
     return float(min(abs((a.rotation @ d)[1]), abs((b.rotation @ d)[1])) / n)
 
 
-def detect_vertical_pairs(cameras: list[CalibratedCamera]) -> list[StereoPair]:
-    """Pair cameras whose baseline runs along the image columns, shortest baselines first.
+def orientation(a: CalibratedCamera, b: CalibratedCamera) -> str:
+    """"vertical", "horizontal" or "oblique": how the baseline runs in the images (both cameras' view)."""
+    share = vertical_share(a, b)
+    d = b.center - a.center
+    n = np.linalg.norm(d)
+    if n == 0:
+        return "none"
+    across = min(abs((a.rotation @ d)[0]), abs((b.rotation @ d)[0])) / n
+    return "vertical" if share >= 0.8 else "horizontal" if across >= 0.8 else "oblique"
 
-    The camera higher in the image (smaller y, image y points down) is the pair's top.
-    """
+
+def ordered(a: CalibratedCamera, b: CalibratedCamera) -> StereoPair:
+    """The pair with its reference first: the camera whose partner lies towards its image +x or +y, by
+    the larger of the two (a vertical pair's top camera, a horizontal pair's left one)."""
+    d = a.rotation @ (b.center - a.center)
+    main = d[0] if abs(d[0]) > abs(d[1]) else d[1]
+    return StereoPair(a.name, b.name) if main > 0 else StereoPair(b.name, a.name)
+
+
+def pair_geometry(a: CalibratedCamera, b: CalibratedCamera, volume: WorkingVolume | None,
+                  seen: dict[str, np.ndarray] | None = None) -> dict:
+    """Baseline, convergence, baseline/depth, orientation and volume overlap of two cameras."""
+    if seen is None:
+        seen = dict(zip((a.name, b.name), visibility([a, b], volume.samples))) if volume is not None else {}
+    both = seen[a.name] & seen[b.name] if seen else np.zeros(0, bool)
+    either = seen[a.name] | seen[b.name] if seen else np.zeros(0, bool)
+    overlap = float(both.sum() / max(either.sum(), 1))
+    base = baseline_mm(a, b)
+    if both.any():
+        pts = volume.samples[both]
+        depth = 0.5 * (np.median(a.world_to_camera(pts)[:, 2]) + np.median(b.world_to_camera(pts)[:, 2]))
+    else:
+        depth = float("nan")
+    return {"baseline_mm": base, "convergence_deg": convergence_deg(a, b), "depth_mm": float(depth),
+            "baseline_depth_ratio": base / depth if depth > 0 else float("nan"), "orientation": orientation(a, b),
+            "vertical_share": vertical_share(a, b), "overlap": overlap}
+
+
+def pair_problems(geometry: dict) -> list[str]:
+    """Why two cameras make no pair (empty: they do), in words."""
+    g = geometry
+    out = []
+    ratio = g["baseline_depth_ratio"]
+    if not np.isfinite(ratio):
+        out.append("they see no common part of the working volume")
+        return out
+    if ratio < MIN_BASELINE_RATIO:
+        out.append(f"near-zero baseline ({g['baseline_mm']:.1f} mm at {g['depth_mm']:.0f} mm depth, ratio {ratio:.4f} "
+                   f"< {MIN_BASELINE_RATIO}): the views are taken from one place, no depth between them")
+    if ratio > MAX_BASELINE_RATIO:
+        out.append(f"baseline {g['baseline_mm']:.0f} mm is wider than the depth ({g['depth_mm']:.0f} mm, ratio "
+                   f"{ratio:.2f} > {MAX_BASELINE_RATIO}): the images differ too much to match")
+    if g["convergence_deg"] > MAX_PAIR_CONVERGENCE_DEG:
+        out.append(f"optical axes {g['convergence_deg']:.0f}° apart (at most {MAX_PAIR_CONVERGENCE_DEG:.0f}°)")
+    if g["overlap"] < MIN_PAIR_OVERLAP:
+        out.append(f"they share only {g['overlap']:.0%} of the working volume they see")
+    return out
+
+
+def detect_pairs(cameras: list[CalibratedCamera], volume: WorkingVolume | None = None) -> list[StereoPair]:
+    """Stereo pairs by geometry (see the module's notes), in the cameras' order of their references."""
+    if len(cameras) < 2:
+        return []
+    volume = volume if volume is not None else frustum_volume(cameras)
+    if volume is None:
+        return []
+    seen = dict(zip([c.name for c in cameras], visibility(cameras, volume.samples)))
     candidates = []
     for a, b in itertools.combinations(cameras, 2):
-        if vertical_share(a, b) >= VERTICAL_SHARE and convergence_deg(a, b) <= MAX_PAIR_CONVERGENCE_DEG:
+        if not pair_problems(pair_geometry(a, b, volume, seen)):
             candidates.append((baseline_mm(a, b), a, b))
     used: set[str] = set()
     pairs = []
@@ -48,30 +127,9 @@ def detect_vertical_pairs(cameras: list[CalibratedCamera]) -> list[StereoPair]:
         if a.name in used or b.name in used:
             continue
         used.update((a.name, b.name))
-        # b sits below a when its centre has positive y in a's frame
-        below = (a.rotation @ (b.center - a.center))[1] > 0
-        pairs.append(StereoPair(top=a.name, bottom=b.name) if below else StereoPair(top=b.name, bottom=a.name))
+        pairs.append(ordered(a, b))
     order = {c.name: i for i, c in enumerate(cameras)}
-    return sorted(pairs, key=lambda p: order[p.top])
-
-
-def convergence_point(cameras: list[CalibratedCamera]) -> np.ndarray:
-    """Least-squares point closest to all optical axes, (3,) mm."""
-    a = np.zeros((3, 3))
-    rhs = np.zeros(3)
-    for cam in cameras:
-        d = cam.viewing_direction
-        p = np.eye(3) - np.outer(d, d)
-        a += p
-        rhs += p @ cam.center
-    return np.linalg.lstsq(a, rhs, rcond=None)[0]
-
-
-def volume_samples(centre: np.ndarray, radius_mm: float, n: int = 15) -> np.ndarray:
-    """Points filling a ball, (M, 3) mm."""
-    g = np.linspace(-radius_mm, radius_mm, n)
-    pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
-    return centre + pts[np.linalg.norm(pts, axis=1) <= radius_mm]
+    return sorted(pairs, key=lambda p: order[p.reference])
 
 
 def sees(camera: CalibratedCamera, points: np.ndarray) -> np.ndarray:

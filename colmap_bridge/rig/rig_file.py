@@ -1,7 +1,9 @@
 """The neutral rig description, ``rig.toml``: every camera inline, roles and pairs editable by hand.
 
 A capture folder holding a ``rig.toml`` uses it instead of its calibration files, so a user
-can fix a role or a pair without touching the vendor's files.
+can fix a role or a pair without touching the vendor's files. ``[[pairs]]`` tables name pairs
+explicitly (``reference = "..."``, ``source = "..."``; any orientation); without a ``pairs`` key the
+pairs come from the rig's geometry (rig/pairs.py), and ``pairs = []`` means none.
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from ..calibration.distortion import distortion_from_dict
 from ..calibration.rotation import check_rotation, nearest_rotation
 from ..errors import RigError
 from .model import Rig, Role, StereoPair
-from .pairs import detect_vertical_pairs
+from .pairs import detect_pairs
 
 FORMAT = "colmap-bridge-rig"
 VERSION = 1
@@ -63,7 +65,7 @@ def format_rig(rig: Rig, relative_to: Path | None = None) -> str:
             out.append(f"source = {_str(src.as_posix())}")
         out.append("")
     for pair in rig.pairs:
-        out += ["[[pairs]]", f"top = {_str(pair.top)}", f"bottom = {_str(pair.bottom)}", ""]
+        out += ["[[pairs]]", f"reference = {_str(pair.reference)}", f"source = {_str(pair.source)}", ""]
     return "\n".join(out)
 
 
@@ -140,12 +142,16 @@ def read_rig(path: str | Path) -> Rig:
         ))
     if "pairs" not in doc:  # absent: find them from geometry; `pairs = []` means none
         stereo = [c for c in cameras if roles[c.name] is Role.STEREO]
-        return Rig(cameras=cameras, roles=roles, pairs=detect_vertical_pairs(stereo))
+        return Rig(cameras=cameras, roles=roles, pairs=detect_pairs(stereo))
     pairs = []
     for i, p in enumerate(doc["pairs"]):
-        top, bottom = _get(p, "top", str, path, f"pairs[{i}]"), _get(p, "bottom", str, path, f"pairs[{i}]")
-        for name in (top, bottom):
+        # "top"/"bottom": the names of rig.toml files written when pairs could only be vertical
+        keys = ("reference", "source") if "reference" in p or "top" not in p else ("top", "bottom")
+        ref, src = (_get(p, k, str, path, f"pairs[{i}]") for k in keys)
+        if ref == src:
+            raise RigError(f"pairs a camera with itself ({ref!r})", file=path, field=f"pairs[{i}]")
+        for name in (ref, src):
             if name not in roles:
                 raise RigError(f"names camera {name!r}, which the rig does not have", file=path, field=f"pairs[{i}]")
-        pairs.append(StereoPair(top, bottom))
+        pairs.append(StereoPair(ref, src))
     return Rig(cameras=cameras, roles=roles, pairs=pairs)
