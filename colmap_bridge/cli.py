@@ -46,8 +46,16 @@ def _capture_options(args):
 def cmd_validate_rig(args) -> int:
     from .rig import load_capture, validate_rig
 
+    from .rig.volume import box_volume
+
     capture = load_capture(args.capture, _capture_options(args))
-    report = validate_rig(capture.rig, working_radius_mm=args.working_radius)
+    volume = None
+    if args.bbox:
+        if not all(a < b for a, b in zip(args.bbox[:3], args.bbox[3:])):
+            raise BridgeError(f"expected XMIN YMIN ZMIN XMAX YMAX ZMAX with each min below its max, got {args.bbox}",
+                              field="bbox")
+        volume = box_volume(args.bbox[:3], args.bbox[3:])
+    report = validate_rig(capture.rig, working_radius_mm=args.working_radius, volume=volume)
     print(report.format_text())
     if args.json:
         atomic.write_text(args.json, json.dumps(report.to_dict(), indent=2) + "\n")
@@ -73,7 +81,9 @@ def cmd_import_rig(args) -> int:
     from .colmap_model import ImportOptions, SparseOptions, import_rig
 
     options = ImportOptions(capture=_capture_options(args), sparse=SparseOptions(max_num_features=args.max_features),
-                            working_radius_mm=args.working_radius, allow_invalid_rig=args.allow_invalid_rig).validate()
+                            working_radius_mm=args.working_radius, allow_invalid_rig=args.allow_invalid_rig,
+                            depth_range=tuple(args.depth_range) if args.depth_range else None,
+                            bbox=tuple(args.bbox) if args.bbox else None).validate()
     token = CancelToken()
     with cancel_on_sigint(token), _progress(args) as progress:
         result = import_rig(args.capture, args.output, options, progress=progress, cancel=token)
@@ -152,7 +162,10 @@ def _reconstruct_options(args, *, force: bool | tuple[str, ...] | None = None):
     if force is None:
         force = _force(args)
     options = ReconstructOptions(frames=capture.frames, reader=capture.reader,
-                                 matchers=parse_matchers(args.matchers) if args.matchers else None,
+                                 matchers=(parse_matchers(args.matchers)
+                                           if args.matchers and args.matchers.strip() != "auto" else None),
+                                 depth_range=tuple(args.depth_range) if args.depth_range else None,
+                                 bbox=tuple(args.bbox) if args.bbox else None,
                                  max_image_size=size_or_none(args.max_image_size),
                                  allow_invalid_rig=args.allow_invalid_rig,
                                  gt=None if args.gt == "none" else args.gt, force=force)
@@ -234,10 +247,22 @@ def cmd_batch(args) -> int:
     return 0 if not summary.failed else 3
 
 
+def _volume_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("where the subject is (default: sparse points, else the cameras' common view)")
+    g.add_argument("--depth-range", type=float, nargs=2, metavar=("MIN", "MAX"),
+                   help="every image's depth range in mm along its optical axis")
+    g.add_argument("--bbox", type=float, nargs=6, metavar=("XMIN", "YMIN", "ZMIN", "XMAX", "YMAX", "ZMAX"),
+                   help="the working volume as a world box in mm (depth ranges of images without enough sparse "
+                        "points come from it)")
+
+
 def _reconstruct_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("capture", type=Path)
     p.add_argument("-o", "--output", type=Path, required=True, help="output folder (manifest.json, frame_<key>/)")
-    p.add_argument("--matchers", help="comma list of patchmatch, seedgrow (default: every installed matcher)")
+    p.add_argument("--matchers", default="auto",
+                   help="auto (default): PatchMatch on every stereo camera and seed-and-grow on the stereo pairs; or a "
+                        "comma list of patchmatch, seedgrow")
+    _volume_args(p)
     p.add_argument("--max-image-size", type=int, help="match and fuse at this image size (fast preset; default and -1: "
                                                       "full size)")
     p.add_argument("--gt", default="auto", help="ground-truth mesh, or a folder with frame_<key>/mesh.ply, for the "
@@ -259,6 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("capture", type=Path)
     p.add_argument("--json", type=Path, help="also write the report as JSON here")
     p.add_argument("--working-radius", type=float, help="radius of the working volume in mm (default: from the rig)")
+    p.add_argument("--bbox", type=float, nargs=6, metavar=("XMIN", "YMIN", "ZMIN", "XMAX", "YMAX", "ZMAX"),
+                   help="the working volume as a world box in mm (default: where the cameras' views meet)")
     _reader_args(p)
     p.set_defaults(func=cmd_validate_rig)
 
@@ -275,6 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-features", type=int, default=8192, help="SIFT features per image for the sparse points")
     p.add_argument("--allow-invalid-rig", action="store_true", help="import even when the rig report has errors")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _volume_args(p)
     _reader_args(p)
     p.set_defaults(func=cmd_import_rig)
 
@@ -296,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=cmd_patch_match)
 
-    p = sub.add_parser("seed-grow", help="seed-and-grow depth maps for the vertical stereo pairs of a dense workspace")
+    p = sub.add_parser("seed-grow", help="seed-and-grow depth maps for the stereo pairs of a dense workspace")
     p.add_argument("workspace", type=Path)
     p.add_argument("--params", type=Path, help="parameter file with the legacy names (seed_xmin ... growchi2sigmalimit)")
     p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override one option (repeatable)")

@@ -9,6 +9,8 @@ DATA = Path(__file__).resolve().parent / "data"
 WILLSON = DATA / "tsai-willson"
 MIDDLEBURY = DATA / "middlebury" / "dinoSparseRing"
 CONES = DATA / "middlebury-cones"
+# 8 of the ring's 16 views at half size (320x240), with their K/R/t file (metres)
+DINO = DATA / "dinoSparseRing"
 # Willson's files do not give the image height; the calibration points span rows 67-438 of a 576-pixel-wide frame.
 WILLSON_HEIGHT = 480
 

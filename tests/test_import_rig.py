@@ -125,12 +125,12 @@ def test_interrupted_import_leaves_nothing_half_written(small_capture, tmp_path,
 
 
 def test_middlebury_ring_imports(tmp_path):
-    from .conftest import MIDDLEBURY
+    from .conftest import DINO  # 8 views at half size: the tests' own copy
 
-    result = import_rig(MIDDLEBURY, tmp_path / "ws")
+    result = import_rig(DINO, tmp_path / "ws")
     rec = pycolmap.Reconstruction(str(tmp_path / "ws" / "sparse"))
-    assert rec.num_images() == 16
-    assert result.num_points3D > 100
+    assert rec.num_images() == 8
+    assert result.num_points3D > 60
     xyz = np.array([p.xyz for p in rec.points3D.values()])
     lo, hi = np.array([-61.9, -18.9, -57.8]), np.array([10.9, 68.2, 15.5])  # README's box, mm
     inside = np.all((xyz > lo - 5) & (xyz < hi + 5), axis=1)

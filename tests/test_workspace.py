@@ -62,7 +62,10 @@ def test_cfg_files_round_trip_and_a_broken_one_is_named(tmp_path):
 def test_workspace_json_round_trips_and_bad_fields_are_named(small_workspace, tmp_path):
     meta = read_workspace_meta(small_workspace.workspace)
     assert meta.pairs == [("1A", "1B"), ("2A", "2B")] and meta.roles["1C"] == "texture"
-    assert meta.depth_ranges == {} and meta.working_volume is None and meta.masks == {}
+    # import writes every image's depth range (sparse points, else the working volume) and the volume
+    assert set(meta.depth_ranges) == {n for images in meta.frames.values() for n in images.values()}
+    assert all(near < 700 and far > 780 for near, far in meta.depth_ranges.values())  # the subject is 705..800 mm away
+    assert np.linalg.norm(meta.working_volume.centre) < meta.working_volume.radius_mm and meta.masks == {}
     doc = json.loads((small_workspace.workspace / "workspace.json").read_text())
     assert list(meta.to_dict()) == list(doc)  # nothing optional is written when not known
     from dataclasses import replace

@@ -9,13 +9,15 @@ import numpy as np
 from .. import __version__, atomic
 from ..calibration.to_colmap import DEFAULT_TOLERANCE_PX
 from ..cancel import CancelToken
-from ..contract.workspace_meta import WorkspaceMeta, write_workspace_meta
+from ..contract.workspace_meta import WorkingVolume, WorkspaceMeta, write_workspace_meta
 from ..errors import RigError
 from ..progress import Progress, Steps
 from ..rig.capture import Capture, CaptureOptions, load_capture
 from ..rig.images import check_decodes
 from ..rig.rig_file import write_rig
 from ..rig.validate import Level, RigReport, validate_rig
+from ..rig.volume import box_volume
+from .depth_ranges import check_range_and_box, image_depth_ranges
 from .reconstruction import build_reconstruction
 from .sparse import SparseOptions, quiet_colmap, reprojection_errors, triangulate_sparse
 from .workspace import texture_image_names, undistort_to_workspace
@@ -31,10 +33,15 @@ class ImportOptions:
     tolerance_px: float = DEFAULT_TOLERANCE_PX  # largest residual of the COLMAP camera fit against the calibration
     working_radius_mm: float | None = None  # None: from the rig
     allow_invalid_rig: bool = False
+    # every image's depth range, mm along its optical axis; None: from its sparse points, or the working volume
+    depth_range: tuple[float, ...] | None = None
+    # the working volume as a world box (xmin, ymin, zmin, xmax, ymax, zmax) mm; None: from the cameras' frusta
+    bbox: tuple[float, ...] | None = None
 
     def validate(self) -> "ImportOptions":
         check_fields(self)
         positive(self, "tolerance_px", "working_radius_mm")
+        check_range_and_box(self)
         return self
 
 
@@ -67,7 +74,9 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
     stage("read capture")
     capture = load_capture(capture_dir, options.capture)
     stage("validate rig")
-    report = validate_rig(capture.rig, working_radius_mm=options.working_radius_mm, tolerance_px=options.tolerance_px)
+    given_volume = box_volume(options.bbox[:3], options.bbox[3:]) if options.bbox is not None else None
+    report = validate_rig(capture.rig, working_radius_mm=options.working_radius_mm, tolerance_px=options.tolerance_px,
+                          volume=given_volume)
     errors = [f for f in report.findings if f.level is Level.ERROR]
     if errors and not options.allow_invalid_rig:
         raise RigError(f"rig validation failed: {errors[0].subject}: {errors[0].message}"
@@ -91,6 +100,11 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
         stage("write")
         errs = reprojection_errors(rec)
         median = float(np.median(errs)) if len(errs) else float("nan")
+        volume = report.volume
+        ranges = image_depth_ranges(capture, rec, volume, options.depth_range)
+        if ranges.missing:
+            raise RigError(f"image {ranges.missing[0]} has too few sparse points and sees none of the working volume; "
+                           "give --depth-range MIN MAX or --bbox", file=capture.root, field="depth range")
         write_rig(tmp / "rig.toml", capture.rig)
         atomic.write_text(tmp / "rig_report.txt", report.format_text() + "\n")
         meta = WorkspaceMeta(
@@ -102,7 +116,9 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
             cameras={c: {"camera_id": ids.camera_id[c], "model": f.model, "max_residual_px": f.max_residual_px}
                      for c, f in ids.fits.items()},
             sparse={"num_points3D": rec.num_points3D(), "median_reprojection_px": median},
-            rig_report=report.to_dict())
+            rig_report=report.to_dict(), depth_ranges=ranges.ranges,
+            working_volume=(WorkingVolume(tuple(float(v) for v in volume.centre), volume.radius_mm)
+                            if volume is not None else None))
         write_workspace_meta(tmp, meta)
         summary = meta.to_dict()
         steps.finish()

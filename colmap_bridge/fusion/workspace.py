@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import atomic
 from ..errors import WorkspaceError
-from ..mvs.registry import parse_matchers
+from ..mvs.registry import matcher as registered, parse_matchers
 from ..workspace import DenseWorkspace, write_fusion_cfg, write_patch_match_cfg
 from ..workspace.config import FUSION_CFG
 from ..workspace.maps import map_path, write_map
@@ -88,11 +88,12 @@ def fused_maps(ws: DenseWorkspace, matchers: tuple[str, ...],
                images: list[str] | None = None) -> list[tuple[str, str]]:
     """(image, matcher) of every map fusion takes, matcher by matcher, over ``images`` (default fusion.cfg's).
 
-    Every matcher's map of every stereo image: a missing one is an error. To fuse only what each
-    matcher covers, return ``[p for p in covered(ws, matchers) if p[0] in stereo]`` (mvs/registry.py).
+    The maps each matcher covers (mvs/registry.py): seed-and-grow covers the paired cameras only, and a
+    camera in no pair is fused from PatchMatch's map alone. A covered map that is missing is an error.
     """
     stereo = images or ws.stereo_images
-    return [(name, m) for m in matchers for name in stereo]
+    cover = {m: set(registered(m).covers(ws)) for m in matchers}
+    return [(name, m) for m in matchers for name in stereo if name in cover[m]]
 
 
 def build_fusion_workspace(workspace: str | Path | DenseWorkspace, out: str | Path, matchers: tuple[str, ...],

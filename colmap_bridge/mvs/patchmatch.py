@@ -114,9 +114,13 @@ def _relative(ref: View, srcs: list[View]):
     return Rs, ts, R_invs, t_invs
 
 
-def _depth_range(rec, view: View, options: PatchMatchOptions) -> tuple[float, float]:
+def _depth_range(rec, view: View, options: PatchMatchOptions, ws: DenseWorkspace | None = None) -> tuple[float, float]:
+    """The options' range, else workspace.json's for this image (import-rig writes one for every image, from
+    its sparse points or, where they are few, the working volume), else the sparse points'."""
     if options.depth_min is not None:
         return options.depth_min, options.depth_max
+    if ws is not None and (known := ws.depth_range(view.name)) is not None:
+        return known
     image = next(im for im in rec.images.values() if im.name == view.name)
     ids = [p.point3D_id for p in image.points2D if p.has_point3D()]
     if len(ids) < 10:
@@ -186,7 +190,7 @@ class CpuPatchMatch:
         o = self.options
         ref, srcs, window, active, Rs, ts, R_invs, t_invs, srcs_img, Ks = self._setup(ref_name)
         Kinv = np.linalg.inv(ref.K)
-        dmin, dmax = _depth_range(self.rec, ref, o)
+        dmin, dmax = _depth_range(self.rec, ref, o, self.ws)
         h, w = ref.image.shape
         src_depths = np.zeros((len(srcs), h, w), dtype=np.float32)
         if geometric:

@@ -24,6 +24,7 @@ from ..report.build import build_report
 from ..rig.capture import Capture, CaptureFrame, CaptureOptions
 from ..workspace import DenseWorkspace
 from ..workspace.config import FUSION_CFG, PATCH_MATCH_CFG
+from .matchers import frame_matchers, requested
 from .options import ReconstructOptions
 from .stages import StageRunner
 
@@ -38,13 +39,15 @@ class FrameResult:
     report: Path
     quality: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    matchers: tuple[str, ...] = ()  # those that ran on this frame
 
 
 def frame_folder(key: str) -> str:
     return f"frame_{key}"
 
 
-def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: ReconstructOptions, matchers: tuple[str, ...],
+def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: ReconstructOptions,
+              matchers: tuple[str, ...] | None,
               *, gt_mesh: Path | None, up: np.ndarray, cancel: CancelToken, progress: Progress | None,
               log) -> FrameResult:
     folder = out / frame_folder(frame.key)
@@ -52,22 +55,31 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     ws = DenseWorkspace(ws_path)
     runner = StageRunner(folder, force=options.force if isinstance(options.force, bool) else set(options.force),
                          cancel=cancel, log=lambda msg: log(f"frame {frame.key}: {msg}"))
-    stages = ["import"] + list(matchers) + ["fusion", "cleanup", "mesh", "report"]
+    # the matchers are known once the workspace (its pairs) is: count the most there can be
+    stages = ["import"] + list(requested(matchers)) + ["fusion", "cleanup", "mesh", "report"]
     steps = Steps(progress, f"frame {frame.key}", len(stages), "stage")
 
     # --- import: calibrated rig + this frame's images -> COLMAP workspace with sparse points
     steps.start("import")
     import_options = ImportOptions(capture=CaptureOptions(reader=options.reader, frames=(frame.key,)),
                                    sparse=options.sparse, working_radius_mm=options.working_radius_mm,
-                                   allow_invalid_rig=options.allow_invalid_rig)
+                                   allow_invalid_rig=options.allow_invalid_rig, depth_range=options.depth_range,
+                                   bbox=options.bbox)
     runner.run("import", lambda resume: _import(capture, ws_path, import_options, cancel),
                inputs=list(capture.calibration_files) + list(frame.images.values()),
                params={"reader": asdict(options.reader), "sparse": asdict(options.sparse),
-                       "working_radius_mm": options.working_radius_mm, "allow_invalid_rig": options.allow_invalid_rig},
+                       "working_radius_mm": options.working_radius_mm, "allow_invalid_rig": options.allow_invalid_rig,
+                       "depth_range": options.depth_range, "bbox": options.bbox},
                outputs=[ws_path / "images", ws_path / "sparse", ws_path / PATCH_MATCH_CFG, ws_path / FUSION_CFG,
                         ws_path / "workspace.json"])
     steps.advance()
-    ws_inputs = [ws_path / "images", ws_path / "sparse", ws_path / PATCH_MATCH_CFG]
+    # workspace.json: the pairs seed-and-grow matches, the depth ranges PatchMatch searches
+    ws_inputs = [ws_path / "images", ws_path / "sparse", ws_path / PATCH_MATCH_CFG, ws_path / "workspace.json"]
+    chosen = frame_matchers(ws, matchers)
+    for warning in chosen.warnings:
+        log(f"warning: {warning}")
+    steps.advance(max(0, len(requested(matchers)) - len(chosen.names)))
+    matchers = chosen.names
 
     # --- dense matching, one stage per matcher
     for name in matchers:
@@ -124,7 +136,7 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
                                                           "options": _frame_options(options)}, indent=2,
                                                          default=str) + "\n")
     return FrameResult(frame.key, folder, ws_path, fused, mesh, folder / "report.json", report.get("quality", {}),
-                       timings_doc)
+                       timings_doc, tuple(matchers))
 
 
 

@@ -5,6 +5,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from ..calibration.options import ReaderOptions
+from ..colmap_model.depth_ranges import check_range_and_box
 from ..colmap_model.sparse import SparseOptions
 from ..errors import OptionsError
 from ..fusion.cleanup import CleanupOptions
@@ -23,12 +24,17 @@ STAGES = ("import",) + MATCHER_NAMES + ("fusion", "cleanup", "mesh", "report")
 @dataclass(frozen=True, kw_only=True)
 class ReconstructOptions:
     frames: tuple[str, ...] | None = None  # frame keys; None = all
-    matchers: tuple[str, ...] | None = None  # None = every matcher (mvs/registry.py)
+    # None = auto: PatchMatch on every stereo image, seed-and-grow on the pairs (pipeline/matchers.py)
+    matchers: tuple[str, ...] | None = None
     # downscale images to this for matching and fusion (the fast preset); None = full resolution
     max_image_size: int | None = None
     reader: ReaderOptions = field(default_factory=ReaderOptions)
     sparse: SparseOptions = field(default_factory=SparseOptions)
     working_radius_mm: float | None = None
+    # every image's depth range (near, far) mm; None: its sparse points, or the working volume where they are few
+    depth_range: tuple[float, ...] | None = None
+    # the working volume as a world box (xmin, ymin, zmin, xmax, ymax, zmax) mm; None: the cameras' frusta
+    bbox: tuple[float, ...] | None = None
     allow_invalid_rig: bool = False
     # one field per matcher, named as the registry names it
     patchmatch: PatchMatchOptions = field(default_factory=PatchMatchOptions)
@@ -49,6 +55,7 @@ class ReconstructOptions:
                     registered(name).options_type.__name__, self.matcher_options(name))
         image_size(self)
         positive(self, "working_radius_mm")
+        check_range_and_box(self)
         require(self.frames is None or len(self.frames) > 0, "frames", "some frame keys, or None for all", self.frames)
         if not isinstance(self.force, bool):
             unknown = [s for s in self.force if s not in STAGES]

@@ -94,7 +94,8 @@ def reconstruct(capture: str | Path, out: str | Path, options: ReconstructOption
         cancel.check()
         result.frames.append(_reconstruct_frame(cap, frame, out, options, matchers, gts[frame.key], progress=progress,
                                                 cancel=cancel, log=log))
-    write_manifest(out, cap, result.frames, matchers)
+    ran = {m for fr in result.frames for m in fr.matchers}
+    write_manifest(out, cap, result.frames, tuple(m for m in matchers if m in ran) or matchers)
     return result
 
 
@@ -121,8 +122,10 @@ def reconstruct_frame(capture: str | Path, out: str | Path, key: str,
 def _reconstruct_frame(cap: Capture, frame, out: Path, options: ReconstructOptions, matchers, gt, *,
                        progress: Progress | None, cancel: CancelToken, log) -> FrameResult:
     logger = FrameLog(out / frame_folder(frame.key) / "logs" / "reconstruct.log", log)
-    logger(f"reconstruct {cap.root} frame {frame.key} with {', '.join(matchers)} (colmap-bridge {__version__})")
-    return run_frame(cap, frame, out, options, matchers, gt_mesh=gt, up=rig_up(cap), cancel=cancel, progress=progress,
+    logger(f"reconstruct {cap.root} frame {frame.key} with "
+           f"{', '.join(matchers) if options.matchers is not None else 'auto matchers'} (colmap-bridge {__version__})")
+    # None (auto): the frame's workspace decides (pipeline/matchers.py)
+    return run_frame(cap, frame, out, options, options.matchers, gt_mesh=gt, up=rig_up(cap), cancel=cancel, progress=progress,
                      log=logger)
 
 

@@ -46,7 +46,10 @@ class ReportOptions:
 
 
 def _depth_section(ws: DenseWorkspace, stereo: list[View], matchers: tuple[str, ...]) -> tuple[dict, dict, dict]:
-    maps = {(v.name, m): ws.read_map(v.name, registered(m).map_kind) for v in stereo for m in matchers}
+    # the maps each matcher covers (seed-and-grow: the paired cameras only)
+    cover = {m: set(registered(m).covers(ws)) for m in matchers}
+    maps = {(v.name, m): ws.read_map(v.name, registered(m).map_kind) for v in stereo for m in matchers
+            if v.name in cover[m]}
     valid = np.concatenate([d[d > 0] for d in maps.values()] or [np.zeros(1)])
     lo, hi = (np.percentile(valid, [1, 99]) if valid.size > 1 else (0.0, 1.0))
     stats = {f"{n}|{m}": {"valid_pct": 100 * float((d > 0).mean()), "size": [d.shape[1], d.shape[0]]}
@@ -58,9 +61,12 @@ def _depth_section(ws: DenseWorkspace, stereo: list[View], matchers: tuple[str, 
 def _coverage(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, vertices, faces) -> tuple[dict, dict]:
     stats, pics = {}, {}
     for view in stereo:
-        matched = np.zeros_like(maps[(view.name, matchers[0])], dtype=bool)
-        for m in matchers:
-            matched |= maps[(view.name, m)] > 0
+        own = [maps[(view.name, m)] for m in matchers if (view.name, m) in maps]
+        if not own:
+            continue
+        matched = np.zeros_like(own[0], dtype=bool)
+        for depth in own:
+            matched |= depth > 0
         h, w = matched.shape
         cam = view.scaled(w, h).calibrated()
         _, ids = rasterize(cam, vertices, faces, pixel_offset=0.0)

@@ -36,6 +36,7 @@ class RigReport:
     pairs: list[dict]
     working_volume: dict
     findings: list[Finding] = field(default_factory=list)
+    volume: WorkingVolume | None = field(default=None, repr=False)  # the samples behind working_volume
 
     @property
     def ok(self) -> bool:
@@ -157,7 +158,7 @@ def validate_rig(rig: Rig, *, working_radius_mm: float | None = None, tolerance_
     wv = volume.to_dict() if volume is not None else {}
     if wv:
         wv["seen_by_two_stereo"] = float(np.mean(counts >= 2))
-    return RigReport(cameras=cams, pairs=pairs, findings=findings, working_volume=wv)
+    return RigReport(cameras=cams, pairs=pairs, findings=findings, working_volume=wv, volume=volume)
 
 
 def _unit_findings(rig: Rig) -> list[Finding]:
