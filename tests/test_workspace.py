@@ -78,7 +78,7 @@ def test_workspace_json_round_trips_and_bad_fields_are_named(small_workspace, tm
     name = meta.frames["000"]["1A"]
     assert one.depth_range(name) == (600.0, 900.0) and one.mask_path(name) == tmp_path / "masks/1A.png"
     assert one.depth_range(meta.frames["000"]["1B"]) is None and one.mask_path(meta.frames["000"]["1B"]) is None
-    for key, value, needle in (("pairs", [["1A"]], "[top, bottom]"), ("roles", {"1A": "projector"}, "roles"),
+    for key, value, needle in (("pairs", [["1A"]], "[reference, source]"), ("roles", {"1A": "projector"}, "roles"),
                                ("version", 9, "version"), ("depth_ranges", {"x": [900, 600]}, "near < far"),
                                ("working_volume", {"centre": [0, 0], "radius_mm": 1}, "working_volume"),
                                ("pairs", [["1A", "9Z"]], "9Z")):
