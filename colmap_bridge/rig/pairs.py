@@ -12,12 +12,14 @@ places far enough apart to triangulate and close enough to match:
 - at least ``MIN_PAIR_OVERLAP`` of the volume either sees is seen by both.
 
 A camera is in one pair at most (seed-and-grow writes one map per camera), and the shortest
-baselines pair first: the most alike images match best. So a face rig's vertical pairs, a ring's
+baselines pair first: the most alike images match best (baselines within 1 % count as equal, and
+then the cameras' order decides, so an evenly spaced ring pairs every camera). So a face rig's vertical pairs, a ring's
 neighbours and a parallel pair all come out of the same rule, whatever the layout.
 """
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
@@ -29,6 +31,7 @@ MIN_BASELINE_RATIO = 0.002
 MAX_BASELINE_RATIO = 1.0
 MAX_PAIR_CONVERGENCE_DEG = 45.0
 MIN_PAIR_OVERLAP = 0.5
+BASELINE_TIE = 0.01  # relative
 
 
 def baseline_mm(a: CalibratedCamera, b: CalibratedCamera) -> float:
@@ -118,12 +121,14 @@ def detect_pairs(cameras: list[CalibratedCamera], volume: WorkingVolume | None =
         return []
     seen = dict(zip([c.name for c in cameras], visibility(cameras, volume.samples)))
     candidates = []
-    for a, b in itertools.combinations(cameras, 2):
+    for (i, a), (j, b) in itertools.combinations(enumerate(cameras), 2):
         if not pair_problems(pair_geometry(a, b, volume, seen)):
-            candidates.append((baseline_mm(a, b), a, b))
+            # baselines within BASELINE_TIE of each other are equal (a ring's, a turntable's): then the cameras'
+            # order decides, so neighbours pair 0-1, 2-3, ... and no camera is left between two taken ones
+            candidates.append((round(math.log(baseline_mm(a, b)) / math.log1p(BASELINE_TIE)), i, j, a, b))
     used: set[str] = set()
     pairs = []
-    for _, a, b in sorted(candidates, key=lambda c: c[0]):
+    for *_, a, b in sorted(candidates, key=lambda c: c[:3]):
         if a.name in used or b.name in used:
             continue
         used.update((a.name, b.name))
