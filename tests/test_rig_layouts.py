@@ -144,3 +144,24 @@ def test_volume_is_what_the_cameras_see_together():
     seen = visibility(cams, volume.samples).sum(axis=0)
     assert seen.min() >= volume.min_views >= 2
     assert np.all(np.abs(volume.centre) < 30) and volume.radius_mm < 500  # inside the ring, around its centre
+
+
+def test_rig_toml_names_pairs_of_any_orientation(tmp_path):
+    from colmap_bridge.errors import RigError
+    from colmap_bridge.rig import read_rig, write_rig
+
+    cams = ring(12, 500.0)
+    path = write_rig(tmp_path / "rig.toml", stereo_rig(cams, []))
+    assert read_rig(path).pairs == []  # written without pairs: none, not the ones geometry would find
+    text = path.read_text().replace("pairs = []\n", "")
+    path.write_text(text)
+    assert len(read_rig(path).pairs) == 6  # no pairs key: from geometry
+    # explicit pairs, across the ring's order; the older keys (top/bottom) still read
+    path.write_text(text + '\n[[pairs]]\nreference = "ring00"\nsource = "ring02"\n\n[[pairs]]\ntop = "ring03"\nbottom = "ring05"\n')
+    assert read_rig(path).pairs == [StereoPair("ring00", "ring02"), StereoPair("ring03", "ring05")]
+    path.write_text(text + '\n[[pairs]]\nreference = "ring01"\nsource = "ring01"\n')
+    with pytest.raises(RigError, match=r"pairs\[0\].*itself"):
+        read_rig(path)
+    path.write_text(text + '\n[[pairs]]\nreference = "ring01"\nsource = "ring99"\n')
+    with pytest.raises(RigError, match=r"pairs\[0\].*ring99"):
+        read_rig(path)

@@ -44,7 +44,10 @@ def _str(s: str) -> str:
 
 
 def format_rig(rig: Rig, relative_to: Path | None = None) -> str:
-    out = [_HEADER, f'format = "{FORMAT}"', f"version = {VERSION}", 'units = "mm"', ""]
+    out = [_HEADER, f'format = "{FORMAT}"', f"version = {VERSION}", 'units = "mm"']
+    if not rig.pairs:  # none, said so (no key would mean "from geometry"); top-level keys precede the tables
+        out.append("pairs = []")
+    out.append("")
     for cam in rig.cameras:
         out += ["[[cameras]]", f"name = {_str(cam.name)}", f'role = "{rig.roles[cam.name].value}"',
                 f"width = {cam.width}", f"height = {cam.height}"]
