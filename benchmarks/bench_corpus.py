@@ -107,13 +107,14 @@ def box_and_foreground(capture_dir: Path, cloud, truth: dict) -> dict:
         out["in box+5mm"] = f"{100 * box_share(cloud.xyz, lo, hi, BOX_MARGIN_MM):.1f} %"
     if "foreground_threshold" in truth:
         capture = load_capture(capture_dir)
-        cover = [foreground_coverage(capture.rig.camera(c), foreground(p, truth["foreground_threshold"]),
-                                     cloud.xyz, cloud.normals)
-                 for f in capture.frames[:1] for c, p in f.images.items()]
-        cover = np.array([c for c in cover if np.isfinite(c)])
+        per_image = {c: foreground_coverage(capture.rig.camera(c), foreground(p, truth["foreground_threshold"]),
+                                            cloud.xyz, cloud.normals)
+                     for f in capture.frames[:1] for c, p in f.images.items()}
+        cover = np.array([v for v in per_image.values() if np.isfinite(v)])
         if cover.size:
             out["foreground covered"] = (f"mean {100 * cover.mean():.0f} %, min {100 * cover.min():.0f} % "
-                                         f"({cover.size} images)")
+                                         f"({cover.size} images: "
+                                         + " ".join(f"{c} {100 * v:.0f}" for c, v in per_image.items()) + ")")
     return out
 
 
