@@ -134,7 +134,7 @@ def test_camera_seeing_nothing_is_named():
     cams[3] = camera(away.name, away.center, 2 * away.center)  # turned round, facing outwards
     report = validate_rig(stereo_rig(cams))
     assert not report.ok
-    assert any(f.subject == away.name and f.level == "error" and "sees nothing" in f.message for f in report.findings)
+    assert any(f.subject == away.name and f.level == "error" and "does not see the working volume" in f.message for f in report.findings)
     assert all(away.name not in (p.reference, p.source) for p in detect_pairs(cams))
 
 

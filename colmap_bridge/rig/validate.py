@@ -119,7 +119,7 @@ def validate_rig(rig: Rig, *, working_radius_mm: float | None = None, tolerance_
                                     f"{fit.max_residual_px:.4f} px (tolerance {tolerance_px} px)"))
         share = float(seen[cam.name].mean()) if seen else 0.0
         if volume is not None and share == 0:
-            findings.append(Finding(Level.ERROR, cam.name, "sees nothing of the working volume "
+            findings.append(Finding(Level.ERROR, cam.name, "does not see the working volume, nothing of it "
                                     f"(centre ({', '.join(f'{v:.0f}' for v in volume.centre)}) mm): wrong pose or pointing away"))
         elif volume is not None and share < MIN_VOLUME_SHARE:
             findings.append(Finding(Level.WARNING, cam.name, f"sees only {share:.0%} of the working volume"))
