@@ -1,12 +1,12 @@
 """``reconstruct`` with defaults on every real and sample capture we have, one table.
 
-    .venv/bin/python benchmarks/bench_corpus.py [--max-image-size N] [--only sample,cones,dino] [CAPTURE ...]
+    .venv/bin/python benchmarks/bench_corpus.py [--max-image-size N] [--only sample,cones,dino,dino8] [CAPTURE ...]
 
 Captures: the face-rig sample (scored against its true mesh), the Middlebury cones pair (a rectified
 two-camera capture made from tests/data as its PROVENANCE says: f = 1000 px, baseline 100 mm; scored
 per pixel against its ground-truth disparity, over all ground-truth pixels and over those both views
-see), the tests' dinoSparseRing copy (8 views, 320x240), and any capture folder given on the command
-line. A folder whose README gives a bounding box and a silhouette threshold (Middlebury's multi-view
+see), Middlebury's dinoSparseRing (tests/data: 16 views, 640x480; ``--only dino8`` for the tests'
+8-view 320x240 copy), and any capture folder given on the command line. A folder whose README gives a bounding box and a silhouette threshold (Middlebury's multi-view
 sets) is scored by the share of fused points inside the box + 5 mm and by the share of each image's
 foreground (pixels above the threshold) that fused points facing the camera project onto; one with a
 ``ground_truth/`` folder by its mesh. Every capture runs with the defaults (matchers auto); only
@@ -47,8 +47,8 @@ from colmap_bridge.workspace import DenseWorkspace  # noqa: E402
 DATA = REPO / "tests" / "data"
 SAMPLE = REPO / "samples" / "face_rig"
 CONES = DATA / "middlebury-cones"
-DINO = DATA / "dinoSparseRing"
-DINO_README = DATA / "middlebury" / "dinoSparseRing" / "README.txt"
+DINO = DATA / "middlebury" / "dinoSparseRing"  # 16 views, 640x480, with the set's README
+DINO8 = DATA / "dinoSparseRing"  # 8 of them at 320x240 (the smoke test's)
 CONES_FOCAL, CONES_BASELINE_M = 1000.0, 0.1
 BOX_MARGIN_MM = 5.0
 
@@ -177,10 +177,11 @@ def main() -> None:
         if "cones" in builtin:
             jobs.append(("cones pair", cones_capture(Path(tmp) / "cones"), None,
                          lambda frame, ws: cones_scores(ws, frame.matchers)))
-        if "dino" in builtin:
-            truth = readme_truth(DINO_README.read_text(), unit_mm)
-            jobs.append(("dinoSparseRing 8x320", DINO, None,
-                         lambda frame, ws, t=truth: box_and_foreground(DINO, read_fused(frame.fused), t)))
+        truth = readme_truth((DINO / "README.txt").read_text(), unit_mm)
+        for name, folder, label in (("dino", DINO, "dinoSparseRing 16x640"), ("dino8", DINO8, "dinoSparseRing 8x320")):
+            if name in builtin:
+                jobs.append((label, folder, None,
+                             lambda frame, ws, t=truth, f=folder: box_and_foreground(f, read_fused(frame.fused), t)))
         for folder in args.captures:
             readme = next((p for p in sorted(folder.glob("README*")) if p.is_file()), None)
             truth = readme_truth(readme.read_text(errors="replace"), unit_mm) if readme else {}
