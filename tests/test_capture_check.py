@@ -159,7 +159,7 @@ def test_missing_skip_camera_leaves_out_the_camera_and_its_pair(cap, capsys):
     second = _second_frame(cap)
     (second / "STEREO_1B_001.png").unlink()
     capture = load_capture(cap, CaptureOptions(missing=MissingPolicy.SKIP_CAMERA))
-    assert "1B" not in capture.rig.names and [(p.top, p.bottom) for p in capture.rig.pairs] == [("2A", "2B")]
+    assert "1B" not in capture.rig.names and [(p.reference, p.source) for p in capture.rig.pairs] == [("2A", "2B")]
     assert all("1B" not in f.images for f in capture.frames) and len(capture.frames) == 2
     assert main(["validate-rig", str(cap), "--missing", "skip-camera"]) == 0
     assert "camera 1B left out (--missing skip-camera): no image in frame 001" in capsys.readouterr().out

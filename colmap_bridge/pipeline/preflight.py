@@ -14,18 +14,19 @@ from .options import ReconstructOptions
 from .resources import check_memory
 
 
-def check_stage_needs(cap: Capture, matchers: tuple[str, ...]) -> None:
-    """Raise naming the cameras, pairs or option a chosen matcher lacks."""
+def check_stage_needs(cap: Capture, matchers: tuple[str, ...], *, auto: bool = False) -> None:
+    """Raise naming the cameras, pairs or option a chosen matcher lacks. ``auto`` (no --matchers): seed-and-grow
+    runs only where there are pairs (pipeline/matchers.py), so a rig without any is no error."""
     rig = cap.rig
     stereo = [c.name for c in rig.stereo_cameras]
     if len(stereo) < 2:
         raise CaptureError(f"dense matching needs at least two stereo cameras, the rig has {len(stereo)}"
                            f"{' (' + ', '.join(stereo) + ')' if stereo else ''}; give more cameras the stereo role "
                            f"(STEREO_ image names or rig.toml)", file=cap.root, field="roles")
-    if SEEDGROW in matchers and not rig.pairs:
+    if SEEDGROW in matchers and not rig.pairs and not auto:
         others = [m for m in matchers if m != SEEDGROW]
         fix = f"--matchers {','.join(others)}" if others else f"--matchers {PATCHMATCH}"
-        raise OptionsError(f"{SEEDGROW} matches vertical stereo pairs and this rig has none (stereo cameras "
+        raise OptionsError(f"{SEEDGROW} matches stereo pairs and this rig has none (stereo cameras "
                            f"{', '.join(stereo)}); run with {fix}, or name pairs in rig.toml", field="matchers")
     if PATCHMATCH in matchers:
         sources = source_views(cap)
@@ -40,7 +41,7 @@ def check_before_work(cap: Capture, options: ReconstructOptions, matchers: tuple
     """The capture check (every image decoded), the matchers' needs, and the memory of ``workers``
     frames at once (None: workers elsewhere, whose memory is theirs to know). Raises a BridgeError."""
     check = check_capture(cap)
-    check_stage_needs(cap, matchers)
+    check_stage_needs(cap, matchers, auto=options.matchers is None)
     if workers is not None:
         check_memory(cap, options, matchers, workers=workers)
     return check
