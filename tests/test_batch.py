@@ -128,8 +128,10 @@ def test_a_rerun_from_the_command_line_does_nothing(batched, sequential, sequenc
     assert printed.count("ran nothing (all stages unchanged)") == 4 and "4 frame(s) done (4 unchanged)" in printed
     after = _mtimes(out)
     changed = {k for k in before if before[k] != after.get(k)}
-    assert all(re.fullmatch(r"manifest\.json|frame_\d+/(timings\.json|params\.json|logs/reconstruct\.log)", k)
-               for k in changed), changed
+    # stages/digests.json is a cache of file digests: a rerun may remember digests the first run
+    # could not (files written within RACY_NS of being hashed), which is no work redone
+    assert all(re.fullmatch(r"manifest\.json|frame_\d+/(timings\.json|params\.json|logs/reconstruct\.log"
+                            r"|stages/digests\.json)", k) for k in changed), changed
     assert_same_frames(sequential, out)
 
 
