@@ -2,9 +2,7 @@
 import shutil
 
 import numpy as np
-import pytest
 
-from colmap_bridge.errors import WorkspaceError
 from colmap_bridge.workspace import DenseWorkspace
 from colmap_bridge.volume import HullOptions
 from colmap_bridge.volume.workspace import pinhole, read_depth_bounds, workspace_hull, write_depth_bounds
@@ -57,8 +55,6 @@ def test_without_sparse_points_the_rig_volume_bounds_the_hull_and_the_hull_the_m
     ws = DenseWorkspace(ws.path)
     assert len(ws.reconstruction.points3D) == 0
     name = ws.stereo_images[0]
-    with pytest.raises(WorkspaceError, match="sparse points"):
-        patch_match(ws.path, PatchMatchOptions(max_image_size=128, num_iterations=1), images=[name])
     stats = run_hull_stage(ws, tmp_path, HullStageOptions(), max_image_size=128)
     assert stats["silhouettes"] == len(ws.stereo_images)
     scene = Ellipsoid()

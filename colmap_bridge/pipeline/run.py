@@ -80,7 +80,7 @@ def write_manifest(out: Path, capture: Capture, frames: list, matchers: tuple[st
     rig = capture.rig
     return manifest.write_manifest(out, up=rig_up(capture),
                                    roles={c.name: rig.roles[c.name].value for c in rig.cameras},
-                                   pairs=[(p.top, p.bottom) for p in rig.pairs], frames=entries, matchers=matchers,
+                                   pairs=[(p.reference, p.source) for p in rig.pairs], frames=entries, matchers=matchers,
                                    capture=capture.root, bridge_version=__version__, failed=failed)
 
 
@@ -107,7 +107,8 @@ def reconstruct(capture: str | Path, out: str | Path, options: ReconstructOption
             if folder_is_new:
                 drop_unfinished(folder, out if out_is_new else None)
             raise
-    write_manifest(out, cap, result.frames, matchers)
+    ran = {m for fr in result.frames for m in fr.matchers}
+    write_manifest(out, cap, result.frames, tuple(m for m in matchers if m in ran) or matchers)
     return result
 
 
@@ -139,8 +140,10 @@ def reconstruct_frame(capture: str | Path, out: str | Path, key: str,
 def _reconstruct_frame(cap: Capture, frame, out: Path, options: ReconstructOptions, matchers, gt, *,
                        progress: Progress | None, cancel: CancelToken, log) -> FrameResult:
     logger = FrameLog(out / frame_folder(frame.key) / "logs" / "reconstruct.log", log)
-    logger(f"reconstruct {cap.root} frame {frame.key} with {', '.join(matchers)} (colmap-bridge {__version__})")
-    return run_frame(cap, frame, out, options, matchers, gt_mesh=gt, up=rig_up(cap), cancel=cancel, progress=progress,
+    logger(f"reconstruct {cap.root} frame {frame.key} with "
+           f"{', '.join(matchers) if options.matchers is not None else 'auto matchers'} (colmap-bridge {__version__})")
+    # None (auto): the frame's workspace decides (pipeline/matchers.py)
+    return run_frame(cap, frame, out, options, options.matchers, gt_mesh=gt, up=rig_up(cap), cancel=cancel, progress=progress,
                      log=logger)
 
 
