@@ -64,6 +64,9 @@ def main() -> None:
               f"= {totals['ratio']:.2f} x the scan's around the holes ({totals['ring_abs']:.4f} mm; target <= 1.5)")
         print(f"   new triangles: {100 * totals['all_ge_20']:.1f} % with every angle >= 20 deg (target >= 99 %), "
               f"smallest angle {totals['min_angle']:.1f} deg (target >= 10)")
+        print(f"   what the kept rims allow: smallest rim corner {totals['rim_corner_min']:.1f} deg; "
+              f"{totals['forced_under_20']} new triangles sit in rim corners under 20 deg "
+              f"(at most {100 * (1 - totals['forced_under_20'] / totals['new_faces']):.1f} % can reach 20)")
 
     print("2. Taubin smoothing of a noisy icosphere (radius 50 mm, noise 0.5 mm along normals)")
     clean, noisy, faces = noisy_sphere()

@@ -212,12 +212,33 @@ def fill_truth(vertices, faces, punched_faces, report, centres, diameters, truth
                      "ratio": float(np.abs(fill_d).mean() / max(np.abs(ring_d).mean(), 1e-12)),
                      "under_20": float((angles < 20).mean()), "min_angle": float(angles.min())})
     fill_d, ring_d, angles = np.concatenate(fill_all), np.concatenate(ring_all), np.concatenate(angles_all)
+    corner_min, forced = rim_corners(vertices, np.vstack([faces[h.first_face:h.first_face + h.new_faces]
+                                                          for h in report.filled]),
+                                     len(vertices) - sum(h.new_vertices for h in report.holes))
     totals = {"fill_signed": float(fill_d.mean()), "fill_abs": float(np.abs(fill_d).mean()),
               "inside": float((fill_d < 0).mean()), "ring_abs": float(np.abs(ring_d).mean()),
               "ratio": float(np.abs(fill_d).mean() / np.abs(ring_d).mean()),
               "all_ge_20": float((angles >= 20).mean()), "min_angle": float(angles.min()),
-              "new_faces": int(len(angles))}
+              "new_faces": int(len(angles)), "rim_corner_min": corner_min, "forced_under_20": forced}
     return rows, totals
+
+
+def rim_corners(vertices, new_faces, n_original: int, limit_deg: float = 20.0):
+    """What the rims allow: the smallest corner a hole's rim makes towards its fill (the fill's
+    angles at each original vertex summed, degrees) and how many new triangles sit in a rim corner
+    narrower than ``limit_deg``. A triangle in such a corner has an angle no larger than the corner,
+    so while the rim is kept as it is, that many new triangles miss the limit whatever the fill."""
+    v = vertices[new_faces]
+    angle = np.empty(new_faces.shape)
+    for k in range(3):
+        u, w = v[:, (k + 1) % 3] - v[:, k], v[:, (k + 2) % 3] - v[:, k]
+        cos = np.einsum("ij,ij->i", u, w) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1), 1e-300)
+        angle[:, k] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    corner = np.bincount(new_faces.ravel(), weights=angle.ravel(), minlength=len(vertices))
+    rim = np.unique(new_faces[new_faces < n_original])
+    narrow = np.zeros(len(vertices), bool)
+    narrow[rim[corner[rim] < limit_deg]] = True
+    return float(corner[rim].min()), int(narrow[new_faces].any(axis=1).sum())
 
 
 def noisy_sphere(radius: float = 50.0, noise_mm: float = 0.5, subdivisions: int = 4, seed: int = 1):
