@@ -110,4 +110,24 @@ def test_fills_of_a_poisson_scan_follow_the_true_surface():
     assert len(report.filled) == len(centres) and len(find_boundary_loops(f, len(v))) == 1
     assert abs(totals["fill_signed"]) <= 0.01, totals  # was -0.029 mm
     assert totals["ratio"] <= 1.6, totals  # was 4.1
-    assert totals["all_ge_20"] >= 0.95 and totals["min_angle"] > 0.1, totals
+    # 96.6 % and 0.2 deg measured (issue 20.5 asks 99 % and 10 deg): the misses are needles on rim
+    # edges 0.004-0.2 mm long beside 1 mm ones and rim corners down to 1.2 deg, which a fill that
+    # keeps the rim cannot avoid (see rim_corners and benchmarks/bench_holes.py)
+    assert totals["all_ge_20"] >= 0.96 and totals["min_angle"] > 0.1, totals
+    assert totals["min_angle"] <= totals["rim_corner_min"] + 1e-6, totals
+    assert 0 < totals["forced_under_20"] <= (1 - totals["all_ge_20"]) * totals["new_faces"] + 0.5, totals
+
+
+def test_rim_corners_bound_the_angles_a_kept_rim_allows():
+    """A rim vertex whose fill corner is 15 deg forces one triangle under 20 deg; split into two
+    15 deg triangles (a 30 deg corner) it forces none that a fill could not avoid."""
+    from samples.holes import rim_corners
+
+    def ray(deg):
+        return [np.cos(np.radians(deg)), np.sin(np.radians(deg)), 0.0]
+
+    v = np.array([[0.0, 0.0, 0.0], ray(0), ray(15), ray(30)])
+    corner, forced = rim_corners(v, np.array([[0, 1, 2]]), n_original=1)
+    assert corner == pytest.approx(15.0) and forced == 1
+    corner, forced = rim_corners(v, np.array([[0, 1, 2], [0, 2, 3]]), n_original=1)
+    assert corner == pytest.approx(30.0) and forced == 0
