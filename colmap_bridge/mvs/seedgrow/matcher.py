@@ -1,4 +1,4 @@
-"""Seed-and-grow matching of a workspace's vertical stereo pairs, frame by frame.
+"""Seed-and-grow matching of a workspace's stereo pairs (any orientation), frame by frame.
 
 Per frame: rectify every pair; seeds from a regular 3D grid, searched along their whole column,
 kept when unique, well fitted (chi-squared) and, where the other pair sees them, confirmed by
@@ -19,6 +19,7 @@ import numpy as np
 
 from ... import atomic
 from ...cancel import CancelToken
+from ...workspace import View
 from ...workspace.maps import map_path
 from ...errors import WorkspaceError
 from ...progress import Progress, Steps
@@ -26,7 +27,7 @@ from . import kernels
 from .options import SeedGrowOptions
 from .outputs import KIND, camera_maps, write_camera_maps, write_pair_ply
 from .rectify import RectifiedPair, rectify
-from .views import PairJob, WorkspaceViews
+from .views import PairJob, PairViews, WorkspaceViews
 
 
 @dataclass
@@ -81,7 +82,15 @@ def seed_pixels(state: PairState, options: SeedGrowOptions):
     xt, yt = np.round(uvt[:, 0]).astype(np.int64), np.round(uvt[:, 1]).astype(np.int64)
     inside = (z > 0) & (zt > 0) & (xi >= 0) & (yi >= 0) & (xi < w) & (yi < h) & (xt >= 0) & (yt >= 0) & (xt < w) & (yt < h)
     inside[inside] = state.ref_valid[yi[inside], xi[inside]] & state.tgt_valid[yt[inside], xt[inside]]
-    keys = np.unique(yi[inside] * w + xi[inside])
+    keys = yi[inside] * w + xi[inside]
+    if o.seed_pixel_step > 0:
+        # a pixel lattice as well: the grid's projections thin out where the volume is deep (a
+        # parallel pair's frustum), and a region the growth cannot reach needs a seed of its own
+        ly, lx = np.mgrid[o.seed_pixel_step // 2:h:o.seed_pixel_step, o.seed_pixel_step // 2:w:o.seed_pixel_step]
+        ly, lx = ly.ravel(), lx.ravel()
+        lattice = state.ref_valid[ly, lx]
+        keys = np.concatenate([keys, ly[lattice] * w + lx[lattice]])
+    keys = np.unique(keys)
     ys, xs = keys // w, keys % w
     # depth interval of the seed box along each pixel's ray (slab intersection in world space)
     K = pair.K
@@ -314,6 +323,14 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
     return states
 
 
+def match_pair(ref: View, tgt: View, options: SeedGrowOptions = SeedGrowOptions(), *,
+               cancel: CancelToken | None = None) -> PairState:
+    """Seed-and-grow on one pair of loaded views (any orientation), in memory: the state holds the
+    rectified reference depth ``z`` (use :func:`outputs.depth_on_pixels` for the view's grid)."""
+    options.validate()
+    return match_frame(PairViews(ref, tgt), PairViews.FRAME, options, cancel=cancel)[0]
+
+
 def write_frame(workspace: Path, states: list[PairState]) -> None:
     for state in states:
         pair = state.pair
@@ -329,7 +346,7 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
               force: bool = False, progress: Progress | None = None,
               cancel: CancelToken | None = None) -> SeedGrowResult:
     """Depth, normal and confidence maps (``stereo/{depth,normal,confidence}_maps/<image>.seedgrow.bin``)
-    for both cameras of every vertical pair, and one PLY per pair (``stereo/seedgrow/``).
+    for both cameras of every stereo pair, and one PLY per pair (``stereo/seedgrow/``).
 
     A frame whose maps exist and were made with the same options is skipped unless ``force``.
     """
@@ -338,7 +355,7 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
     workspace = Path(workspace)
     views = WorkspaceViews(workspace, options.max_image_size)
     if not views.jobs():
-        raise WorkspaceError("the workspace has no vertical stereo pair with images", file=workspace / "workspace.json",
+        raise WorkspaceError("the workspace has no stereo pair with images", file=workspace / "workspace.json",
                              field="pairs")
     all_frames = sorted({j.frame for j in views.jobs()})
     unknown = [f for f in frames or [] if f not in all_frames]

@@ -29,6 +29,9 @@ class SeedGrowOptions:
     seed_zmin: float = -300.0
     seed_zmax: float = 300.0
     seedspacing: float = 80.0
+    # (ours) seed candidates also on a lattice of reference pixels this far apart (px; 0 = the
+    # legacy grid alone), each searched over the seed volume's depths along its ray
+    seed_pixel_step: int = 16
     # Correlation patch (pixels) and the NCC below which a larger patch is tried.
     fixedpatchdiameter: int = 16
     adaptive: float = 0.85
@@ -76,7 +79,7 @@ class SeedGrowOptions:
                 f"a diameter from 4 to maxpatchdiameter ({self.maxpatchdiameter})", self.fixedpatchdiameter)
         for name in ("adaptive", "min_ncc_seed", "seed_uniqueness", "min_ncc_grow", "min_ncc_confirm"):
             within(self, name, -1.0, 1.0)
-        at_least(self, 0, "grow_search", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
+        at_least(self, 0, "seed_pixel_step", "grow_search", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
                  "polish_iterations", "median_max_diff", "occlusion_margin")
         image_size(self)
         return self

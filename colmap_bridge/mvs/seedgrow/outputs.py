@@ -36,6 +36,18 @@ def camera_maps(view: View, rect_R: np.ndarray, K_rect: np.ndarray, z_rect: np.n
             np.where(valid, np.clip(conf, 0, 1), 0).astype(np.float32))
 
 
+def depth_on_pixels(view: View, rect_R: np.ndarray, K_rect: np.ndarray, z_rect: np.ndarray) -> np.ndarray:
+    """Camera depth (z, nan = none) of each image pixel (col, row) of ``view`` in array-index
+    convention (the surface the pixel holds, K_index^-1 (col, row, 1)), from a rectified map: for
+    scoring against per-pixel ground truth such as a disparity image."""
+    h, w = view.image.shape
+    cols, rows = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    rr = np.stack([cols, rows, np.ones_like(cols)], -1) @ np.linalg.inv(view.K_index).T @ rect_R.T
+    u = (K_rect[0, 0] * rr[..., 0] / rr[..., 2] + K_rect[0, 2]).astype(np.float32)
+    v = (K_rect[1, 1] * rr[..., 1] / rr[..., 2] + K_rect[1, 2]).astype(np.float32)
+    return _sample(z_rect, u, v) / rr[..., 2]
+
+
 def _remap(img: np.ndarray, u: np.ndarray, v: np.ndarray, interpolation: int) -> np.ndarray:
     return cv2.remap(img.astype(np.float32), u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 

@@ -1,4 +1,8 @@
-"""Vertical rectification of a stereo pair: epipolar lines become image columns.
+"""Rectification of any stereo pair so that epipolar lines become image columns.
+
+Whatever the pair's orientation (vertical, horizontal, oblique), the rectified frame is turned
+about its optical axis until the baseline runs along +y: the target sees a point ``disparity``
+rows above the reference, and every kernel searches along columns only.
 
 Rectified images use OpenCV's pixel convention (index = position); the workspace's COLMAP
 intrinsics are shifted by half a pixel on the way in and the maps are expressed back in COLMAP's
@@ -21,7 +25,7 @@ class RectifiedPair:
     K: np.ndarray  # shared rectified intrinsics (index convention)
     R_ref: np.ndarray  # rect_from_cam of each view; rect_from_world = R_x @ view.R
     R_tgt: np.ndarray
-    baseline: float  # b_y: target centre minus reference centre along the rectified y axis (mm)
+    baseline: float  # target centre minus reference centre along the rectified y axis (mm, > 0)
     ref_image: np.ndarray
     tgt_image: np.ndarray
     ref_valid: np.ndarray  # bool: the rectified pixel comes from inside the original image
@@ -58,16 +62,29 @@ class RectifiedPair:
         return uv[:, :2] / uv[:, 2:], p[:, 2]
 
 
+def _turn_to_plus_y(b: np.ndarray) -> np.ndarray:
+    """Rotation about the optical (z) axis taking the baseline's in-plane part (b_x, b_y) to
+    (0, +|b|): the identity for a pair already rectified downwards."""
+    angle = np.arctan2(b[0], b[1])  # angle from +y to b, counter-clockwise in the image plane
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def rectify(ref: View, tgt: View) -> RectifiedPair:
-    """Rectify a vertical pair with cv2.stereoRectify (rotations) and a shared pinhole that keeps
-    the original resolution and every pixel of both images."""
+    """Rectify a pair of any orientation with cv2.stereoRectify (rotations), turned so that the
+    baseline runs along the rectified +y axis, and a shared pinhole that keeps the original
+    resolution and every pixel of both images."""
     R = tgt.R @ ref.R.T
     T = tgt.t - R @ ref.t
     h, w = ref.image.shape
     zero = np.zeros(5)
+    if np.linalg.norm(tgt.centre - ref.centre) < 1e-9:
+        raise ValueError(f"{ref.camera}/{tgt.camera}: the two cameras have the same centre (no baseline)")
     R1, R2, *_ = cv2.stereoRectify(ref.K_index, zero, tgt.K_index, zero, (w, h), R, T, flags=cv2.CALIB_ZERO_DISPARITY, alpha=-1)
-    if abs(T[1]) < abs(T[0]):
-        raise ValueError(f"{ref.camera}/{tgt.camera} is not a vertical pair (baseline mostly along x)")
+    # stereoRectify puts the baseline on the x axis (horizontal pairs) or the y axis, either sign;
+    # one turn of both frames makes every pair look like a downward vertical one
+    turn = _turn_to_plus_y(R1 @ ref.R @ (tgt.centre - ref.centre))
+    R1, R2 = turn @ R1, turn @ R2
     f = float(np.mean([ref.K[0, 0], ref.K[1, 1], tgt.K[0, 0], tgt.K[1, 1]]))
     # Frame both images' corners, so no matchable pixel is cropped.
     corners = []

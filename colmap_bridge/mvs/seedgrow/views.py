@@ -1,4 +1,4 @@
-"""The vertical pairs of a workspace, frame by frame, as loaded views."""
+"""The stereo pairs of a workspace (any orientation), frame by frame, as loaded views."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,7 +19,7 @@ class PairJob:
 
 
 def pair_jobs(ws: DenseWorkspace) -> list[PairJob]:
-    """Every vertical pair (workspace.json) of every frame that has images of both cameras."""
+    """Every stereo pair (workspace.json "pairs", ordered [reference, target]) of every frame that has images of both cameras."""
     return [PairJob(frame, a, b) for frame, images in sorted(ws.meta.frames.items())
             for a, b in ws.meta.pairs if a in images and b in images]
 
@@ -51,3 +51,25 @@ class WorkspaceViews:
         if key not in self._cache:
             self._cache[key] = self.ws.load(self.image_name(frame, camera), self.max_image_size)
         return self._cache[key]
+
+
+class PairViews:
+    """Two loaded views as a one-pair, one-frame workspace (the matcher's Python API for a pair
+    held in memory: a calibrated stereo camera, a rectified pair with a focal length and baseline)."""
+
+    FRAME = "pair"
+
+    def __init__(self, ref: View, tgt: View):
+        if ref.image is None or tgt.image is None:
+            raise ValueError("PairViews needs views with their grey images loaded")
+        self._views = {ref.camera or "ref": ref, tgt.camera or "tgt": tgt}
+        self._jobs = [PairJob(self.FRAME, *self._views)]
+
+    def jobs(self) -> list[PairJob]:
+        return list(self._jobs)
+
+    def image_name(self, frame: str, camera: str) -> str:
+        return self._views[camera].name
+
+    def view(self, frame: str, camera: str) -> View:
+        return self._views[camera]
