@@ -19,11 +19,19 @@ DISPUTED = 3  # the pairs disagree but this pair's fit is the better one: the po
 
 
 @njit(cache=True, inline="always")
-def _inside(valid, x, y, reach):
+def _inside(valid, x, y):
     h, w = valid.shape
-    if x - reach < 0 or y - reach < 0 or x + reach >= w or y + reach >= h:
+    if x < 0 or y < 0 or x >= w or y >= h:
         return False
     return valid[y, x]
+
+
+@njit(cache=True, inline="always")
+def _sample_ok(valid, x, y):
+    """A patch sample is used when it lies on a valid pixel; patches that overhang the image (or
+    the rectified image's frame) use the samples that remain, so matching reaches the border."""
+    h, w = valid.shape
+    return 0 <= x < w and 0 <= y < h and valid[y, x]
 
 
 @njit(cache=True)
@@ -33,8 +41,7 @@ def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg):
     Samples at or below the backdrop level ``bg`` in either image are left out, so patches on
     the silhouette correlate the subject only; at least half the samples must remain."""
     h = B.shape[0]
-    reach = n * step
-    if not _inside(vA, x, y, reach) or A[y, x] <= bg:
+    if not _inside(vA, x, y) or A[y, x] <= bg:
         return -2.0
     sa = 0.0
     saa = 0.0
@@ -48,12 +55,14 @@ def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg):
         for i in range(-n, n + 1):
             u = i * step
             xa = x + u
+            if not _sample_ok(vA, xa, ya):
+                continue
             yb = ya - (s + sx * u + sy * v)
             if yb < 0.0 or yb >= h - 1:
-                return -2.0
+                continue
             y0 = int(yb)
             if not vB[y0, xa]:
-                return -2.0
+                continue
             t = yb - y0
             a = A[ya, xa]
             b = B[y0, xa] * (1.0 - t) + B[y0 + 1, xa] * t
@@ -187,8 +196,7 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out):
     samples (<= bg) were left out. Returns False when the fit leaves the image or diverges.
     """
     h, w = B.shape
-    reach = n * step
-    if not _inside(vA, x, y, reach):
+    if not _inside(vA, x, y):
         return False
     full = (2 * n + 1) ** 2
     s, sx, sy = s0, sx0, sy0
@@ -212,9 +220,11 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out):
             for i in range(-n, n + 1):
                 u = i * step
                 xa = x + u
+                if not _sample_ok(vA, xa, ya):
+                    continue
                 yb = ya - (s + sx * u + sy * v)
                 if yb < 0.0 or yb >= h - 1 or not vB[int(yb), xa]:
-                    return False
+                    continue
                 a = A[ya, xa]
                 b = _lerp_col(B, xa, yb)
                 if a <= bg or b <= bg:
@@ -272,9 +282,11 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out):
         for i in range(-n, n + 1):
             u = i * step
             xa = x + u
+            if not _sample_ok(vA, xa, ya):
+                continue
             yb = ya - (s + sx * u + sy * v)
             if yb < 0.0 or yb >= h - 1 or not vB[int(yb), xa]:
-                return False
+                continue
             a = A[ya, xa]
             b = _lerp_col(B, xa, yb)
             if a <= bg or b <= bg:
@@ -678,3 +690,37 @@ def rect_normals(K, z, out):
             out[y, x, 0] = nx / length
             out[y, x, 1] = ny / length
             out[y, x, 2] = nz / length
+
+
+@njit(cache=True, parallel=True)
+def left_right_check(z, K, rect_R, c_ref, o_z, o_K, o_R, o_c, o_baseline, max_diff, keep):
+    """Left-right consistency of one pair's reference depth ``z`` with the map matched the other
+    way round (the target as reference: ``o_*``). Each point is carried to the reverse map's pixel
+    that sees it; the two disparities (same depth axis, same baseline length) must agree within
+    ``max_diff`` px. A larger reverse disparity means the target sees nearer surface there (the
+    point is occluded from it), a smaller one another surface: either way the match is wrong.
+    Points the reverse map has no depth for are kept (nothing to refute them)."""
+    h, w = z.shape
+    oh, ow = o_z.shape
+    for y in prange(h):
+        for x in range(w):
+            d = z[y, x]
+            if not np.isfinite(d):
+                continue
+            r0 = (x - K[0, 2]) / K[0, 0] * d
+            r1 = (y - K[1, 2]) / K[1, 1] * d
+            X0 = c_ref[0] + rect_R[0, 0] * r0 + rect_R[1, 0] * r1 + rect_R[2, 0] * d
+            X1 = c_ref[1] + rect_R[0, 1] * r0 + rect_R[1, 1] * r1 + rect_R[2, 1] * d
+            X2 = c_ref[2] + rect_R[0, 2] * r0 + rect_R[1, 2] * r1 + rect_R[2, 2] * d
+            p0, p1, p2, u, v = _project(o_R, o_c, o_K, X0, X1, X2)
+            ui = int(np.floor(u + 0.5))
+            vi = int(np.floor(v + 0.5))
+            if p2 <= 0 or ui < 0 or vi < 0 or ui >= ow or vi >= oh:
+                continue
+            zo = o_z[vi, ui]
+            if not np.isfinite(zo):
+                continue
+            # the point's disparity in the reverse pair against the reverse map's
+            if abs(o_K[1, 1] * o_baseline * (1.0 / p2 - 1.0 / zo)) > max_diff:
+                keep[y, x] = False
+

@@ -24,6 +24,7 @@ from ...workspace.maps import map_path
 from ...errors import WorkspaceError
 from ...progress import Progress, Steps
 from . import kernels
+from .noise import noise_sigma
 from .options import SeedGrowOptions
 from .outputs import KIND, camera_maps, write_camera_maps, write_pair_ply
 from .rectify import RectifiedPair, rectify
@@ -35,8 +36,9 @@ class PairState:
     job: PairJob
     pair: RectifiedPair
     tgt_gy: np.ndarray
-    ref_valid: np.ndarray  # eroded: a whole patch of the largest size fits
+    ref_valid: np.ndarray  # the rectified pixel comes from inside the original image
     tgt_valid: np.ndarray
+    noise: float  # image noise sigma (grey levels) the thresholds are measured in
     z: np.ndarray | None = None  # rectified reference depth (mm), nan = none
     confidence: np.ndarray | None = None
     chi2: np.ndarray | None = None
@@ -57,14 +59,19 @@ def patch_levels(options: SeedGrowOptions) -> np.ndarray:
     return np.array(rows, dtype=np.int64)
 
 
-def _prepare(views: WorkspaceViews, job: PairJob, reach: int) -> PairState:
+def _prepare(views: WorkspaceViews, job: PairJob, options: SeedGrowOptions) -> PairState:
     pair = rectify(views.view(job.frame, job.ref), views.view(job.frame, job.tgt))
-    kernel = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
-    ref_valid = cv2.erode(pair.ref_valid.astype(np.uint8), kernel).astype(bool)
-    tgt_valid = cv2.erode(pair.tgt_valid.astype(np.uint8), kernel).astype(bool)
     gy = np.zeros_like(pair.tgt_image)
     gy[1:-1] = 0.5 * (pair.tgt_image[2:] - pair.tgt_image[:-2])
-    return PairState(job, pair, gy, ref_valid, tgt_valid)
+    noise = options.pixelnoise
+    if noise <= 0:
+        # of the rectified images, which the fits compare (rectification's interpolation smooths)
+        noise = 0.5 * (noise_sigma(pair.ref_image, pair.ref_valid, options.background_level)
+                       + noise_sigma(pair.tgt_image, pair.tgt_valid, options.background_level))
+    # patches use the valid samples they cover (kernels._sample_ok), so the masks stay as they are
+    state = PairState(job, pair, gy, pair.ref_valid, pair.tgt_valid, noise)
+    state.stats["noise_sigma"] = round(float(noise), 3)
+    return state
 
 
 def seed_pixels(state: PairState, options: SeedGrowOptions):
@@ -114,7 +121,7 @@ def _search_seeds(state: PairState, options: SeedGrowOptions, levels: np.ndarray
     n, step = levels[0]
     found = np.zeros((len(xs), 3))
     kernels.search_seeds(pair.ref_image, pair.tgt_image, state.ref_valid, state.tgt_valid, xs, ys, dmin, dmax,
-                         n, step, options.min_texture, options.background_level, found)
+                         n, step, options.min_texture * state.noise, options.background_level, found)
     good = (found[:, 1] >= options.min_ncc_seed) & (found[:, 2] < options.seed_uniqueness * found[:, 1])
     state.stats.update(seed_candidates=int(len(xs)), seeds_correlated=int(good.sum()))
     return xs[good], ys[good], found[good, 0], found[good, 1]
@@ -132,10 +139,10 @@ def _refine_points(state: PairState, xs, ys, s, levels, options):
     return out[ys, xs], ok[ys, xs]
 
 
-def _fit_ok(fit: np.ndarray, ok: np.ndarray, options: SeedGrowOptions, chi2_limit: float) -> np.ndarray:
+def _fit_ok(fit: np.ndarray, ok: np.ndarray, options: SeedGrowOptions, chi2_limit: float, noise: float) -> np.ndarray:
     keep = ok.copy()
     if options.chi2_check:
-        keep &= fit[..., 4] / options.pixelnoise ** 2 <= chi2_limit
+        keep &= fit[..., 4] / noise ** 2 <= chi2_limit
     return keep
 
 
@@ -143,12 +150,23 @@ def skew_error(fit: np.ndarray) -> np.ndarray:
     """How far each fitted patch warp (sx, sy) is from the disparity gradient of the refined map
     around it (px/px): a correct match on a smooth surface warps its patch as its neighbours say."""
     s = fit[..., 0]
-    gx = np.full(s.shape, np.nan)
-    gy = np.full(s.shape, np.nan)
-    gx[:, 1:-1] = 0.5 * (s[:, 2:] - s[:, :-2])
-    gy[1:-1] = 0.5 * (s[2:] - s[:-2])
-    err = np.fmax(np.abs(fit[..., 1] - gx), np.abs(fit[..., 2] - gy))
-    # pixels without both neighbours on an axis are judged by the other axis alone
+    errs = []
+    for axis, warp in ((1, fit[..., 1]), (0, fit[..., 2])):
+        # one-sided differences on each side: at a depth edge the pixel's own surface lies on one
+        # side only, and a central difference across the edge would condemn a correct match
+        ahead = np.full(s.shape, np.nan)
+        behind = np.full(s.shape, np.nan)
+        if axis == 1:
+            ahead[:, :-1] = s[:, 1:] - s[:, :-1]
+            behind[:, 1:] = s[:, 1:] - s[:, :-1]
+        else:
+            ahead[:-1] = s[1:] - s[:-1]
+            behind[1:] = s[1:] - s[:-1]
+        central = 0.5 * (ahead + behind)
+        err = np.fmin(np.abs(warp - central), np.fmin(np.abs(warp - ahead), np.abs(warp - behind)))
+        errs.append(err)
+    err = np.fmax(errs[0], errs[1])
+    # pixels without a neighbour on an axis are judged by the other axis alone
     return np.where(np.isfinite(err), err, 0.0)
 
 
@@ -160,7 +178,7 @@ def _cross(state: PairState, other: PairState, z: np.ndarray, chi2: np.ndarray, 
     chi2_geo = np.zeros(z.shape)
     o_depth = other.z if other.z is not None else np.full(q.shape, np.nan)
     o_chi2 = other.chi2 if other.chi2 is not None else np.full(q.shape, np.nan)
-    noise = 1.0 / options.pixelnoise ** 2
+    noise = 1.0 / other.noise ** 2
     kernels.cross_check(z, chi2, p.rect_from_world, p.ref.centre, p.tgt.centre, p.K, o_depth, o_chi2,
                         q.rect_from_world, q.ref.centre, q.tgt.centre, q.K, q.baseline, q.ref_image, q.tgt_image,
                         other.tgt_gy, other.ref_valid, other.tgt_valid, levels, options.min_ncc_confirm,
@@ -172,13 +190,13 @@ def _cross(state: PairState, other: PairState, z: np.ndarray, chi2: np.ndarray, 
 def _seeds(state: PairState, others: list[PairState], options: SeedGrowOptions, levels):
     xs, ys, s, score = _search_seeds(state, options, levels)
     fit, ok = _refine_points(state, xs, ys, s, levels, options)
-    keep = _fit_ok(fit, ok, options, options.seedchi2sigmalimit)
+    keep = _fit_ok(fit, ok, options, options.seedchi2sigmalimit, state.noise)
     xs, ys, fit = xs[keep], ys[keep], fit[keep]
     if options.cross_check and others and len(xs):
         z = np.full(state.pair.shape, np.nan)
         z[ys, xs] = state.pair.depth_of_disparity(fit[:, 0])
         bad = np.zeros(len(xs), bool)
-        chi2 = fit[:, 4] / options.pixelnoise ** 2
+        chi2 = fit[:, 4] / state.noise ** 2
         chi2_map = np.full(z.shape, np.nan)
         chi2_map[ys, xs] = chi2
         for other in others:
@@ -197,11 +215,11 @@ def _grow(state: PairState, seeds, options: SeedGrowOptions, levels, cancel_flag
     fit = np.full(pair.shape + (6,), np.nan)
     level = np.zeros(pair.shape, np.int8)
     xs, ys, seed_fit = seeds
-    max_chi2 = options.growchi2sigmalimit * options.pixelnoise ** 2 if options.chi2_check else np.inf
+    max_chi2 = options.growchi2sigmalimit * state.noise ** 2 if options.chi2_check else np.inf
     state.stats["grown"] = int(kernels.grow(
         pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, xs.astype(np.int64),
         ys.astype(np.int64), seed_fit, levels, options.adaptive, options.min_ncc_grow, options.grow_search,
-        options.max_disparity_step, options.min_texture, options.background_level, options.lsm_iterations, max_chi2,
+        options.max_disparity_step, options.min_texture * state.noise, options.background_level, options.lsm_iterations, max_chi2,
         fit, level, cancel_flag))
     if options.polish_diameter > 0:
         kernels.polish_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, fit,
@@ -210,7 +228,21 @@ def _grow(state: PairState, seeds, options: SeedGrowOptions, levels, cancel_flag
     state.stats["after_skew"] = int(keep.sum())
     state.z = np.where(keep, pair.depth_of_disparity(np.where(keep, fit[..., 0], 1.0)), np.nan)
     state.confidence = np.where(keep, np.clip(fit[..., 5], 0, 1), np.nan)
-    state.chi2 = np.where(keep, fit[..., 4] / options.pixelnoise ** 2, np.nan)
+    state.chi2 = np.where(keep, fit[..., 4] / state.noise ** 2, np.nan)
+
+
+def _left_right(state: PairState, back: PairState, options: SeedGrowOptions) -> None:
+    """kernels.left_right_check of a pair's grown map against its reverse (target as reference)."""
+    p, q = state.pair, back.pair
+    keep = np.ones(p.shape, bool)
+    kernels.left_right_check(state.z, p.K, p.rect_from_world, p.ref.centre, back.z, q.K, q.rect_from_world,
+                             q.ref.centre, q.baseline, options.left_right_max_diff, keep)
+    removed = np.isfinite(state.z) & ~keep
+    state.z = np.where(keep, state.z, np.nan)
+    state.chi2 = np.where(keep, state.chi2, np.nan)
+    state.confidence = np.where(keep, state.confidence, np.nan)
+    state.stats["reverse_grown"] = back.stats.get("after_skew", 0)
+    state.stats["left_right_removed"] = int(removed.sum())
 
 
 def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
@@ -236,7 +268,12 @@ def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
         if options.median_max_diff > 0:
             zz = np.nan_to_num(z).astype(np.float32)
             med = cv2.medianBlur(zz, 5)
-            z = np.where((med > 0) & (np.abs(zz - med) > options.median_max_diff), np.nan, z)
+            # off by the tolerance in depth and by more than the disparity floor: a far surface's
+            # depth steps are metres per pixel of disparity, where a depth tolerance means nothing
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ds = np.abs(state.pair.disparity_of_depth(zz) - state.pair.disparity_of_depth(med))
+            z = np.where((med > 0) & (np.abs(zz - med) > options.median_max_diff)
+                         & (ds > options.median_min_disparity), np.nan, z)
         results.append(z)
     for state, z in zip(states, results):
         state.z = z
@@ -282,16 +319,19 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
     on_stage = on_stage or (lambda name: None)
     on_stage("rectify")
     levels = patch_levels(options)
-    reach = int(levels[-1, 0] * levels[-1, 1]) + 1
     jobs = [j for j in views.jobs() if j.frame == frame]
-    states = [_prepare(views, job, reach) for job in jobs]
+    states = [_prepare(views, job, options) for job in jobs]
+    # the same pairs matched the other way round, for the left-right check
+    reverse = [_prepare(views, PairJob(job.frame, job.tgt, job.ref), options) for job in jobs] \
+        if options.left_right_max_diff > 0 else []
     flag = np.zeros(1, np.bool_)
     seeds = []
     on_stage("seeds")
-    for state in states:
+    for state in states + reverse:
         t = time.perf_counter()
         cancel.check()
-        seeds.append(_seeds(state, [s for s in states if s is not state], options, levels))
+        others = [s for s in states if s is not state and s.job.ref != state.job.tgt]
+        seeds.append(_seeds(state, others, options, levels))
         state.stats["seed_s"] = time.perf_counter() - t
 
     def grow(state, seed):
@@ -299,10 +339,12 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
         _grow(state, seed, options, levels, flag)
         state.stats["grow_s"] = time.perf_counter() - t
 
-    # growth is sequential per pair (best-first) and releases the GIL: one thread per pair
+    # growth is sequential per pair (best-first) and releases the GIL: one thread per pair and
+    # direction (a single pair's two directions use two cores)
     on_stage("grow")
-    with ThreadPoolExecutor(max_workers=max(1, min(len(states), os.cpu_count() or 1))) as pool:
-        futures = [pool.submit(grow, state, seed) for state, seed in zip(states, seeds)]
+    grown = states + reverse
+    with ThreadPoolExecutor(max_workers=max(1, min(len(grown), os.cpu_count() or 1))) as pool:
+        futures = [pool.submit(grow, state, seed) for state, seed in zip(grown, seeds)]
         try:
             for f in futures:
                 while True:
@@ -317,6 +359,8 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
     cancel.check()
     on_stage("checks")
     t = time.perf_counter()
+    for state, back in zip(states, reverse):
+        _left_right(state, back, options)
     _final_checks(states, options, levels)
     for state in states:
         state.stats["check_s"] = (time.perf_counter() - t) / len(states)

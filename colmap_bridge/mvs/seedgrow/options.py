@@ -45,7 +45,9 @@ class SeedGrowOptions:
 
     # --- ours ---
     maxpatchdiameter: int = 32  # adaptive enlargement stops here
-    pixelnoise: float = 1.0  # image noise sigma (grey levels of 255) of the chi-squared's photometric term
+    # image noise sigma (grey levels of 255) of the chi-squared's photometric term and the texture
+    # floor; 0 = estimated from each pair's own images (noise.py), so thresholds follow the images
+    pixelnoise: float = 0.0
     pixelsigma: float = 0.1  # reprojection sigma (px) of the chi-squared's geometric term
     min_ncc_seed: float = 0.9
     seed_uniqueness: float = 0.9  # the second-best peak must stay below this share of the best
@@ -55,17 +57,22 @@ class SeedGrowOptions:
     # grey level at or below which a pixel is the dark backdrop and stays out of correlation
     # windows (patches on the silhouette then match the subject alone); 0 = off
     background_level: float = 8.0
-    min_texture: float = 2.0  # patches flatter than this (grey-level std) are not matched
+    min_texture: float = 2.0  # patches flatter than this many noise sigmas (grey-level std) are not matched
     lsm_iterations: int = 3
     # the last fit of every point uses a small dense patch (px; 0 = off): measured on the sample,
     # 11 px gives a third less disparity error than the 16 px matching patch
     polish_diameter: int = 11
     polish_iterations: int = 2  # it starts from the growth fit, so fewer than lsm_iterations do
     median_max_diff: float = 2.0  # mm from the 5x5 median depth (0 = off), as PatchMatch's filter
+    median_min_disparity: float = 1.0  # ... and px from the median's disparity: both must be exceeded
     min_ncc_confirm: float = 0.8  # a fit in the other pair below this neither confirms nor refutes a point
     max_image_size: int | None = None  # match downscaled images (longest side, px; None = full size), as PatchMatch
     cross_check: bool = True
     chi2_check: bool = True
+    # (ours) each pair is matched the other way round too, and a point whose disparity the reverse
+    # map contradicts by more than this (px) goes: a match of surface the other view cannot see
+    # (occluded) or a wrong one (0 = off)
+    left_right_max_diff: float = 1.0
     occlusion_margin: float = 3.0  # mm: the other pair's surface this much nearer means it cannot see the point
 
     def validate(self) -> "SeedGrowOptions":
@@ -74,13 +81,14 @@ class SeedGrowOptions:
             require(getattr(self, lo) < getattr(self, hi), lo, f"a value below {hi} ({getattr(self, hi):g})",
                     getattr(self, lo))
         positive(self, "seedspacing", "precisionlimit", "maxskewerror", "seedchi2sigmalimit", "growchi2sigmalimit",
-                 "pixelnoise", "pixelsigma", "lsm_iterations")
+                 "pixelsigma", "lsm_iterations")
         require(4 <= self.fixedpatchdiameter <= self.maxpatchdiameter, "fixedpatchdiameter",
                 f"a diameter from 4 to maxpatchdiameter ({self.maxpatchdiameter})", self.fixedpatchdiameter)
         for name in ("adaptive", "min_ncc_seed", "seed_uniqueness", "min_ncc_grow", "min_ncc_confirm"):
             within(self, name, -1.0, 1.0)
         at_least(self, 0, "seed_pixel_step", "grow_search", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
-                 "polish_iterations", "median_max_diff", "occlusion_margin")
+                 "polish_iterations", "median_max_diff", "pixelnoise", "left_right_max_diff", "median_min_disparity",
+                 "occlusion_margin")
         image_size(self)
         return self
 

@@ -94,9 +94,12 @@ def rectify(ref: View, tgt: View) -> RectifiedPair:
         rays = (Rr @ np.linalg.inv(view.K_index) @ c.T).T
         corners.append(f * rays[:, :2] / rays[:, 2:])
     corners = np.concatenate(corners)
-    lo, hi = np.floor(corners.min(0)), np.ceil(corners.max(0))
+    # the frame starts exactly at the outermost corner (not at a whole pixel before it): where the
+    # rectifying rotation only turns the image by a multiple of 90 degrees (a pair rectified
+    # already, any way up) the pixels land on pixels and the images are copied, not interpolated
+    lo, hi = corners.min(0), corners.max(0)
     K = np.array([[f, 0, -lo[0]], [0, f, -lo[1]], [0, 0, 1.0]])
-    size = (int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1)
+    size = (int(np.ceil(hi[0] - lo[0] - 1e-6)) + 1, int(np.ceil(hi[1] - lo[1] - 1e-6)) + 1)
     images, valids = [], []
     for view, Rr in ((ref, R1), (tgt, R2)):
         mx, my = cv2.initUndistortRectifyMap(view.K_index, zero, Rr, K, size, cv2.CV_32FC1)

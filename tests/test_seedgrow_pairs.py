@@ -1,0 +1,65 @@
+"""Seed-and-grow on a real two-camera pair (Middlebury cones, tests/data, at half size): accuracy
+against its ground-truth disparity, and the same depths whatever way the pair is oriented
+(the rig turned about the optical axes: a vertical and two oblique pairs, one upside down)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from colmap_bridge.mvs.seedgrow import SeedGrowOptions
+from tests.fixtures.stereo_pair import (back_to_original, load_cones, nonoccluded, pair_views, score,
+                                        seedgrow_disparity, turned_view)
+
+SCALE = 0.5
+
+
+@pytest.fixture(scope="module")
+def cones():
+    left, right, gt = load_cones(SCALE)
+    ref, tgt = pair_views(left, right)
+    d_range = (1.0, float(np.ceil(gt.max() * 1.15)))  # the truth's range and a margin, as SGBM is given
+    return ref, tgt, gt, nonoccluded(gt), d_range
+
+
+@pytest.fixture(scope="module")
+def horizontal(cones):
+    ref, tgt, gt, nocc, d_range = cones
+    return seedgrow_disparity(ref, tgt, d_range)
+
+
+def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
+    """Measured at half size (defaults): 0.914 of the non-occluded pixels, 1.9 % more than 2 px off
+    (SGBM 5x5: 0.91 at 2.3-2.7 %). The bounds sit a little below, to catch a regression."""
+    ref, tgt, gt, nocc, d_range = cones
+    disparity, state = horizontal
+    density, bad = score(disparity, gt, nocc)
+    assert density >= 0.90 and bad <= 0.035, (density, bad, state.stats)
+    # the checks in the matcher remove what they are for: the left-right check acts, and turning
+    # it off leaves more wrong pixels
+    assert state.stats["left_right_removed"] > 0
+    plain, _ = seedgrow_disparity(ref, tgt, d_range, SeedGrowOptions(left_right_max_diff=0))
+    assert score(plain, gt, nocc)[1] > bad
+
+
+@pytest.mark.parametrize("degrees", [90.0, 180.0, 30.0, -135.0])
+def test_any_orientation_gives_the_same_depths(cones, horizontal, degrees):
+    """Turned by a multiple of 90 degrees the images are the same pixels: the depths must come out
+    the same. Turned obliquely, the images are resampled twice (here, then by the rectification),
+    which smooths the fine texture: the same within what that costs (measured 2 % density)."""
+    ref, tgt, gt, nocc, d_range = cones
+    turned_ref, H = turned_view(ref, degrees)
+    turned_tgt, _ = turned_view(tgt, degrees)
+    disparity, state = seedgrow_disparity(turned_ref, turned_tgt, d_range, box_view=ref)
+    disparity = back_to_original(disparity, H, gt.shape)
+    base = horizontal[0]
+    density, bad = score(disparity, gt, nocc)
+    base_density, base_bad = score(base, gt, nocc)
+    exact = degrees % 90 == 0
+    both = nocc & np.isfinite(disparity) & np.isfinite(base)
+    diff = np.abs(disparity - base)[both]
+    figures = (degrees, density, bad, base_density, base_bad, np.median(diff), np.mean(diff > 1.0))
+    assert abs(density - base_density) <= (0.005 if exact else 0.035), figures
+    assert bad <= base_bad + (0.001 if exact else 0.005), figures
+    assert both.sum() >= (0.98 if exact else 0.9) * min(density, base_density) * nocc.sum(), figures
+    assert np.median(diff) <= (0.01 if exact else 0.1), figures
+    assert np.mean(diff > 1.0) <= (0.001 if exact else 0.015), figures
