@@ -28,12 +28,12 @@ def horizontal(cones):
 
 
 def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
-    """Measured at half size (defaults): 0.914 of the non-occluded pixels, 1.9 % more than 2 px off
+    """Measured at half size (defaults): 0.909 of the non-occluded pixels, 1.8 % more than 2 px off
     (SGBM 5x5: 0.91 at 2.3-2.7 %). The bounds sit a little below, to catch a regression."""
     ref, tgt, gt, nocc, d_range = cones
     disparity, state = horizontal
     density, bad = score(disparity, gt, nocc)
-    assert density >= 0.90 and bad <= 0.035, (density, bad, state.stats)
+    assert density >= 0.89 and bad <= 0.025, (density, bad, state.stats)
     # the checks in the matcher remove what they are for: the left-right check acts, and turning
     # it off leaves more wrong pixels
     assert state.stats["left_right_removed"] > 0

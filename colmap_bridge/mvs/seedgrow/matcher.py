@@ -24,7 +24,7 @@ from ...workspace.maps import map_path
 from ...errors import WorkspaceError
 from ...progress import Progress, Steps
 from . import kernels
-from .noise import noise_sigma
+from .noise import noise_sigma, residual_sigma
 from .options import SeedGrowOptions
 from .outputs import KIND, camera_maps, write_camera_maps, write_pair_ply
 from .rectify import RectifiedPair, rectify
@@ -65,12 +65,12 @@ def _prepare(views: WorkspaceViews, job: PairJob, options: SeedGrowOptions) -> P
     gy[1:-1] = 0.5 * (pair.tgt_image[2:] - pair.tgt_image[:-2])
     noise = options.pixelnoise
     if noise <= 0:
-        # of the rectified images, which the fits compare (rectification's interpolation smooths)
-        noise = 0.5 * (noise_sigma(pair.ref_image, pair.ref_valid, options.background_level)
-                       + noise_sigma(pair.tgt_image, pair.tgt_valid, options.background_level))
+        # of the captured images: the rectified ones are interpolated, which hides the noise from
+        # a high-pass estimator far more than from the fits' residuals
+        noise = 0.5 * sum(noise_sigma(v.image, background=options.background_level) for v in (pair.ref, pair.tgt))
     # patches use the valid samples they cover (kernels._sample_ok), so the masks stay as they are
     state = PairState(job, pair, gy, pair.ref_valid, pair.tgt_valid, noise)
-    state.stats["noise_sigma"] = round(float(noise), 3)
+    state.stats["image_noise_sigma"] = round(float(noise), 3)
     return state
 
 
@@ -190,6 +190,11 @@ def _cross(state: PairState, other: PairState, z: np.ndarray, chi2: np.ndarray, 
 def _seeds(state: PairState, others: list[PairState], options: SeedGrowOptions, levels):
     xs, ys, s, score = _search_seeds(state, options, levels)
     fit, ok = _refine_points(state, xs, ys, s, levels, options)
+    if options.pixelnoise <= 0:
+        sigma = residual_sigma(fit[ok, 4], int((2 * levels[0, 0] + 1) ** 2))
+        if sigma is not None:  # else the images' estimate stays
+            state.noise = sigma
+            state.stats["noise_sigma"] = round(sigma, 3)
     keep = _fit_ok(fit, ok, options, options.seedchi2sigmalimit, state.noise)
     xs, ys, fit = xs[keep], ys[keep], fit[keep]
     if options.cross_check and others and len(xs):

@@ -29,3 +29,21 @@ def noise_sigma(image: np.ndarray, valid: np.ndarray | None = None, background: 
         return 1.0
     response = np.abs(cv2.filter2D(img, -1, _KERNEL, borderType=cv2.BORDER_REPLICATE))[use]
     return max(float(np.median(response)) / 0.6745 / 6.0, 0.25)
+
+
+MIN_SEEDS = 10  # fewer fitted seeds than this say too little about the residual
+
+
+def residual_sigma(chi2_raw: np.ndarray, samples: int) -> float | None:
+    """The noise sigma the seeds' own least-squares residuals imply (grey levels), or None with
+    fewer than MIN_SEEDS fits. A fit of ``samples`` samples and 5 unknowns leaves a residual whose
+    sum of squares (chi2_raw, in one image's noise units: kernels.lsm) is about (samples - 5)
+    sigma^2 where the patches differ by noise alone; the median over the seeds, which correlate
+    best, also holds what the images add beyond noise (interpolation, sampling, non-Lambertian
+    shading), so the chi-squared limits judge a fit against the residual a good match has in
+    these images rather than against a noise figure assumed for every camera."""
+    chi2_raw = np.asarray(chi2_raw, np.float64)
+    chi2_raw = chi2_raw[np.isfinite(chi2_raw)]
+    if len(chi2_raw) < MIN_SEEDS:
+        return None
+    return max(float(np.sqrt(np.median(chi2_raw) / (samples - 5))), 0.25)

@@ -46,7 +46,8 @@ class SeedGrowOptions:
     # --- ours ---
     maxpatchdiameter: int = 32  # adaptive enlargement stops here
     # image noise sigma (grey levels of 255) of the chi-squared's photometric term and the texture
-    # floor; 0 = estimated from each pair's own images (noise.py), so thresholds follow the images
+    # floor; 0 = measured per pair (noise.py): the texture floor from the images' noise, the
+    # chi-squared unit from the residual the pair's seeds leave, so thresholds follow the images
     pixelnoise: float = 0.0
     pixelsigma: float = 0.1  # reprojection sigma (px) of the chi-squared's geometric term
     min_ncc_seed: float = 0.9
