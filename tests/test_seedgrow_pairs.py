@@ -41,25 +41,38 @@ def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
     assert score(plain, gt, nocc)[1] > bad
 
 
+def _turned_disparity(ref, tgt, d_range, shape, *degrees):
+    """Seed-and-grow on the rig with both cameras turned by each of ``degrees`` in turn, read back
+    at the original left pixels."""
+    H = np.eye(3)
+    box = ref  # the seed volume stays the unturned left frustum (the world does not turn)
+    for angle in degrees:
+        ref, H_step = turned_view(ref, angle)
+        tgt, _ = turned_view(tgt, angle)
+        H = H_step @ H
+    disparity, _ = seedgrow_disparity(ref, tgt, d_range, box_view=box)
+    return back_to_original(disparity, H, shape)
+
+
 @pytest.mark.parametrize("degrees", [90.0, 180.0, 30.0, -135.0])
 def test_any_orientation_gives_the_same_depths(cones, horizontal, degrees):
     """Turned by a multiple of 90 degrees the images are the same pixels: the depths must come out
-    the same. Turned obliquely, the images are resampled twice (here, then by the rectification),
-    which smooths the fine texture: the same within what that costs (measured 2 % density)."""
+    the same as the horizontal pair's. Turned obliquely, the images are resampled (here, then by
+    the rectification), which smooths the fine texture and by itself costs accuracy (measured:
+    bad-2 1.8 % -> 2.3-2.5 %); the oblique pair is held to a horizontal one whose images went
+    through the same two resamplings (turned by the angle and back)."""
     ref, tgt, gt, nocc, d_range = cones
-    turned_ref, H = turned_view(ref, degrees)
-    turned_tgt, _ = turned_view(tgt, degrees)
-    disparity, state = seedgrow_disparity(turned_ref, turned_tgt, d_range, box_view=ref)
-    disparity = back_to_original(disparity, H, gt.shape)
-    base = horizontal[0]
+    disparity = _turned_disparity(ref, tgt, d_range, gt.shape, degrees)
+    exact = degrees % 90 == 0
+    base = horizontal[0] if exact else _turned_disparity(ref, tgt, d_range, gt.shape, degrees, -degrees)
     density, bad = score(disparity, gt, nocc)
     base_density, base_bad = score(base, gt, nocc)
-    exact = degrees % 90 == 0
     both = nocc & np.isfinite(disparity) & np.isfinite(base)
     diff = np.abs(disparity - base)[both]
     figures = (degrees, density, bad, base_density, base_bad, np.median(diff), np.mean(diff > 1.0))
-    assert abs(density - base_density) <= (0.005 if exact else 0.035), figures
+    # measured: within 0.001 / 0.0005 (exact), 0.006 / 0.003 (oblique)
+    assert abs(density - base_density) <= (0.005 if exact else 0.015), figures
     assert bad <= base_bad + (0.001 if exact else 0.005), figures
-    assert both.sum() >= (0.98 if exact else 0.9) * min(density, base_density) * nocc.sum(), figures
-    assert np.median(diff) <= (0.01 if exact else 0.1), figures
-    assert np.mean(diff > 1.0) <= (0.001 if exact else 0.015), figures
+    assert both.sum() >= (0.98 if exact else 0.93) * min(density, base_density) * nocc.sum(), figures
+    assert np.median(diff) <= (0.01 if exact else 0.05), figures
+    assert np.mean(diff > 1.0) <= (0.001 if exact else 0.01), figures
