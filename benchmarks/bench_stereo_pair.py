@@ -12,9 +12,7 @@ matcher is given here (SGBM's numDisparities).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import time
 from pathlib import Path
 
 import cv2
@@ -22,6 +20,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from clock import Clock, load  # noqa: E402
 
 from tests.fixtures.stereo_pair import load_cones, nonoccluded, pair_views, score, seedgrow_disparity  # noqa: E402
 
@@ -50,20 +51,21 @@ def main() -> None:
           f"({100 * nocc.sum() / known.sum():.1f} %); disparity search 0..{num}; numba threads {numba.get_num_threads()}")
     seedgrow_disparity(*pair_views(left[:64, :96], right[:64, :96]), d_range)  # compile outside the timing
     rows = []
-    t = time.perf_counter()
-    d, state = seedgrow_disparity(*pair_views(left, right), d_range)
-    rows.append(("seed-and-grow (defaults)", d, time.perf_counter() - t))
+    with Clock() as clock:
+        d, state = seedgrow_disparity(*pair_views(left, right), d_range)
+    rows.append(("seed-and-grow (defaults)", d, clock))
     for name, mode in (("SGBM 5x5 HH", cv2.STEREO_SGBM_MODE_HH), ("SGBM 5x5 3-way", cv2.STEREO_SGBM_MODE_SGBM_3WAY)):
-        t = time.perf_counter()
-        rows.append((name, sgbm_disparity(left, right, num, mode), time.perf_counter() - t))
-    print(f"{'matcher':<26} | non-occluded: density  bad-2 | all ground truth: density  bad-2 | seconds")
-    for name, disp, sec in rows:
+        with Clock() as clock:
+            disp = sgbm_disparity(left, right, num, mode)
+        rows.append((name, disp, clock))
+    print(f"{'matcher':<26} | non-occluded: density  bad-2 | all ground truth: density  bad-2 | time")
+    for name, disp, clock in rows:
         dn, bn = score(disp, gt, nocc)
         da, ba = score(disp, gt, known)
-        print(f"{name:<26} |               {dn:6.3f} {bn:6.3f} |                   {da:6.3f} {ba:6.3f} | {sec:6.2f}")
-    print(f"target (issue 13): non-occluded density >= 0.970 with bad-2 <= 0.015")
+        print(f"{name:<26} |               {dn:6.3f} {bn:6.3f} |                   {da:6.3f} {ba:6.3f} | {clock}")
+    print("target (issue 13): non-occluded density >= 0.970 with bad-2 <= 0.015")
     print(f"seed-and-grow stats: {state.stats}")
-    print(f"load average: {os.getloadavg()}")
+    print(load())
 
 
 if __name__ == "__main__":
