@@ -55,3 +55,51 @@ def test_single_point_and_no_queries():
     assert NearestPoints([[0.0, 0, 0]]).query(np.empty((0, 3)))[0].shape == (0,)
     with pytest.raises(ValueError):
         NearestPoints(np.empty((0, 3)))
+
+
+def test_surface_samples_are_the_numpy_draw_and_lie_on_their_triangles():
+    from colmap_bridge.evaluate.distance import sample_surface, triangle_areas
+
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(60, 3)) * 10
+    f = rng.integers(0, 60, (90, 3))
+    f[:5, 2] = f[:5, 1]  # zero area: never drawn
+    pts, tri = sample_surface(v, f, 0.5, seed=7)
+    # the same random numbers, drawn and placed with numpy
+    areas = triangle_areas(v, f)
+    r = np.random.default_rng(7)
+    n = int(np.ceil(areas.sum() / 0.25))
+    cdf = np.cumsum(areas / areas.sum())
+    ref_tri = np.searchsorted(cdf / cdf[-1], r.random(n), side="right")
+    u, w = r.random(n), r.random(n)
+    flip = u + w > 1
+    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
+    a, b, c = (v[f[ref_tri, k]] for k in range(3))
+    np.testing.assert_array_equal(tri, ref_tri)
+    np.testing.assert_array_equal(pts, a + u[:, None] * (b - a) + w[:, None] * (c - a))
+    assert not np.isin(tri, np.arange(5)).any()
+    counts = np.bincount(tri, minlength=len(f))
+    expected = n * areas / areas.sum()
+    big = expected > 400
+    assert big.sum() > 20 and np.all(np.abs(counts[big] - expected[big]) < 5 * np.sqrt(expected[big]))
+
+
+def test_visiting_orders_change_nothing_but_speed():
+    from colmap_bridge.evaluate.distance import MeshDistance, sample_surface, surface_order
+
+    rng = np.random.default_rng(5)
+    v = rng.normal(size=(80, 3)) * 10
+    f = rng.integers(0, 80, (150, 3))
+    pts, tri = sample_surface(v, f, 0.7, seed=1)
+    order = surface_order(v, f, tri)
+    assert np.array_equal(np.sort(order), np.arange(len(pts)))
+    visited = tri[order]  # every face's samples one after another
+    assert np.count_nonzero(np.diff(visited)) == len(np.unique(tri)) - 1
+    cloud = rng.normal(size=(500, 3)) * 10
+    near = NearestPoints(cloud)
+    np.testing.assert_array_equal(near.query(pts, order=order)[0], near.query(pts)[0])
+    md = MeshDistance(v, f)
+    q = pts + rng.normal(0, 1, pts.shape)
+    np.testing.assert_array_equal(md.query(q, order=order), md.query(q))
+    with pytest.raises(ValueError, match="permutation"):
+        near.query(pts, order=np.zeros(len(pts), np.int64))

@@ -29,18 +29,76 @@ def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def sample_surface(vertices: np.ndarray, faces: np.ndarray, spacing_mm: float, seed: int = 0):
-    """Area-uniform random samples about ``spacing_mm`` apart: ((N, 3) points, (N,) face index)."""
-    vertices = np.asarray(vertices, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
+    """Area-uniform random samples about ``spacing_mm`` apart: ((N, 3) points, (N,) face index).
+
+    Faces are drawn by inverting the cumulative area (the draw ``Generator.choice`` makes with
+    these weights) and points placed by two uniforms folded into the triangle; the random numbers
+    come from numpy, the millions of searches and interpolations run compiled on every core."""
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64).reshape(-1, 3)
     areas = triangle_areas(vertices, faces)
     n = max(int(np.ceil(areas.sum() / spacing_mm**2)), 1)
     rng = np.random.default_rng(seed)
-    tri = rng.choice(len(faces), n, p=areas / areas.sum())
+    cdf = np.cumsum(areas / areas.sum())
+    cdf /= cdf[-1]
+    tri = np.empty(n, np.int64)
+    _search_right(cdf, rng.random(n), tri)
     u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    a, b, c = (vertices[faces[tri, k]] for k in range(3))
-    return a + u[:, None] * (b - a) + v[:, None] * (c - a), tri
+    points = np.empty((n, 3))
+    _place_on_triangles(vertices, faces, tri, u, v, points)
+    return points, tri
+
+
+@njit(cache=True, parallel=True)
+def _search_right(cdf, x, out):
+    """out[i] = the first index whose cdf exceeds x[i] (numpy's searchsorted, side="right")."""
+    for i in prange(len(x)):
+        lo, hi = 0, len(cdf)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if cdf[mid] <= x[i]:
+                lo = mid + 1
+            else:
+                hi = mid
+        out[i] = lo
+
+
+@njit(cache=True, parallel=True)
+def _place_on_triangles(vertices, faces, tri, u, v, out):
+    """a + u (b - a) + v (c - a), with (u, v) past the diagonal folded back inside the triangle."""
+    for i in prange(len(tri)):
+        uu, vv = u[i], v[i]
+        if uu + vv > 1:
+            uu, vv = 1 - uu, 1 - vv
+        f = tri[i]
+        for k in range(3):
+            a = vertices[faces[f, 0], k]
+            out[i, k] = a + uu * (vertices[faces[f, 1], k] - a) + vv * (vertices[faces[f, 2], k] - a)
+
+
+@njit(cache=True)
+def _counting_order(keys, n_keys):
+    """The stable permutation sorting integer ``keys`` in [0, n_keys), in linear time."""
+    first = np.zeros(n_keys + 1, np.int64)
+    for k in keys:
+        first[k + 1] += 1
+    for k in range(n_keys):
+        first[k + 1] += first[k]
+    order = np.empty(len(keys), np.int64)
+    for i in range(len(keys)):
+        order[first[keys[i]]] = i
+        first[keys[i]] += 1
+    return order
+
+
+def surface_order(vertices: np.ndarray, faces: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """A visiting order for points lying on faces ``tri`` (as ``sample_surface`` returns them): along a
+    Morton curve through the faces' centres. Sorting the faces and then binning the points costs a
+    fraction of sorting millions of points' own codes, and keeps neighbouring queries together as well."""
+    centres = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64).reshape(-1, 3)].mean(axis=1)
+    rank = np.empty(len(centres), np.int64)
+    rank[np.argsort(morton_codes(centres, centres.min(axis=0), centres.max(axis=0)), kind="stable")] = np.arange(len(centres))
+    return _counting_order(rank[np.asarray(tri, dtype=np.int64)], len(centres))
 
 
 def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -104,6 +162,17 @@ def _split(codes, lo, hi):
         else:
             first = mid + 1
     return first
+
+
+def visit_order(points: np.ndarray, lo: np.ndarray, hi: np.ndarray, order: np.ndarray | None) -> np.ndarray:
+    """``order`` checked to be a permutation of the points, or their Morton order within [lo, hi]."""
+    if order is None:
+        return np.argsort(morton_codes(points, lo, hi), kind="stable")
+    order = np.ascontiguousarray(order, dtype=np.int64)
+    if order.shape != (len(points),) or not np.array_equal(np.bincount(order, minlength=len(points)),
+                                                           np.ones(len(points), np.int64)):
+        raise ValueError("the visiting order must be a permutation of the points")
+    return order
 
 
 @njit(cache=True)
@@ -283,14 +352,16 @@ class MeshDistance:
             codes[self.face_order], np.ascontiguousarray(v.min(axis=1)), np.ascontiguousarray(v.max(axis=1)),
             LEAF_TRIANGLES)
 
-    def query(self, points: np.ndarray, *, return_faces: bool = False):
+    def query(self, points: np.ndarray, *, return_faces: bool = False, order: np.ndarray | None = None):
         """(N, 3) points -> (N,) exact distance to the surface, mm (and with ``return_faces`` the
-        index of a closest face)."""
+        index of a closest face). ``order``: the order to visit the points in, a permutation keeping
+        near points together (``surface_order``); the points' Morton order by default. Only the
+        speed depends on it."""
         points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
         d2 = np.empty(len(points))
         t = np.empty(len(points), np.int64)
         if len(points):
-            order = np.argsort(morton_codes(points, self.lo, self.hi), kind="stable")
+            order = visit_order(points, self.lo, self.hi, order)
             _query(points, order, self.start, self.end, self.left, self.bmin, self.bmax, self.tri, d2, t)
         d = np.sqrt(d2)
         return (d, self.face_order[t]) if return_faces else d

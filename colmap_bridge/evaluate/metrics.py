@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from .distance import MeshDistance, sample_surface
+from .distance import MeshDistance, sample_surface, surface_order
 from .nearest import NearestPoints
 
 DTU_MAX_DISTANCE_MM = 20.0
@@ -50,7 +50,8 @@ def _mean_below(d: np.ndarray, limit: float) -> float:
 
 def score_points(points: np.ndarray, gt_vertices: np.ndarray, gt_faces: np.ndarray, *, tolerance_mm: float = 0.5,
                  gt_visible_faces: np.ndarray | None = None, sample_spacing_mm: float | None = None, seed: int = 0,
-                 return_distances: bool = False, distance: MeshDistance | None = None):
+                 return_distances: bool = False, distance: MeshDistance | None = None,
+                 points_order: np.ndarray | None = None):
     """Score a point cloud (N, 3 mm) against a ground-truth mesh.
 
     Only ground truth the cameras could see counts: ``gt_visible_faces`` (bool per face)
@@ -58,16 +59,17 @@ def score_points(points: np.ndarray, gt_vertices: np.ndarray, gt_faces: np.ndarr
     measured to the whole mesh (exact point-to-surface distances). Ground truth is sampled
     every ``sample_spacing_mm`` (default tolerance / 5). With ``return_distances`` also
     returns the per-point distances (for heat maps). ``distance``: the ground truth's MeshDistance when
-    the caller scores several clouds against it (built here otherwise).
+    the caller scores several clouds against it (built here otherwise). ``points_order``: an order
+    keeping near points together (``surface_order`` for surface samples), for speed only.
     """
     points = np.asarray(points, dtype=np.float64)
     faces = np.asarray(gt_faces)
     if len(points) == 0:
         raise ValueError("no points to score")
-    to_gt = (distance or MeshDistance(gt_vertices, faces)).query(points)
+    to_gt = (distance or MeshDistance(gt_vertices, faces)).query(points, order=points_order)
     seen = faces if gt_visible_faces is None else faces[np.asarray(gt_visible_faces, bool)]
-    gt_samples, _ = sample_surface(gt_vertices, seen, sample_spacing_mm or tolerance_mm / 5, seed=seed)
-    to_rec, _ = NearestPoints(points).query(gt_samples)
+    gt_samples, on = sample_surface(gt_vertices, seen, sample_spacing_mm or tolerance_mm / 5, seed=seed)
+    to_rec, _ = NearestPoints(points).query(gt_samples, order=surface_order(gt_vertices, seen, on))
     acc, comp = _mean_below(to_gt, DTU_MAX_DISTANCE_MM), _mean_below(to_rec, DTU_MAX_DISTANCE_MM)
     precision = 100 * float(np.mean(to_gt <= tolerance_mm))
     recall = 100 * float(np.mean(to_rec <= tolerance_mm))
@@ -83,8 +85,9 @@ def score_points(points: np.ndarray, gt_vertices: np.ndarray, gt_faces: np.ndarr
 def score_mesh(vertices: np.ndarray, faces: np.ndarray, gt_vertices: np.ndarray, gt_faces: np.ndarray, *,
                tolerance_mm: float = 0.5, **kwargs):
     """Score a mesh by sampling it as densely as the ground truth (tolerance / 5)."""
-    pts, _ = sample_surface(vertices, faces, kwargs.get("sample_spacing_mm") or tolerance_mm / 5, seed=1)
-    return score_points(pts, gt_vertices, gt_faces, tolerance_mm=tolerance_mm, **kwargs)
+    pts, on = sample_surface(vertices, faces, kwargs.get("sample_spacing_mm") or tolerance_mm / 5, seed=1)
+    return score_points(pts, gt_vertices, gt_faces, tolerance_mm=tolerance_mm,
+                        points_order=surface_order(vertices, faces, on), **kwargs)
 
 
 @dataclass(frozen=True)

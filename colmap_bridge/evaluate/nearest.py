@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .distance import STACK, box_d2, build_tree, morton_codes
+from .distance import STACK, box_d2, build_tree, morton_codes, visit_order
 
 LEAF_POINTS = 8
 
@@ -86,14 +86,15 @@ class NearestPoints:
         self.points = np.ascontiguousarray(points[self.order])
         self.tree = build_tree(codes[self.order], self.points, self.points, LEAF_POINTS)
 
-    def query(self, queries: np.ndarray, *, upper_bound: float = np.inf):
+    def query(self, queries: np.ndarray, *, upper_bound: float = np.inf, order: np.ndarray | None = None):
         """(M, 3) queries -> ((M,) distance to the nearest cloud point, (M,) its index). Where no point
-        lies nearer than ``upper_bound`` the distance is inf and the index -1 (as scipy's k-d tree)."""
+        lies nearer than ``upper_bound`` the distance is inf and the index -1 (as scipy's k-d tree).
+        ``order``: the order to visit the queries in (see ``MeshDistance.query``); speed only."""
         queries = np.ascontiguousarray(np.asarray(queries, dtype=np.float64).reshape(-1, 3))
         d2 = np.empty(len(queries))
         idx = np.empty(len(queries), np.int64)
         if len(queries):
-            visit = np.argsort(morton_codes(queries, self.lo, self.hi), kind="stable")
+            visit = visit_order(queries, self.lo, self.hi, order)
             _nearest(queries, visit, *self.tree, self.points, float(upper_bound) ** 2, d2, idx)
         found = idx >= 0
         return np.where(found, np.sqrt(d2), np.inf), np.where(found, self.order[np.maximum(idx, 0)], -1)

@@ -13,7 +13,7 @@ from ..meshio import read_ply
 from ..validation import at_least, check_fields, positive
 from .heatmap import cloud_heatmap, depth_heatmap
 from .metrics import score_depth, score_points
-from .distance import sample_surface
+from .distance import sample_surface, surface_order
 
 # ground truth counts where at least this many stereo cameras see it (face property stereo_views)
 MIN_STEREO_VIEWS = 2
@@ -85,11 +85,16 @@ def evaluate_surface(recon: str | Path, gt_mesh: str | Path, options: EvaluateOp
         visible = gt["face"]["stereo_views"] >= options.min_stereo_views
     rec = _ply(recon)
     pts = np.stack([rec["vertex"][k] for k in "xyz"], axis=1).astype(np.float64)
+    order = None
     if "face" in rec and len(rec["face"]["vertex_indices"]):
-        pts, _ = sample_surface(pts, rec["face"]["vertex_indices"].astype(np.int64), tol / 5, seed=1)
+        rec_faces = rec["face"]["vertex_indices"].astype(np.int64)
+        vertices = pts
+        pts, on = sample_surface(vertices, rec_faces, tol / 5, seed=1)
+        order = surface_order(vertices, rec_faces, on)
     if len(pts) == 0:
         raise BridgeError("has no points", file=recon, field="vertex")
-    scores, dist = score_points(pts, gv, gf, tolerance_mm=tol, gt_visible_faces=visible, return_distances=True)
+    scores, dist = score_points(pts, gv, gf, tolerance_mm=tol, gt_visible_faces=visible, return_distances=True,
+                                points_order=order)
     return scores, pts, dist
 
 

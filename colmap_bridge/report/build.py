@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import atomic
-from ..evaluate.distance import sample_surface
+from ..evaluate.distance import sample_surface, surface_order
 from ..evaluate.raster import rasterize
 from ..fusion.cloud import read_fused
 from ..meshio import read_mesh, read_ply
@@ -95,9 +95,10 @@ def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions,
     truth = MeshDistance(gv, gf)
     fused, to_gt = score_points(cloud.xyz, gv, gf, tolerance_mm=options.cloud_tolerance_mm, gt_visible_faces=visible,
                                 sample_spacing_mm=spacing, return_distances=True, distance=truth)
-    samples, _ = sample_surface(vertices, faces, spacing or options.mesh_tolerance_mm / 5, seed=1)
+    samples, on = sample_surface(vertices, faces, spacing or options.mesh_tolerance_mm / 5, seed=1)
     mesh, mesh_d = score_points(samples, gv, gf, tolerance_mm=options.mesh_tolerance_mm, gt_visible_faces=visible,
-                                sample_spacing_mm=spacing, return_distances=True, distance=truth)
+                                sample_spacing_mm=spacing, return_distances=True, distance=truth,
+                                points_order=surface_order(vertices, faces, on))
     cams = cloud.visibility_counts()
     regions = {}
     for label, sel in (("seen_by_1_camera", cams <= 1), ("seen_by_2_cameras", cams == 2), ("seen_by_3+_cameras", cams >= 3)):
