@@ -65,3 +65,19 @@ def test_fx_fy_and_principal_point_carry_over():
     assert pc.focal_length_x == pytest.approx(cam.fx) and pc.focal_length_y == pytest.approx(cam.fy)
     assert pc.principal_point_x == pytest.approx(cam.cx) and pc.principal_point_y == pytest.approx(cam.cy)
     assert cam.fx != pytest.approx(cam.fy, rel=1e-6)  # sx != 1 in this calibration
+
+
+def test_a_fit_is_remembered_by_what_it_depends_on(monkeypatch):
+    from colmap_bridge.calibration import to_colmap
+
+    fitted = []
+    real = to_colmap._fit
+    monkeypatch.setattr(to_colmap, "_FITS", {})
+    monkeypatch.setattr(to_colmap, "_fit", lambda cam, *a: fitted.append(cam.name) or real(cam, *a))
+    cam = face_rig(corner_distortion_px=5.0)[0]
+    first = fit_colmap_camera(cam)
+    moved = cam.replace(name="moved", translation=cam.translation + 100.0)  # another pose: the same fit
+    assert fit_colmap_camera(moved) == first and fitted == [cam.name]
+    other = cam.replace(name="other", distortion=InverseRadial(2 * cam.distortion.k1))
+    assert fit_colmap_camera(other) != first and fitted == [cam.name, "other"]
+    assert fit_colmap_camera(cam, tolerance_px=0.5) is not first  # another tolerance is another fit

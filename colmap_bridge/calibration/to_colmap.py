@@ -126,15 +126,37 @@ def _monotonic(model: str, params: tuple[float, ...], xu: np.ndarray) -> bool:
     return bool(np.all(np.diff(rd) > 0))
 
 
+# fits already made, by everything they depend on: validating a rig and building its model both need
+# every camera's fit (about 0.2 s of CPU each), so the second asks for them again
+_FITS: dict[tuple, ColmapCamera] = {}
+_FITS_KEPT = 256
+
+
 def fit_colmap_camera(camera: CalibratedCamera, *, tolerance_px: float = DEFAULT_TOLERANCE_PX,
                       fit_step_px: float = 8.0, check_step_px: float = 2.0) -> ColmapCamera:
     """Fit the simplest COLMAP model reproducing ``camera`` within ``tolerance_px`` everywhere.
 
     When no model reaches the tolerance the most accurate one is returned; its
-    ``max_residual_px`` tells by how much it misses.
+    ``max_residual_px`` tells by how much it misses. Depends on the image size, intrinsics and
+    distortion only (not on the pose), and is remembered by them.
     """
     if camera.width <= 0 or camera.height <= 0:
         raise ValueError(f"camera {camera.name}: image size unknown; read it from the images first")
+    key = (camera.width, camera.height, camera.fx, camera.fy, camera.cx, camera.cy, type(camera.distortion),
+           camera.distortion, tolerance_px, fit_step_px, check_step_px)
+    try:
+        known = _FITS.get(key)
+    except TypeError:  # a distortion model that cannot be hashed is fitted every time
+        return _fit(camera, tolerance_px, fit_step_px, check_step_px)
+    if known is None:
+        known = _fit(camera, tolerance_px, fit_step_px, check_step_px)
+        if len(_FITS) >= _FITS_KEPT:
+            _FITS.clear()
+        _FITS[key] = known
+    return known
+
+
+def _fit(camera: CalibratedCamera, tolerance_px: float, fit_step_px: float, check_step_px: float) -> ColmapCamera:
     base = (camera.fx, camera.fy, camera.cx, camera.cy)
     w, h = camera.width, camera.height
     check = image_grid(w, h, check_step_px)
