@@ -60,13 +60,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         ws = import_rig(SAMPLE, Path(tmp) / "ws").workspace
-        print(f"== sample workspace (import_rig, not part of the bake): {time.perf_counter() - t:.1f} s")
+        print(f"== sample workspace (import_rig, not part of the bake): {time.perf_counter() - t:.1f} s; load {load()}")
         v, f = fine_face()
         cams = load_cameras(ws, role="texture")
         t = time.perf_counter()
         photos = [read_photo(c) for c in cams]
         print(f"== mesh {len(v)} vertices, {len(f)} triangles; cameras {[c.name for c in cams]}; "
-              f"photos read in {time.perf_counter() - t:.2f} s")
+              f"photos read in {time.perf_counter() - t:.2f} s; load {load()}")
         kinds = ("blender", "xatlas") if args.atlas == "both" else (args.atlas,)
         for kind in kinds:
             t, c = time.perf_counter(), time.process_time()
@@ -93,10 +93,11 @@ def main() -> None:
             t_png = time.perf_counter() - t
             t = time.perf_counter()
             write_texture(Path(tmp) / "albedo.exr", result.image)
-            print(f"== [{kind}] write PNG 8-bit sRGB {t_png:.2f} s, EXR float {time.perf_counter() - t:.2f} s")
+            print(f"== [{kind}] write PNG 8-bit sRGB {t_png:.2f} s, EXR float {time.perf_counter() - t:.2f} s; "
+                  f"load {load()}")
             t = time.perf_counter()
             q = quality_report(cams, photos, v, f, atlas, result)
-            print(f"== [{kind}] quality report in {time.perf_counter() - t:.2f} s")
+            print(f"== [{kind}] quality report in {time.perf_counter() - t:.2f} s; load {load()}")
             st = result.stats
             print(f"   atlas: {st['atlas_utilisation']:.3f} of the texture in charts, {q['seams']['seam_edges']} "
                   f"seam edges (of {len(f) * 3 // 2}), texel size {texel_size(surface):.4f} mm")

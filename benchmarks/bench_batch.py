@@ -129,7 +129,7 @@ def main() -> None:
         args.frames = len([p for p in capture.iterdir() if p.name.startswith("frame_")]) if args.capture else args.frames
         t0 = time.perf_counter()
         reconstruct(SAMPLE, tmp / "warm", ReconstructOptions(max_image_size=200, matchers=matchers, gt=None))
-        print(f"warm-up (numba kernels cached): {time.perf_counter() - t0:.1f} s")
+        print(f"warm-up (numba kernels cached): {time.perf_counter() - t0:.1f} s, load average {load()}")
         runs = {}
         for workers in (int(w) for w in args.workers.split(",")):
             r = runs[workers] = run_once(capture, tmp / f"out-{workers}", options, workers, args)
