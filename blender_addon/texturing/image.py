@@ -69,19 +69,22 @@ def bicubic(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     far better than bilinear interpolation (a tent filter that blurs half a pixel on average).
     Taps outside the image take the nearest edge value; returns (k,) or (k,C) float32."""
     h, w = image.shape[:2]
-    flat = np.asarray(image).reshape(h * w, -1)
+    flat = np.asarray(image).reshape(h * w, -1).astype(np.float32, copy=False)  # uint8 -> float32 is exact
     x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
     y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     wx, wy = _keys_weights((x - x0).astype(np.float32)), _keys_weights((y - y0).astype(np.float32))
     out = np.zeros((len(uv), flat.shape[1]), np.float32)
     cols = [np.clip(x0 + d, 0, w - 1) for d in (-1, 0, 1, 2)]
+    # the 16 taps are millions of gathers each: reuse the buffers (no temporaries), same arithmetic
+    line, tap, index, row = np.empty_like(out), np.empty_like(out), np.empty_like(x0), np.empty_like(y0)
     for j, dy in enumerate((-1, 0, 1, 2)):
-        row = np.clip(y0 + dy, 0, h - 1) * w
-        line = np.zeros_like(out)
+        np.multiply(np.clip(y0 + dy, 0, h - 1, out=row), w, out=row)
+        line.fill(0.0)
         for i in range(4):
-            line += flat[row + cols[i]] * wx[:, i:i + 1]
-        out += line * wy[:, j:j + 1]
+            np.take(flat, np.add(row, cols[i], out=index), axis=0, out=tap, mode="clip")  # in range already
+            line += np.multiply(tap, wx[:, i:i + 1], out=tap)
+        out += np.multiply(line, wy[:, j:j + 1], out=line)
     return out[:, 0] if image.ndim == 2 else out
 
 
