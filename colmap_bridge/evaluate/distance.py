@@ -233,6 +233,27 @@ def box_d2(p0, p1, p2, bmin, bmax, i):
 
 
 @njit(cache=True, inline="always")
+def push_children(stack, lower, top, c, dl, dr, best):
+    """Push children c and c + 1 of a node (box distances dl, dr) that may hold something nearer than
+    ``best``, the farther first so that the nearer one is opened next; returns the new stack top."""
+    if dl <= dr:
+        if dr < best:
+            stack[top], lower[top] = c + 1, dr
+            top += 1
+        if dl < best:
+            stack[top], lower[top] = c, dl
+            top += 1
+    else:
+        if dl < best:
+            stack[top], lower[top] = c, dl
+            top += 1
+        if dr < best:
+            stack[top], lower[top] = c + 1, dr
+            top += 1
+    return top
+
+
+@njit(cache=True, inline="always")
 def _segment_d2(x0, x1, x2, e0, e1, e2):
     """Squared distance from x (relative to the segment's start) to the segment start + [0, 1] e."""
     ee = e0 * e0 + e1 * e1 + e2 * e2
@@ -309,23 +330,8 @@ def _query(points, order, start, end, left, bmin, bmax, tri, out_d2, out_tri):
                         if d < best:
                             best, best_t = d, t
                     continue
-                dl = box_d2(p0, p1, p2, bmin, bmax, c)
-                dr = box_d2(p0, p1, p2, bmin, bmax, c + 1)
-                # push the farther child first so that the nearer one is searched first
-                if dl <= dr:
-                    if dr < best:
-                        stack[top], lower[top] = c + 1, dr
-                        top += 1
-                    if dl < best:
-                        stack[top], lower[top] = c, dl
-                        top += 1
-                else:
-                    if dl < best:
-                        stack[top], lower[top] = c, dl
-                        top += 1
-                    if dr < best:
-                        stack[top], lower[top] = c + 1, dr
-                        top += 1
+                top = push_children(stack, lower, top, c, box_d2(p0, p1, p2, bmin, bmax, c),
+                                    box_d2(p0, p1, p2, bmin, bmax, c + 1), best)
             out_d2[i] = best
             out_tri[i] = best_t
 

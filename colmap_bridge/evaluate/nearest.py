@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .distance import STACK, box_d2, build_tree, morton_codes, visit_order
+from .distance import STACK, box_d2, build_tree, morton_codes, push_children, visit_order
 
 LEAF_POINTS = 8
 
@@ -50,23 +50,8 @@ def _nearest(queries, order, start, end, left, bmin, bmax, pts, bound2, out_d2, 
                         if d < best:
                             best, best_j = d, j
                     continue
-                dl = box_d2(q0, q1, q2, bmin, bmax, c)
-                dr = box_d2(q0, q1, q2, bmin, bmax, c + 1)
-                # the farther child goes on the stack first, so the nearer one is opened first
-                if dl <= dr:
-                    if dr < best:
-                        stack[top], lower[top] = c + 1, dr
-                        top += 1
-                    if dl < best:
-                        stack[top], lower[top] = c, dl
-                        top += 1
-                else:
-                    if dl < best:
-                        stack[top], lower[top] = c, dl
-                        top += 1
-                    if dr < best:
-                        stack[top], lower[top] = c + 1, dr
-                        top += 1
+                top = push_children(stack, lower, top, c, box_d2(q0, q1, q2, bmin, bmax, c),
+                                    box_d2(q0, q1, q2, bmin, bmax, c + 1), best)
             out_d2[i] = best
             out_i[i] = best_j
             if best_j >= 0:
