@@ -44,29 +44,21 @@ def _normal_towards(nx, ny, nz, rx, ry, rz):
     return nx, ny, nz
 
 
-@njit(cache=True, inline="always")
-def _bilinear(img, u, v):
-    h, w = img.shape
-    if u < 0 or v < 0 or u > w - 1.001 or v > h - 1.001:
-        return -1.0
-    iu, iv = int(u), int(v)
-    fu, fv = u - iu, v - iv
-    return ((img[iv, iu] * (1 - fu) + img[iv, iu + 1] * fu) * (1 - fv)
-            + (img[iv + 1, iu] * (1 - fu) + img[iv + 1, iu + 1] * fu) * fv)
-
-
 @njit(cache=True, parallel=True)
 def reference_stats(ref, radius, step, sigma_color, sigma_spatial):
-    """Per pixel: the bilateral weights of its window, (H, W, K), and (3, H, W) sum of weights,
-    weighted mean and std of the reference window. The weights depend on the reference only,
-    so they are computed once instead of for every hypothesis."""
+    """Per pixel: (3, H, W) sum of bilateral weights, weighted mean and std of the reference window,
+    and (H, W, 2K) NCC coefficients for its K window samples, interleaved (b_k, a_k):
+    b_k = w_k / sum(w), a_k = b_k (r_k - mean) / std. With them a hypothesis' NCC is
+    sum(a s) / std(s), std(s)^2 = sum(b s^2) - sum(b s)^2: everything that depends on the
+    reference alone is computed once per pixel instead of for every hypothesis and source."""
     h, w = ref.shape
     n = (2 * radius) // step + 1
     stats = np.zeros((3, h, w), dtype=np.float32)
-    weights = np.zeros((h, w, n * n), dtype=np.float32)
+    coef = np.zeros((h, w, 2 * n * n), dtype=np.float32)
     ic = 1.0 / (2 * sigma_color * sigma_color)
     isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
     for row in prange(h):
+        wgt = np.empty(n * n)
         for col in range(w):
             if row < radius or col < radius or row >= h - radius or col >= w - radius:
                 continue
@@ -76,51 +68,81 @@ def reference_stats(ref, radius, step, sigma_color, sigma_spatial):
             for dy in range(-radius, radius + 1, step):
                 for dx in range(-radius, radius + 1, step):
                     r = ref[row + dy, col + dx]
-                    wgt = np.exp(-(r - c) * (r - c) * ic - (dx * dx + dy * dy) * isp)
-                    weights[row, col, k] = wgt
+                    wk = np.exp(-(r - c) * (r - c) * ic - (dx * dx + dy * dy) * isp)
+                    wgt[k] = wk
                     k += 1
-                    sw += wgt
-                    swr += wgt * r
-                    swrr += wgt * r * r
+                    sw += wk
+                    swr += wk * r
+                    swrr += wk * r * r
             mean = swr / sw
+            std = np.sqrt(max(swrr / sw - mean * mean, 0.0))
             stats[0, row, col] = sw
             stats[1, row, col] = mean
-            stats[2, row, col] = np.sqrt(max(swrr / sw - mean * mean, 0.0))
-    return stats, weights
+            stats[2, row, col] = std
+            inv_std = 1.0 / std if std > 1e-5 else 0.0
+            k = 0
+            for dy in range(-radius, radius + 1, step):
+                for dx in range(-radius, radius + 1, step):
+                    b = wgt[k] / sw
+                    coef[row, col, 2 * k] = b
+                    coef[row, col, 2 * k + 1] = b * (ref[row + dy, col + dx] - mean) * inv_std
+                    k += 1
+    return stats, coef
 
 
 @njit(cache=True, inline="always")
-def _ncc_cost(ref, src, stats, weights, row, col, H, radius, step):
+def _inside(H, x, y, w, h):
+    """The homography maps (x, y) in front of the source camera and inside its bilinear domain."""
+    z = H[2, 0] * x + H[2, 1] * y + H[2, 2]
+    if z <= 0:
+        return False
+    u = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / z
+    v = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / z
+    return u >= 0 and v >= 0 and u <= w - 1.001 and v <= h - 1.001
+
+
+@njit(cache=True, inline="always")
+def _ncc_cost(src, stats, coef, row, col, H, radius, step):
     """1 - bilateral-weighted NCC between the reference window and its homography image in src."""
-    sw, mean_r, std_r = stats[0, row, col], stats[1, row, col], stats[2, row, col]
-    sws = swss = swrs = 0.0
+    if stats[2, row, col] < 1e-5:
+        return INVALID_COST
+    h, w = src.shape
+    last = -radius + step * ((2 * radius) // step)  # the far corner's offset
+    # a plane-induced homography with a positive denominator at the window's corners maps the
+    # (convex) window onto the convex quad of their images: when the corners are inside the image,
+    # every sample is, so the samples need no bounds checks
+    x0, y0, x1, y1 = col - radius, row - radius, col + last, row + last
+    if not (_inside(H, x0, y0, w, h) and _inside(H, x1, y0, w, h) and _inside(H, x0, y1, w, h)
+            and _inside(H, x1, y1, w, h)):
+        return INVALID_COST
+    sb = sbb = sa = 0.0
     k = 0
     for dy in range(-radius, radius + 1, step):
         y = row + dy
         # the homography along a window row: numerator and denominator change linearly with x
-        x0 = col - radius
         zx = H[2, 0] * x0 + H[2, 1] * y + H[2, 2]
         ux = H[0, 0] * x0 + H[0, 1] * y + H[0, 2]
         vx = H[1, 0] * x0 + H[1, 1] * y + H[1, 2]
         for dx in range(-radius, radius + 1, step):
-            if zx <= 0:
-                return INVALID_COST
-            s = _bilinear(src, ux / zx, vx / zx)
-            if s < 0:
-                return INVALID_COST
-            wgt = weights[row, col, k]
+            iz = 1.0 / zx
+            u, v = ux * iz, vx * iz
+            iu, iv = int(u), int(v)
+            fu, fv = u - iu, v - iv
+            top = src[iv, iu] + fu * (src[iv, iu + 1] - src[iv, iu])
+            bot = src[iv + 1, iu] + fu * (src[iv + 1, iu + 1] - src[iv + 1, iu])
+            s = top + fv * (bot - top)
+            b = coef[row, col, 2 * k]
+            sb += b * s
+            sbb += b * s * s
+            sa += coef[row, col, 2 * k + 1] * s
             k += 1
-            sws += wgt * s
-            swss += wgt * s * s
-            swrs += wgt * ref[y, col + dx] * s
             zx += H[2, 0] * step
             ux += H[0, 0] * step
             vx += H[1, 0] * step
-    mean_s = sws / sw
-    var_s = swss / sw - mean_s * mean_s
-    if var_s < 1e-10 or std_r < 1e-5:
+    var_s = sbb - sb * sb
+    if var_s < 1e-10:
         return INVALID_COST
-    ncc = (swrs / sw - mean_r * mean_s) / (std_r * np.sqrt(var_s))
+    ncc = sa / np.sqrt(var_s)
     return 1.0 - max(min(ncc, 1.0), -1.0)
 
 
@@ -177,7 +199,7 @@ def _geometric_error(col, row, depth, Kinv, K_src, R, t, src_depth, K_ref, R_inv
 
 
 @njit(cache=True)
-def _hypothesis_cost(ref, srcs, stats, weights, row, col, d, nx, ny, nz, K_ref, Kinv, Ks, Rs, ts, radius, step,
+def _hypothesis_cost(ref, srcs, stats, coef, row, col, d, nx, ny, nz, K_ref, Kinv, Ks, Rs, ts, radius, step,
                      geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H, use):
     """Aggregated cost of plane (d, n) at (row, col); fills per_view with each source's cost."""
     rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
@@ -193,7 +215,7 @@ def _hypothesis_cost(ref, srcs, stats, weights, row, col, d, nx, ny, nz, K_ref, 
             per_view[s] = INVALID_COST
             continue
         _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
-        c = _ncc_cost(ref, srcs[s], stats, weights, row, col, H, radius, step)
+        c = _ncc_cost(srcs[s], stats, coef, row, col, H, radius, step)
         if geom and c < INVALID_COST:
             e = _geometric_error(col, row, d, Kinv, Ks[s], Rs[s], ts[s], src_depths[s], K_ref, R_invs[s], t_invs[s])
             c += geom_weight * min(e, geom_max)
@@ -213,11 +235,11 @@ def _hypothesis_cost(ref, srcs, stats, weights, row, col, d, nx, ny, nz, K_ref, 
 
 
 @njit(cache=True, inline="always")
-def _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, weights, row, col, K_ref, Kinv, Ks, Rs,
+def _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, coef, row, col, K_ref, Kinv, Ks, Rs,
                ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max):
     """Evaluate hypotheses hyp[:count] = (d, nx, ny, nz); best = (cost, d, nx, ny, nz) is updated in place."""
     for k in range(count):
-        c = _hypothesis_cost(ref, srcs, stats, weights, row, col, hyp[k, 0], hyp[k, 1], hyp[k, 2], hyp[k, 3], K_ref, Kinv,
+        c = _hypothesis_cost(ref, srcs, stats, coef, row, col, hyp[k, 0], hyp[k, 1], hyp[k, 2], hyp[k, 3], K_ref, Kinv,
                              Ks, Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view,
                              H, use)
         if c < best[0]:
@@ -230,7 +252,7 @@ def _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, 
 
 
 @njit(cache=True, parallel=True)
-def sweep(parity, it, seed, ref, srcs, stats, weights, active, depth, normal, cost, view_costs, K_ref, Kinv, Ks, Rs, ts,
+def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost, view_costs, K_ref, Kinv, Ks, Rs, ts,
           radius, step, depth_min, depth_max, perturb, geom, src_depths, R_invs, t_invs, geom_weight, geom_max):
     """One red or black half-sweep: propagate from neighbours, then refine randomly, in place."""
     h, w = ref.shape
@@ -291,7 +313,7 @@ def sweep(parity, it, seed, ref, srcs, stats, weights, active, depth, normal, co
                     continue
                 hyp[count, 0], hyp[count, 1], hyp[count, 2], hyp[count, 3] = d, nx, ny, nz
                 count += 1
-            _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, weights, row, col, K_ref, Kinv, Ks,
+            _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, coef, row, col, K_ref, Kinv, Ks,
                        Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max)
             # random refinement: a perturbed plane, a depth-only nudge, and a fresh random depth early on
             count = 0
@@ -317,7 +339,7 @@ def sweep(parity, it, seed, ref, srcs, stats, weights, active, depth, normal, co
                     continue
                 hyp[count, 0], hyp[count, 1], hyp[count, 2], hyp[count, 3] = d, nx, ny, nz
                 count += 1
-            _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, weights, row, col, K_ref, Kinv, Ks,
+            _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, coef, row, col, K_ref, Kinv, Ks,
                        Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max)
             for s in range(n_src):
                 view_costs[s, row, col] = best_view[s]
@@ -343,7 +365,7 @@ def initialise(seed, ref_shape_h, ref_shape_w, active, Kinv, depth_min, depth_ma
 
 
 @njit(cache=True, parallel=True)
-def evaluate_all(ref, srcs, stats, weights, active, depth, normal, K_ref, Kinv, Ks, Rs, ts, radius, step, geom,
+def evaluate_all(ref, srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts, radius, step, geom,
                  src_depths, R_invs, t_invs, geom_weight, geom_max, cost, view_costs):
     """Cost of the current hypotheses at every active pixel, and each source's own cost."""
     h, w = ref.shape
@@ -358,7 +380,7 @@ def evaluate_all(ref, srcs, stats, weights, active, depth, normal, K_ref, Kinv, 
                 for s in range(n_src):
                     view_costs[s, row, col] = INVALID_COST
                 continue
-            cost[row, col] = _hypothesis_cost(ref, srcs, stats, weights, row, col, depth[row, col], normal[0, row, col],
+            cost[row, col] = _hypothesis_cost(ref, srcs, stats, coef, row, col, depth[row, col], normal[0, row, col],
                                               normal[1, row, col], normal[2, row, col], K_ref, Kinv, Ks, Rs, ts, radius,
                                               step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H,
                                               use)
@@ -366,43 +388,52 @@ def evaluate_all(ref, srcs, stats, weights, active, depth, normal, K_ref, Kinv, 
                 view_costs[s, row, col] = per_view[s]
 
 
-@njit(cache=True, parallel=True)
-def geometric_errors(depth, Kinv, K_ref, Ks, Rs, ts, src_depths, R_invs, t_invs, out):
-    """(S, H, W) forward-backward reprojection error of every valid pixel through each source depth map."""
-    h, w = depth.shape
-    for row in prange(h):
-        for col in range(w):
-            d = depth[row, col]
-            for s in range(Ks.shape[0]):
-                out[s, row, col] = 1e9 if d <= 0 else _geometric_error(col, row, d, Kinv, Ks[s], Rs[s], ts[s],
-                                                                        src_depths[s], K_ref, R_invs[s], t_invs[s])
+@njit(cache=True, inline="always")
+def _dense_weights(ref, row, col, radius, ic, isp, wbuf):
+    """Bilateral weights of every pixel of the window into wbuf; (sum w, sum w r, sum w r^2)."""
+    c = ref[row, col]
+    sw = swr = swrr = 0.0
+    k = 0
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            r = ref[row + dy, col + dx]
+            wgt = np.exp(-(r - c) * (r - c) * ic - (dx * dx + dy * dy) * isp)
+            wbuf[k] = wgt
+            k += 1
+            sw += wgt
+            swr += wgt * r
+            swrr += wgt * r * r
+    return sw, swr, swrr
 
 
 @njit(cache=True, inline="always")
-def _ncc_cost_dense(ref, src, row, col, H, radius, ic, isp):
-    """1 - bilateral NCC over every pixel of the window (weights computed here: used only when polishing)."""
-    c = ref[row, col]
-    sw = swr = swrr = sws = swss = swrs = 0.0
+def _ncc_cost_dense(ref, src, row, col, H, radius, wbuf, sw, swr, swrr):
+    """1 - bilateral NCC over every pixel of the window (only when polishing: weights from _dense_weights)."""
+    h, w = src.shape
+    x0, y0, x1, y1 = col - radius, row - radius, col + radius, row + radius
+    if not (_inside(H, x0, y0, w, h) and _inside(H, x1, y0, w, h) and _inside(H, x0, y1, w, h)
+            and _inside(H, x1, y1, w, h)):
+        return INVALID_COST  # see _ncc_cost: corners inside means every sample is
+    sws = swss = swrs = 0.0
+    k = 0
     for dy in range(-radius, radius + 1):
         y = row + dy
-        x0 = col - radius
         zx = H[2, 0] * x0 + H[2, 1] * y + H[2, 2]
         ux = H[0, 0] * x0 + H[0, 1] * y + H[0, 2]
         vx = H[1, 0] * x0 + H[1, 1] * y + H[1, 2]
         for dx in range(-radius, radius + 1):
-            if zx <= 0:
-                return INVALID_COST
-            s = _bilinear(src, ux / zx, vx / zx)
-            if s < 0:
-                return INVALID_COST
-            r = ref[y, col + dx]
-            wgt = np.exp(-(r - c) * (r - c) * ic - (dx * dx + dy * dy) * isp)
-            sw += wgt
-            swr += wgt * r
-            swrr += wgt * r * r
+            iz = 1.0 / zx
+            u, v = ux * iz, vx * iz
+            iu, iv = int(u), int(v)
+            fu, fv = u - iu, v - iv
+            top = src[iv, iu] + fu * (src[iv, iu + 1] - src[iv, iu])
+            bot = src[iv + 1, iu] + fu * (src[iv + 1, iu + 1] - src[iv + 1, iu])
+            s = top + fv * (bot - top)
+            wgt = wbuf[k]
+            k += 1
             sws += wgt * s
             swss += wgt * s * s
-            swrs += wgt * r * s
+            swrs += wgt * ref[y, col + dx] * s
             zx += H[2, 0]
             ux += H[0, 0]
             vx += H[1, 0]
@@ -427,6 +458,7 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
     for row in prange(radius, h - radius):
         H = np.empty((3, 3))
         costs = np.empty(3)
+        wbuf = np.empty((2 * radius + 1) ** 2)
         for col in range(radius, w - radius):
             d0 = depth[row, col]
             if not active[row, col] or d0 <= 0:
@@ -437,6 +469,8 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
             vbest = INVALID_COST
             for s in range(n_src):
                 vbest = min(vbest, view_costs[s, row, col])
+            # the reference window's weights are the same for the three depths and every source
+            sw, swr, swrr = _dense_weights(ref, row, col, radius, ic, isp, wbuf)
             for k in range(3):
                 d = d0 * (1 + (k - 1) * rel_step)
                 dist = (nx * rx + ny * ry + nz) * d
@@ -447,7 +481,7 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
                         if view_costs[s, row, col] > vbest + VIEW_AGREEMENT:
                             continue
                         _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
-                        total += _ncc_cost_dense(ref, srcs[s], row, col, H, radius, ic, isp)
+                        total += _ncc_cost_dense(ref, srcs[s], row, col, H, radius, wbuf, sw, swr, swrr)
                         count += 1
                 costs[k] = total / count if count else INVALID_COST
             a, b, c = costs[0], costs[1], costs[2]
@@ -459,21 +493,54 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
             depth[row, col] = d0 * (1 + offset * rel_step)
 
 
+@njit(cache=True, inline="always")
+def _triangulates(x, y, d, centre, cos_max):
+    """The rays from the reference and from the camera at ``centre`` (reference frame) meet at the
+    surface point (x, y, d) at an angle whose cosine is at most cos_max."""
+    na = np.sqrt(x * x + y * y + d * d) + 1e-12
+    bx, by, bz = centre[0] - x, centre[1] - y, centre[2] - d
+    nb = np.sqrt(bx * bx + by * by + bz * bz) + 1e-12
+    return (-x * bx - y * by - d * bz) / (na * nb) <= cos_max
+
+
 @njit(cache=True, parallel=True)
-def triangulation_ok(depth, Kinv, centres, cos_max, out):
-    """(S, H, W): the rays from the reference and from each source meet at the surface point at an angle
-    whose cosine is at most cos_max (source centres in the reference camera frame)."""
+def consistent(srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts, radius, step, min_ncc, centres,
+               cos_max, geom, src_depths, R_invs, t_invs, geom_max, min_num, keep):
+    """keep[row, col]: an active pixel with a depth that at least min_num sources confirm: NCC of its plane
+    at least min_ncc, a triangulation angle above the minimum and, with ``geom``, a forward-backward
+    reprojection error through the source's depth map of at most geom_max px. The cheap geometric
+    tests run first and a pixel stops at its min_num-th confirming source, so most pixels cost one
+    NCC instead of one per source."""
     h, w = depth.shape
+    n_src = srcs.shape[0]
     for row in prange(h):
+        H = np.empty((3, 3))
         for col in range(w):
             d = depth[row, col]
-            x = d * (Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2])
-            y = d * (Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2])
-            na = np.sqrt(x * x + y * y + d * d) + 1e-12
-            for s in range(centres.shape[0]):
-                bx, by, bz = centres[s, 0] - x, centres[s, 1] - y, centres[s, 2] - d
-                nb = np.sqrt(bx * bx + by * by + bz * bz) + 1e-12
-                out[s, row, col] = d > 0 and (-x * bx - y * by - d * bz) / (na * nb) <= cos_max
+            if not active[row, col]:
+                keep[row, col] = False
+                continue
+            count = 0
+            if d > 0 and min_num > 0:
+                rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
+                ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
+                nx, ny, nz = normal[0, row, col], normal[1, row, col], normal[2, row, col]
+                dist = (nx * rx + ny * ry + nz) * d
+                for s in range(n_src):
+                    if not _triangulates(d * rx, d * ry, d, centres[s], cos_max):
+                        continue
+                    if geom and _geometric_error(col, row, d, Kinv, Ks[s], Rs[s], ts[s], src_depths[s], K_ref, R_invs[s],
+                                                 t_invs[s]) > geom_max:
+                        continue
+                    c = INVALID_COST
+                    if dist < -1e-9:
+                        _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
+                        c = _ncc_cost(srcs[s], stats, coef, row, col, H, radius, step)
+                    if 1.0 - c >= min_ncc:
+                        count += 1
+                        if count >= min_num:
+                            break
+            keep[row, col] = count >= min_num
 
 
 @njit(cache=True, parallel=True)

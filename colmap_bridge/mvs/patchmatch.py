@@ -129,16 +129,6 @@ def _depth_range(rec, view: View, options: PatchMatchOptions) -> tuple[float, fl
     return max(lo - margin, 1e-3), hi + margin
 
 
-def _triangulation_ok(Kinv: np.ndarray, t_invs: np.ndarray, depth: np.ndarray, min_deg: float) -> np.ndarray:
-    """(S, H, W): the angle at the surface point between the two viewing rays is at least min_deg.
-
-    ``t_invs`` (from :func:`_relative`) are the source centres in the reference camera frame.
-    """
-    out = np.empty((len(t_invs),) + depth.shape, dtype=np.bool_)
-    kernel.triangulation_ok(depth, Kinv, t_invs, np.cos(np.radians(min_deg)), out)
-    return out
-
-
 class CpuPatchMatch:
     def __init__(self, workspace: Path, options: PatchMatchOptions, *, _finer: "CpuPatchMatch | None" = None):
         """``_finer``: build the coarse level of that matcher, sharing its model and configuration."""
@@ -239,18 +229,12 @@ class CpuPatchMatch:
         o = self.options
         h, w = depth.shape
         n_src = len(srcs_img)
-        cost = np.empty((h, w))
-        photo = np.empty((n_src, h, w))
-        empty = np.zeros((n_src, h, w), dtype=np.float32)
-        kernel.evaluate_all(ref.image, srcs_img, *window, active, depth, normal, ref.K, Kinv, Ks, Rs, ts, o.window_radius,
-                            o.window_step, False, empty, R_invs, t_invs, 0.0, 0.0, cost, photo)
-        good = (1.0 - photo) >= o.filter_min_ncc
-        good &= _triangulation_ok(Kinv, t_invs, depth, o.filter_min_triangulation_angle)
-        if src_depths is not None:
-            err = np.empty((n_src, h, w))
-            kernel.geometric_errors(depth, Kinv, ref.K, Ks, Rs, ts, src_depths, R_invs, t_invs, err)
-            good &= err <= o.filter_geom_consistency_max_cost
-        keep = active & (good.sum(axis=0) >= o.filter_min_num_consistent)
+        keep = np.empty((h, w), dtype=np.bool_)
+        geom = src_depths is not None
+        kernel.consistent(srcs_img, *window, active, depth, normal, ref.K, Kinv, Ks, Rs, ts, o.window_radius,
+                          o.window_step, o.filter_min_ncc, t_invs, np.cos(np.radians(o.filter_min_triangulation_angle)),
+                          geom, src_depths if geom else np.zeros((n_src, 1, 1), dtype=np.float32), R_invs, t_invs,
+                          o.filter_geom_consistency_max_cost, o.filter_min_num_consistent, keep)
         depth = np.where(keep, depth, 0.0)
         final = src_depths is not None or not o.geom_consistency  # the photometric maps feed the geometric pass
         if o.filter_median_max_diff > 0 and final:
