@@ -1,4 +1,5 @@
 """CPU PatchMatch on the sample capture (reduced size, to keep CI fast) against ground truth."""
+import json
 import shutil
 from pathlib import Path
 
@@ -120,3 +121,63 @@ def test_middlebury_ring_neighbouring_depth_maps_agree(tmp_path):
         shares.append(share)
     # measured 0.66-0.91 (mean 0.78) when written; a guard against regressions, not a tuned target
     assert min(shares) > 0.6 and np.mean(shares) > 0.7, shares
+
+
+def test_image_noise_is_the_pixel_noise_at_any_exposure():
+    """The texture threshold's unit: the estimate follows the noise, not the texture or the exposure."""
+    import cv2
+
+    from colmap_bridge.mvs.noise import image_noise
+
+    rng = np.random.default_rng(3)
+    speckle = cv2.GaussianBlur(rng.random((400, 500)).astype(np.float32), (0, 0), 1.6)
+    speckle = (speckle - speckle.min()) / (speckle.max() - speckle.min())
+    for gain in (1.0, 0.15):
+        for noise_dn in (0.7, 2.0):
+            img = np.clip(np.round(gain * (20 + 200 * speckle) + rng.normal(0, noise_dn, speckle.shape)), 0, 255)
+            est = image_noise(img / 255.0) * 255
+            total = np.sqrt(noise_dn ** 2 + 1 / 12)  # with the rounding to whole grey levels
+            # the texture (tens of grey levels at gain 1) leaks in a little; an estimate that followed the
+            # texture or the exposure would be off many times over
+            assert abs(est - total) < 0.25 * total, (gain, noise_dn, est)
+    # a flat, noise-free image has only its quantisation noise
+    assert image_noise(np.full((100, 100), 0.5)) == pytest.approx(1 / 255 / np.sqrt(12))
+
+
+def test_dark_capture_keeps_the_coverage_and_the_accuracy(matched, tmp_path):
+    """Issue 13.5: the sample at about 1/7 of the exposure (subject mean grey ~15, same sensor noise)."""
+    from colmap_bridge.evaluate.workspace_depth import workspace_ground_truth
+    from colmap_bridge.workspace import DenseWorkspace
+
+    from .fixtures.exposure import darken_workspace, subject_mean_grey
+
+    bright_ws, _ = matched
+    name = "frame_000/STEREO_2A_000.png"
+    dark_ws = tmp_path / "dark"
+    shutil.copytree(bright_ws, dark_ws, ignore=shutil.ignore_patterns("*.bin"))
+    ws = DenseWorkspace(dark_ws)
+    gt_mesh = ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply"
+    names = [name] + CpuPatchMatch(dark_ws, OPTIONS).config[name]
+    truth = workspace_ground_truth(dark_ws, gt_mesh)
+    gain = DARK_MEAN_GREY / subject_mean_grey(ws, names, {n: truth[n][1] > 0 for n in names})
+    noise_dn = json.loads((SAMPLE / "sample.json").read_text())["noise_dn"]
+    darken_workspace(dark_ws, names, gain, noise_dn)
+    assert subject_mean_grey(ws, names, {n: truth[n][1] > 0 for n in names}) == pytest.approx(DARK_MEAN_GREY, abs=1)
+    patch_match(dark_ws, OPTIONS, images=[name])
+    bright, dark = _scores(bright_ws, "geometric", only=[name])[name], _scores(dark_ws, "geometric", only=[name])[name]
+    coverage = {k: _coverage(ws_, name) for k, ws_ in (("bright", bright_ws), ("dark", dark_ws))}
+    assert coverage["dark"] >= 0.9 * coverage["bright"], (coverage, bright, dark)
+    # same accuracy within the noise of one image (measured when written: see status/pm17)
+    assert dark.median_abs_mm <= 1.25 * bright.median_abs_mm, (bright, dark)
+    assert dark.valid_within_pct >= 0.9 * bright.valid_within_pct, (bright, dark)
+    assert dark.outliers_pct <= bright.outliers_pct + 1.0, (bright, dark)
+
+
+DARK_MEAN_GREY = 15.0
+
+
+def _coverage(ws, name, options=OPTIONS):
+    """Share of the ground-truth pixels another stereo camera sees that get a depth."""
+    gt = ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply"
+    _, depth, truth = score_workspace_depth_maps(ws, gt, max_image_size=options.max_image_size, names=[name])[name]
+    return float(((depth > 0) & (truth > 0)).sum() / (truth > 0).sum())

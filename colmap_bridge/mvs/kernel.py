@@ -45,16 +45,19 @@ def _normal_towards(nx, ny, nz, rx, ry, rz):
 
 
 @njit(cache=True, parallel=True)
-def reference_stats(ref, radius, step, sigma_color, sigma_spatial):
-    """Per pixel: (3, H, W) sum of bilateral weights, weighted mean and std of the reference window,
-    and (H, W, 2K) NCC coefficients for its K window samples, interleaved (b_k, a_k):
+def reference_stats(ref, radius, step, sigma_color, sigma_spatial, min_std):
+    """Per pixel: (3, H, W) sum of bilateral weights, weighted mean and std of the reference window;
+    (H, W) active: the window's std is at least min_std (and it lies inside the image); and for the
+    active pixels (H, W, 2K) NCC coefficients of its K window samples, interleaved (b_k, a_k):
     b_k = w_k / sum(w), a_k = b_k (r_k - mean) / std. With them a hypothesis' NCC is
     sum(a s) / std(s), std(s)^2 = sum(b s^2) - sum(b s)^2: everything that depends on the
-    reference alone is computed once per pixel instead of for every hypothesis and source."""
+    reference alone is computed once per pixel instead of for every hypothesis and source.
+    Coefficients of inactive pixels are left unset (never read; their pages never touched)."""
     h, w = ref.shape
     n = (2 * radius) // step + 1
     stats = np.zeros((3, h, w), dtype=np.float32)
-    coef = np.zeros((h, w, 2 * n * n), dtype=np.float32)
+    active = np.zeros((h, w), dtype=np.bool_)
+    coef = np.empty((h, w, 2 * n * n), dtype=np.float32)
     ic = 1.0 / (2 * sigma_color * sigma_color)
     isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
     for row in prange(h):
@@ -79,7 +82,10 @@ def reference_stats(ref, radius, step, sigma_color, sigma_spatial):
             stats[0, row, col] = sw
             stats[1, row, col] = mean
             stats[2, row, col] = std
-            inv_std = 1.0 / std if std > 1e-5 else 0.0
+            if std < min_std or std <= 1e-5:
+                continue
+            active[row, col] = True
+            inv_std = 1.0 / std
             k = 0
             for dy in range(-radius, radius + 1, step):
                 for dx in range(-radius, radius + 1, step):
@@ -87,58 +93,87 @@ def reference_stats(ref, radius, step, sigma_color, sigma_spatial):
                     coef[row, col, 2 * k] = b
                     coef[row, col, 2 * k + 1] = b * (ref[row + dy, col + dx] - mean) * inv_std
                     k += 1
-    return stats, coef
+    return stats, coef, active
 
 
 @njit(cache=True, inline="always")
-def _inside(H, x, y, w, h):
-    """The homography maps (x, y) in front of the source camera and inside its bilinear domain."""
+def _corner(H, x, y, w, h):
+    """(u, v, ok): the homography's image of (x, y); ok when it lies in front of the source camera and
+    inside its bilinear domain."""
     z = H[2, 0] * x + H[2, 1] * y + H[2, 2]
     if z <= 0:
-        return False
+        return 0.0, 0.0, False
     u = (H[0, 0] * x + H[0, 1] * y + H[0, 2]) / z
     v = (H[1, 0] * x + H[1, 1] * y + H[1, 2]) / z
-    return u >= 0 and v >= 0 and u <= w - 1.001 and v <= h - 1.001
+    return u, v, u >= 0 and v >= 0 and u <= w - 1.001 and v <= h - 1.001
 
 
 @njit(cache=True, inline="always")
-def _ncc_cost(src, stats, coef, row, col, H, radius, step):
-    """1 - bilateral-weighted NCC between the reference window and its homography image in src."""
+def _window_image(H, x0, y0, x1, y1, w, h, corners):
+    """The images of the window's corners (x0, y0), (x1, y0), (x0, y1), (x1, y1) into corners (4, 2);
+    False when one is behind the source camera or outside its image.
+
+    A plane-induced homography with a positive denominator at the corners maps the (convex) window
+    onto the convex quad of their images: with the corners inside the image every sample is, so the
+    samples need no bounds checks. The samples are placed by interpolating the corners' images
+    bilinearly instead of dividing by the homography's denominator at each: over a window that
+    denominator changes by a few parts in 1e4 (more only for planes seen almost edge-on), which
+    moves a sample by about 1e-5 px, far below what bilinear sampling resolves."""
+    k = 0
+    for y in (y0, y1):
+        for x in (x0, x1):
+            u, v, ok = _corner(H, x, y, w, h)
+            if not ok:
+                return False
+            corners[k, 0], corners[k, 1] = u, v
+            k += 1
+    return True
+
+
+@njit(cache=True, inline="always")
+def _sample(src, u, v):
+    """Bilinear sample of src at (u, v), inside the image (no checks)."""
+    iu, iv = int(u), int(v)
+    fu, fv = u - iu, v - iv
+    top = src[iv, iu] + fu * (src[iv, iu + 1] - src[iv, iu])
+    bot = src[iv + 1, iu] + fu * (src[iv + 1, iu + 1] - src[iv + 1, iu])
+    return top + fv * (bot - top)
+
+
+@njit(cache=True, inline="always")
+def _ncc_cost(src, stats, coef, row, col, H, radius, step, corners):
+    """1 - bilateral-weighted NCC between the reference window and its homography image in src
+    (corners: a (4, 2) buffer)."""
     if stats[2, row, col] < 1e-5:
         return INVALID_COST
     h, w = src.shape
-    last = -radius + step * ((2 * radius) // step)  # the far corner's offset
-    # a plane-induced homography with a positive denominator at the window's corners maps the
-    # (convex) window onto the convex quad of their images: when the corners are inside the image,
-    # every sample is, so the samples need no bounds checks
-    x0, y0, x1, y1 = col - radius, row - radius, col + last, row + last
-    if not (_inside(H, x0, y0, w, h) and _inside(H, x1, y0, w, h) and _inside(H, x0, y1, w, h)
-            and _inside(H, x1, y1, w, h)):
+    n = (2 * radius) // step + 1
+    last = -radius + step * (n - 1)  # the far corner's offset
+    if not _window_image(H, col - radius, row - radius, col + last, row + last, w, h, corners):
         return INVALID_COST
+    inv = 1.0 / (n - 1)
+    lu, lv, ru, rv = corners[0, 0], corners[0, 1], corners[1, 0], corners[1, 1]
+    dlu, dlv = (corners[2, 0] - lu) * inv, (corners[2, 1] - lv) * inv  # the left and right edges, per row
+    dru, drv = (corners[3, 0] - ru) * inv, (corners[3, 1] - rv) * inv
+    cf = coef[row, col]
     sb = sbb = sa = 0.0
     k = 0
-    for dy in range(-radius, radius + 1, step):
-        y = row + dy
-        # the homography along a window row: numerator and denominator change linearly with x
-        zx = H[2, 0] * x0 + H[2, 1] * y + H[2, 2]
-        ux = H[0, 0] * x0 + H[0, 1] * y + H[0, 2]
-        vx = H[1, 0] * x0 + H[1, 1] * y + H[1, 2]
-        for dx in range(-radius, radius + 1, step):
-            iz = 1.0 / zx
-            u, v = ux * iz, vx * iz
-            iu, iv = int(u), int(v)
-            fu, fv = u - iu, v - iv
-            top = src[iv, iu] + fu * (src[iv, iu + 1] - src[iv, iu])
-            bot = src[iv + 1, iu] + fu * (src[iv + 1, iu + 1] - src[iv + 1, iu])
-            s = top + fv * (bot - top)
-            b = coef[row, col, 2 * k]
+    for _ in range(n):
+        u, v = lu, lv
+        du, dv = (ru - lu) * inv, (rv - lv) * inv
+        for _ in range(n):
+            s = _sample(src, u, v)
+            b = cf[k]
             sb += b * s
             sbb += b * s * s
-            sa += coef[row, col, 2 * k + 1] * s
-            k += 1
-            zx += H[2, 0] * step
-            ux += H[0, 0] * step
-            vx += H[1, 0] * step
+            sa += cf[k + 1] * s
+            k += 2
+            u += du
+            v += dv
+        lu += dlu
+        lv += dlv
+        ru += dru
+        rv += drv
     var_s = sbb - sb * sb
     if var_s < 1e-10:
         return INVALID_COST
@@ -146,21 +181,38 @@ def _ncc_cost(src, stats, coef, row, col, H, radius, step):
     return 1.0 - max(min(ncc, 1.0), -1.0)
 
 
+@njit(cache=True)
+def source_projections(Ks, Rs, ts, Kinv):
+    """(S, 3, 4) [A | b] per source, A = K_s R_s K_ref^-1 and b = K_s t_s: the plane-induced homography
+    is then H = A + b m^T with m = K_ref^-T n / dist, where m depends on the plane only, so one plane
+    costs 9 multiply-adds per source instead of two 3x3 products."""
+    n_src = Ks.shape[0]
+    P = np.zeros((n_src, 3, 4))
+    KR = np.zeros((3, 3))
+    for s in range(n_src):
+        for i in range(3):
+            for j in range(3):
+                KR[i, j] = Ks[s, i, 0] * Rs[s, 0, j] + Ks[s, i, 1] * Rs[s, 1, j] + Ks[s, i, 2] * Rs[s, 2, j]
+        for i in range(3):
+            for j in range(3):
+                P[s, i, j] = KR[i, 0] * Kinv[0, j] + KR[i, 1] * Kinv[1, j] + KR[i, 2] * Kinv[2, j]
+            P[s, i, 3] = Ks[s, i, 0] * ts[s, 0] + Ks[s, i, 1] * ts[s, 1] + Ks[s, i, 2] * ts[s, 2]
+    return P
+
+
 @njit(cache=True, inline="always")
-def _homography(K_src, R, t, Kinv, nx, ny, nz, dist, H):
-    """H = K_src (R + t n^T / dist) K_ref^-1 for the plane n . X = dist (reference camera frame)."""
-    M = np.empty((3, 3))
-    for i in range(3):
-        M[i, 0] = R[i, 0] + t[i] * nx / dist
-        M[i, 1] = R[i, 1] + t[i] * ny / dist
-        M[i, 2] = R[i, 2] + t[i] * nz / dist
-    tmp = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            tmp[i, j] = M[i, 0] * Kinv[0, j] + M[i, 1] * Kinv[1, j] + M[i, 2] * Kinv[2, j]
+def _plane_vector(Kinv, nx, ny, nz, dist, m):
+    """m = K_ref^-T n / dist for the plane n . X = dist (reference camera frame)."""
+    for j in range(3):
+        m[j] = (nx * Kinv[0, j] + ny * Kinv[1, j] + nz * Kinv[2, j]) / dist
+
+
+@njit(cache=True, inline="always")
+def _homography(P, m, H):
+    """H = K_src (R + t n^T / dist) K_ref^-1 = A + b m^T (see source_projections)."""
     for i in range(3):
         for j in range(3):
-            H[i, j] = K_src[i, 0] * tmp[0, j] + K_src[i, 1] * tmp[1, j] + K_src[i, 2] * tmp[2, j]
+            H[i, j] = P[i, j] + P[i, 3] * m[j]
 
 
 @njit(cache=True, inline="always")
@@ -200,7 +252,7 @@ def _geometric_error(col, row, depth, Kinv, K_src, R, t, src_depth, K_ref, R_inv
 
 @njit(cache=True)
 def _hypothesis_cost(ref, srcs, stats, coef, row, col, d, nx, ny, nz, K_ref, Kinv, Ks, Rs, ts, radius, step,
-                     geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H, use):
+                     geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H, use, P, m, corners):
     """Aggregated cost of plane (d, n) at (row, col); fills per_view with each source's cost."""
     rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
     ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
@@ -210,12 +262,13 @@ def _hypothesis_cost(ref, srcs, stats, coef, row, col, d, nx, ny, nz, K_ref, Kin
             per_view[s] = INVALID_COST
         return INVALID_COST
     n_src = srcs.shape[0]
+    _plane_vector(Kinv, nx, ny, nz, dist, m)
     for s in range(n_src):
         if not use[s]:
             per_view[s] = INVALID_COST
             continue
-        _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
-        c = _ncc_cost(srcs[s], stats, coef, row, col, H, radius, step)
+        _homography(P[s], m, H)
+        c = _ncc_cost(srcs[s], stats, coef, row, col, H, radius, step, corners)
         if geom and c < INVALID_COST:
             e = _geometric_error(col, row, d, Kinv, Ks[s], Rs[s], ts[s], src_depths[s], K_ref, R_invs[s], t_invs[s])
             c += geom_weight * min(e, geom_max)
@@ -236,12 +289,12 @@ def _hypothesis_cost(ref, srcs, stats, coef, row, col, d, nx, ny, nz, K_ref, Kin
 
 @njit(cache=True, inline="always")
 def _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, coef, row, col, K_ref, Kinv, Ks, Rs,
-               ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max):
+               ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, P, m, corners):
     """Evaluate hypotheses hyp[:count] = (d, nx, ny, nz); best = (cost, d, nx, ny, nz) is updated in place."""
     for k in range(count):
         c = _hypothesis_cost(ref, srcs, stats, coef, row, col, hyp[k, 0], hyp[k, 1], hyp[k, 2], hyp[k, 3], K_ref, Kinv,
                              Ks, Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view,
-                             H, use)
+                             H, use, P, m, corners)
         if c < best[0]:
             best[0] = c
             for j in range(4):
@@ -251,21 +304,35 @@ def _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, 
                     best_view[s] = per_view[s]
 
 
+@njit(cache=True, inline="always")
+def _same_plane(d, nx, ny, nz, d2, nx2, ny2, nz2):
+    """The same normal and, along this pixel's ray, the same depth up to rounding."""
+    return nx == nx2 and ny == ny2 and nz == nz2 and abs(d - d2) <= 1e-9 * d2
+
+
 @njit(cache=True, parallel=True)
 def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost, view_costs, K_ref, Kinv, Ks, Rs, ts,
           radius, step, depth_min, depth_max, perturb, geom, src_depths, R_invs, t_invs, geom_weight, geom_max):
-    """One red or black half-sweep: propagate from neighbours, then refine randomly, in place."""
+    """One red or black half-sweep: propagate from neighbours, then refine randomly, in place.
+
+    Returns the work done, for profiles: (propagation planes, refinement planes, propagation source
+    evaluations, refinement source evaluations)."""
     h, w = ref.shape
     n_src = srcs.shape[0]
+    work = np.zeros((h, 4), dtype=np.int64)  # per row, summed at the end (no cross-thread reduction)
     dirs = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])
+    P = source_projections(Ks, Rs, ts, Kinv)
     for row in prange(h):
         H = np.empty((3, 3))
+        m = np.empty(3)
+        corners = np.empty((4, 2))
         per_view = np.empty(n_src)
         cand = np.empty((8, 2), dtype=np.int64)
         use = np.empty(n_src, dtype=np.bool_)
         best_view = np.empty(n_src)
         hyp = np.empty((8, 4))
         best = np.empty(5)
+        n_prop = n_refine = ncc_prop = ncc_refine = 0
         start = (row + parity) % 2
         for col in range(start, w, 2):
             if not active[row, col]:
@@ -275,10 +342,13 @@ def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost,
             vbest = INVALID_COST
             for s in range(n_src):
                 vbest = min(vbest, view_costs[s, row, col])
+            n_use = 0
             for s in range(n_src):
                 # early iterations explore with every source; later ones skip the hopeless
                 use[s] = perturb >= 0.25 or view_costs[s, row, col] <= vbest + VIEW_KEEP
                 best_view[s] = view_costs[s, row, col]
+                if use[s]:
+                    n_use += 1
             rx = Kinv[0, 0] * col + Kinv[0, 1] * row + Kinv[0, 2]
             ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
             best[0], best[1] = cost[row, col], depth[row, col]
@@ -311,10 +381,23 @@ def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost,
                 d = depth[r2, c2] * (nx * qx + ny * qy + nz) / denom
                 if d < depth_min or d > depth_max:
                     continue
+                # propagation copies planes, so neighbours often hold this pixel's plane or each
+                # other's: a plane already scored here would score the same again
+                if _same_plane(d, nx, ny, nz, best[1], best[2], best[3], best[4]):
+                    continue
+                seen = False
+                for j in range(count):
+                    if _same_plane(d, nx, ny, nz, hyp[j, 0], hyp[j, 1], hyp[j, 2], hyp[j, 3]):
+                        seen = True
+                        break
+                if seen:
+                    continue
                 hyp[count, 0], hyp[count, 1], hyp[count, 2], hyp[count, 3] = d, nx, ny, nz
                 count += 1
             _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, coef, row, col, K_ref, Kinv, Ks,
-                       Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max)
+                       Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, P, m, corners)
+            n_prop += count
+            ncc_prop += count * n_use
             # random refinement: a perturbed plane, a depth-only nudge, and a fresh random depth early on
             count = 0
             bd, bnx, bny, bnz = best[1], best[2], best[3], best[4]
@@ -340,11 +423,16 @@ def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost,
                 hyp[count, 0], hyp[count, 1], hyp[count, 2], hyp[count, 3] = d, nx, ny, nz
                 count += 1
             _keep_best(hyp, count, best, best_view, use, per_view, H, ref, srcs, stats, coef, row, col, K_ref, Kinv, Ks,
-                       Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max)
+                       Rs, ts, radius, step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, P, m, corners)
+            n_refine += count
+            ncc_refine += count * n_use
             for s in range(n_src):
                 view_costs[s, row, col] = best_view[s]
             cost[row, col], depth[row, col] = best[0], best[1]
             normal[0, row, col], normal[1, row, col], normal[2, row, col] = best[2], best[3], best[4]
+        work[row, 0], work[row, 1], work[row, 2], work[row, 3] = n_prop, n_refine, ncc_prop, ncc_refine
+    total = work.sum(axis=0)
+    return total[0], total[1], total[2], total[3]
 
 
 @njit(cache=True, parallel=True)
@@ -370,8 +458,11 @@ def evaluate_all(ref, srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks,
     """Cost of the current hypotheses at every active pixel, and each source's own cost."""
     h, w = ref.shape
     n_src = srcs.shape[0]
+    P = source_projections(Ks, Rs, ts, Kinv)
     for row in prange(h):
         H = np.empty((3, 3))
+        m = np.empty(3)
+        corners = np.empty((4, 2))
         per_view = np.empty(n_src)
         use = np.ones(n_src, dtype=np.bool_)
         for col in range(w):
@@ -383,7 +474,7 @@ def evaluate_all(ref, srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks,
             cost[row, col] = _hypothesis_cost(ref, srcs, stats, coef, row, col, depth[row, col], normal[0, row, col],
                                               normal[1, row, col], normal[2, row, col], K_ref, Kinv, Ks, Rs, ts, radius,
                                               step, geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H,
-                                              use)
+                                              use, P, m, corners)
             for s in range(n_src):
                 view_costs[s, row, col] = per_view[s]
 
@@ -407,36 +498,35 @@ def _dense_weights(ref, row, col, radius, ic, isp, wbuf):
 
 
 @njit(cache=True, inline="always")
-def _ncc_cost_dense(ref, src, row, col, H, radius, wbuf, sw, swr, swrr):
-    """1 - bilateral NCC over every pixel of the window (only when polishing: weights from _dense_weights)."""
+def _ncc_cost_dense(ref, src, row, col, H, radius, wbuf, sw, swr, swrr, corners):
+    """1 - bilateral NCC over every pixel of the window (only when polishing: weights from _dense_weights;
+    sample placement as in _ncc_cost)."""
     h, w = src.shape
-    x0, y0, x1, y1 = col - radius, row - radius, col + radius, row + radius
-    if not (_inside(H, x0, y0, w, h) and _inside(H, x1, y0, w, h) and _inside(H, x0, y1, w, h)
-            and _inside(H, x1, y1, w, h)):
-        return INVALID_COST  # see _ncc_cost: corners inside means every sample is
+    if not _window_image(H, col - radius, row - radius, col + radius, row + radius, w, h, corners):
+        return INVALID_COST
+    inv = 1.0 / (2 * radius)
+    lu, lv, ru, rv = corners[0, 0], corners[0, 1], corners[1, 0], corners[1, 1]
+    dlu, dlv = (corners[2, 0] - lu) * inv, (corners[2, 1] - lv) * inv
+    dru, drv = (corners[3, 0] - ru) * inv, (corners[3, 1] - rv) * inv
     sws = swss = swrs = 0.0
     k = 0
     for dy in range(-radius, radius + 1):
         y = row + dy
-        zx = H[2, 0] * x0 + H[2, 1] * y + H[2, 2]
-        ux = H[0, 0] * x0 + H[0, 1] * y + H[0, 2]
-        vx = H[1, 0] * x0 + H[1, 1] * y + H[1, 2]
+        u, v = lu, lv
+        du, dv = (ru - lu) * inv, (rv - lv) * inv
         for dx in range(-radius, radius + 1):
-            iz = 1.0 / zx
-            u, v = ux * iz, vx * iz
-            iu, iv = int(u), int(v)
-            fu, fv = u - iu, v - iv
-            top = src[iv, iu] + fu * (src[iv, iu + 1] - src[iv, iu])
-            bot = src[iv + 1, iu] + fu * (src[iv + 1, iu + 1] - src[iv + 1, iu])
-            s = top + fv * (bot - top)
+            s = _sample(src, u, v)
             wgt = wbuf[k]
             k += 1
             sws += wgt * s
             swss += wgt * s * s
             swrs += wgt * ref[y, col + dx] * s
-            zx += H[2, 0]
-            ux += H[0, 0]
-            vx += H[1, 0]
+            u += du
+            v += dv
+        lu += dlu
+        lv += dlv
+        ru += dru
+        rv += drv
     mean_r, mean_s = swr / sw, sws / sw
     var_r, var_s = swrr / sw - mean_r * mean_r, swss / sw - mean_s * mean_s
     if var_s < 1e-10 or var_r < 1e-10:
@@ -455,8 +545,11 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
     n_src = srcs.shape[0]
     ic = 1.0 / (2 * sigma_color * sigma_color)
     isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
+    P = source_projections(Ks, Rs, ts, Kinv)
     for row in prange(radius, h - radius):
         H = np.empty((3, 3))
+        m = np.empty(3)
+        corners = np.empty((4, 2))
         costs = np.empty(3)
         wbuf = np.empty((2 * radius + 1) ** 2)
         for col in range(radius, w - radius):
@@ -477,11 +570,12 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
                 total = 0.0
                 count = 0
                 if dist < -1e-9:
+                    _plane_vector(Kinv, nx, ny, nz, dist, m)
                     for s in range(n_src):
                         if view_costs[s, row, col] > vbest + VIEW_AGREEMENT:
                             continue
-                        _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
-                        total += _ncc_cost_dense(ref, srcs[s], row, col, H, radius, wbuf, sw, swr, swrr)
+                        _homography(P[s], m, H)
+                        total += _ncc_cost_dense(ref, srcs[s], row, col, H, radius, wbuf, sw, swr, swrr, corners)
                         count += 1
                 costs[k] = total / count if count else INVALID_COST
             a, b, c = costs[0], costs[1], costs[2]
@@ -513,8 +607,11 @@ def consistent(srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts
     NCC instead of one per source."""
     h, w = depth.shape
     n_src = srcs.shape[0]
+    P = source_projections(Ks, Rs, ts, Kinv)
     for row in prange(h):
         H = np.empty((3, 3))
+        m = np.empty(3)
+        corners = np.empty((4, 2))
         for col in range(w):
             d = depth[row, col]
             if not active[row, col]:
@@ -526,6 +623,8 @@ def consistent(srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts
                 ry = Kinv[1, 0] * col + Kinv[1, 1] * row + Kinv[1, 2]
                 nx, ny, nz = normal[0, row, col], normal[1, row, col], normal[2, row, col]
                 dist = (nx * rx + ny * ry + nz) * d
+                if dist < -1e-9:
+                    _plane_vector(Kinv, nx, ny, nz, dist, m)
                 for s in range(n_src):
                     if not _triangulates(d * rx, d * ry, d, centres[s], cos_max):
                         continue
@@ -534,8 +633,8 @@ def consistent(srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts
                         continue
                     c = INVALID_COST
                     if dist < -1e-9:
-                        _homography(Ks[s], Rs[s], ts[s], Kinv, nx, ny, nz, dist, H)
-                        c = _ncc_cost(srcs[s], stats, coef, row, col, H, radius, step)
+                        _homography(P[s], m, H)
+                        c = _ncc_cost(srcs[s], stats, coef, row, col, H, radius, step, corners)
                     if 1.0 - c >= min_ncc:
                         count += 1
                         if count >= min_num:

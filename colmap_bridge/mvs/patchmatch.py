@@ -22,6 +22,7 @@ from ..validation import at_least, check_fields, image_size, positive, require, 
 from ..workspace import DenseWorkspace, View, shift_half_pixel
 from ..workspace.config import PATCH_MATCH_CFG
 from . import kernel
+from .noise import image_noise
 
 
 class Backend(StrEnum):
@@ -52,7 +53,11 @@ class PatchMatchOptions:
     depth_min: float | None = None  # mm; None (both): from the sparse points
     depth_max: float | None = None
     max_image_size: int | None = None  # longest side (px) to match at; None: full size
-    min_texture_std: float = 0.01  # windows flatter than this (intensity std, 0..1) are not matched
+    # windows whose intensity std is below this many times the image's own noise std are not matched
+    # (a multiple of the noise keeps its meaning at any exposure): the std of pure noise in a 25-sample
+    # window spreads by about sigma / sqrt(2 * 25), so it passes 1.5 sigma about once in a thousand
+    # windows; 2 leaves room for the estimate's error and for clipped (black) background noise
+    min_texture_snr: float = 2.0
     # final sub-step depth refinement with every pixel of the window (0 = off); relative depth step
     polish_step: float = 0.0002
     polish_radius: int = 3  # the dense window of the polish (every pixel, so smaller than window_radius)
@@ -73,7 +78,7 @@ class PatchMatchOptions:
         positive(self, "window_radius", "window_step", "sigma_spatial", "sigma_color", "num_iterations",
                  "geom_consistency_max_cost", "filter_geom_consistency_max_cost", "polish_radius", "coarse_min_size")
         at_least(self, 0, "geom_iterations", "geom_consistency_regularizer", "filter_min_triangulation_angle",
-                 "filter_min_num_consistent", "min_texture_std", "polish_step", "filter_median_max_diff",
+                 "filter_min_num_consistent", "min_texture_snr", "polish_step", "filter_median_max_diff",
                  "coarse_iterations", "seed")
         within(self, "filter_min_ncc", -1.0, 1.0)
         require(self.window_step <= self.window_radius, "window_step", f"at most window_radius ({self.window_radius})",
@@ -138,21 +143,36 @@ class CpuPatchMatch:
         self.config = self.ws.sources
         self.rec = self.ws.reconstruction
         self._views: dict[str, View] = {}
+        self._noise: dict[str, float] = {}
         self._coarse_pm: CpuPatchMatch | None = None
 
     def view(self, name: str) -> View:
         """The view as matched: at the matching size, grey 0..1, shifted by half a pixel (see workspace.images)."""
         if name not in self._views:
             v = self.ws.load(name, self.options.max_image_size)
+            self._noise[name] = self._matched_noise(name, v.width)
             self._views[name] = replace(v, image=shift_half_pixel(v.image / 255.0))
         return self._views[name]
+
+    def _matched_noise(self, name: str, width: int) -> float:
+        """The pixel noise of the image as matched. Measured at full size, where the sensor's noise is
+        white and texture is smoother than it (a downscaled image's texture would pass for noise),
+        then carried through the downscaling (area averages of (full / width)^2 pixels divide it by
+        full / width) and the half-pixel shift (four pixels averaged with equal weights: halved)."""
+        full = self.ws.load(name).image
+        return image_noise(full / 255.0) * min(width / full.shape[1], 1.0) * 0.5
+
+    def noise(self, name: str) -> float:
+        """Std of the pixel noise in the view's matched image (see :func:`.noise.image_noise`)."""
+        self.view(name)
+        return self._noise[name]
 
     def _setup(self, ref_name: str):
         o = self.options
         ref = self.view(ref_name)
         srcs = [self.view(n) for n in self.config[ref_name]]
-        stats, weights = kernel.reference_stats(ref.image, o.window_radius, o.window_step, o.sigma_color, o.spatial_sigma)
-        active = stats[2] >= o.min_texture_std
+        stats, coef, active = kernel.reference_stats(ref.image, o.window_radius, o.window_step, o.sigma_color,
+                                                     o.spatial_sigma, o.min_texture_snr * self.noise(ref_name))
         Rs, ts, R_invs, t_invs = _relative(ref, srcs)
         shape = ref.image.shape
         srcs_img = np.zeros((len(srcs),) + shape, dtype=np.float32)
@@ -160,7 +180,7 @@ class CpuPatchMatch:
             h, w = min(shape[0], s.image.shape[0]), min(shape[1], s.image.shape[1])
             srcs_img[i, :h, :w] = s.image[:h, :w]
         Ks = np.stack([s.K for s in srcs])
-        return ref, srcs, (stats, weights), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
+        return ref, srcs, (stats, coef), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
 
     def _coarse(self, size: int) -> "CpuPatchMatch":
         if self._coarse_pm is None:
