@@ -1,7 +1,6 @@
 """CPU PatchMatch on the sample capture: seconds per image, where they go, and accuracy against ground truth.
 
-    .venv/bin/python benchmarks/bench_patchmatch.py [--sizes -1,640] [--profile IMAGE] [--baseline TREE]
-                                                    [--no-middlebury]
+    .venv/bin/python benchmarks/bench_patchmatch.py [--sizes -1,640] [--baseline TREE] [--dark] [--no-middlebury]
 
 Accuracy counts ground-truth pixels seen by at least one other stereo camera (issue 4's measure).
 Every time comes as wall and CPU seconds (all threads of the process): on a shared machine the
@@ -106,7 +105,9 @@ class Clock:
             pm_module.CpuPatchMatch.run_image = run_image
 
     def image(self, name: str, what: str = "total") -> np.ndarray:
-        """(wall, cpu) of an image's photometric (with its coarse level) and geometric passes."""
+        """(wall, cpu) of an image's photometric (its coarse level runs inside) and geometric passes."""
+        if what == "total":
+            return sum((self.times[(name, p, what)][:2] for p in ("photometric", "geometric")), np.zeros(2))
         return sum((self.times[(name, p, what)][:2] for p in ("coarse", "photometric", "geometric")), np.zeros(2))
 
     def kernels(self, name: str) -> dict[str, np.ndarray]:
@@ -117,7 +118,7 @@ class Clock:
         return dict(out)
 
 
-def measure(sizes: list[int]) -> dict:
+def measure(sizes: list[int], dark_too: bool = False) -> dict:
     """Timings, work and accuracy of the code in TREE, as printed lines and a summary."""
     import numba
 
@@ -163,7 +164,44 @@ def measure(sizes: list[int]) -> dict:
             summary[label] = {"wall_s": per_wall, "cpu_s": per_cpu, **mean}
             if size == sizes[0]:
                 profile(clock, ws, options)
+                if dark_too:
+                    dark(ws, options, gt_mesh, scores[PROFILED][0])
     return summary
+
+
+def dark(ws: Path, options: PatchMatchOptions, gt_mesh: Path, bright) -> None:
+    """Issue 13.5: the profiled image and its sources at the exposure that makes the subject's mean
+    grey 15, same sensor noise (tests/fixtures/exposure.py), against the bright maps just made."""
+    import shutil
+
+    from colmap_bridge.evaluate.workspace_depth import workspace_ground_truth
+    from colmap_bridge.workspace import DenseWorkspace
+
+    sys.path.insert(0, str(REPO))
+    from tests.fixtures.exposure import darken_workspace, subject_mean_grey
+
+    dark_ws = ws.parent / "dark"
+    shutil.copytree(ws, dark_ws, ignore=shutil.ignore_patterns("*.bin"))
+    names = [PROFILED] + CpuPatchMatch(dark_ws, options).config[PROFILED]
+    truth = workspace_ground_truth(dark_ws, gt_mesh)
+    subject = {n: truth[n][1] > 0 for n in names}
+    before = subject_mean_grey(DenseWorkspace(dark_ws), names, subject)
+    noise_dn = json.loads((SAMPLE / "sample.json").read_text())["noise_dn"]
+    darken_workspace(dark_ws, names, 15.0 / before, noise_dn)
+    after = subject_mean_grey(DenseWorkspace(dark_ws), names, subject)
+    t, c = time.perf_counter(), time.process_time()
+    patch_match(dark_ws, options, images=[PROFILED])
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    rows = {}
+    for label, w_ in (("bright", ws), ("dark", dark_ws)):
+        s, depth, gt = score_workspace_depth_maps(w_, gt_mesh, max_image_size=options.max_image_size, names=[PROFILED])[PROFILED]
+        rows[label] = (s, float(((depth > 0) & (gt > 0)).sum() / max((gt > 0).sum(), 1)))
+    print(f"\n  dark variant of {Path(PROFILED).stem} (subject mean grey {before:.0f} -> {after:.1f}, noise {noise_dn} grey "
+          f"levels; {len(names) - 1} sources darkened too; matched in {wall:.1f} s wall, {cpu:.1f} s CPU; {load()})")
+    for label, (s, cov) in rows.items():
+        print(f"    {label:<6} coverage {cov:6.1%} of the ground truth another camera sees | median {s.median_abs_mm:.4f} mm, "
+              f"valid within 1 mm {s.valid_within_pct:5.1f} %, > 2 mm {s.outliers_pct:4.2f} %")
+    print(f"    dark / bright coverage {rows['dark'][1] / rows['bright'][1]:.1%} (issue 13.5 asks >= 90 %)")
 
 
 def profile(clock: Clock, ws: Path, options: PatchMatchOptions) -> None:
@@ -279,10 +317,11 @@ def main() -> None:
     ap.add_argument("--sizes", default="-1,640", help="max_image_size values (-1: full resolution); the first is profiled")
     ap.add_argument("--baseline", type=Path, help="a checkout of older code to measure in the same run")
     ap.add_argument("--no-middlebury", action="store_true")
+    ap.add_argument("--dark", action="store_true", help="also match a dark variant of the profiled image (issue 13.5)")
     ap.add_argument("--summary", type=Path, help=argparse.SUPPRESS)  # the baseline's child writes its summary here
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
-    ours = measure(sizes)
+    ours = measure(sizes, dark_too=args.dark and not args.summary)
     if args.summary:
         args.summary.write_text(json.dumps(ours))
         return

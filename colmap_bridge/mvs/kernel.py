@@ -9,13 +9,23 @@ frame, facing the camera.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 INVALID_COST = 2.0
 # a source joins the aggregated cost when it is within this of the best source's cost
 VIEW_AGREEMENT = 0.25
 # and keeps being evaluated at a pixel while it stays within this of the best
 VIEW_KEEP = 0.6
+
+
+@njit(cache=True, inline="always")
+def _spread_row(i, h, n):
+    """The row that prange index i (0 <= i < n * ceil(h / n)) handles, -1 past the last: prange gives
+    each of the n threads one contiguous block of indices, and this deals the rows out to them in
+    turn, so the subject's rows (where all the work is) are shared evenly wherever it sits."""
+    chunk = (h + n - 1) // n
+    row = (i % chunk) * n + i // chunk
+    return row if row < h else -1
 
 
 @njit(cache=True, inline="always")
@@ -52,7 +62,8 @@ def reference_stats(ref, radius, step, sigma_color, sigma_spatial, min_std):
     b_k = w_k / sum(w), a_k = b_k (r_k - mean) / std. With them a hypothesis' NCC is
     sum(a s) / std(s), std(s)^2 = sum(b s^2) - sum(b s)^2: everything that depends on the
     reference alone is computed once per pixel instead of for every hypothesis and source.
-    Coefficients of inactive pixels are left unset (never read; their pages never touched)."""
+    Coefficients of inactive pixels are left unset (never read; their pages never touched), and their
+    stats may be 0."""
     h, w = ref.shape
     n = (2 * radius) // step + 1
     stats = np.zeros((3, h, w), dtype=np.float32)
@@ -64,6 +75,15 @@ def reference_stats(ref, radius, step, sigma_color, sigma_spatial, min_std):
         wgt = np.empty(n * n)
         for col in range(w):
             if row < radius or col < radius or row >= h - radius or col >= w - radius:
+                continue
+            # any weighted std of values spanning lo..hi is at most (hi - lo) / 2: windows that
+            # flat (most of a dark background) are inactive without computing their weights
+            lo = hi = ref[row, col]
+            for dy in range(-radius, radius + 1, step):
+                for dx in range(-radius, radius + 1, step):
+                    r = ref[row + dy, col + dx]
+                    lo, hi = min(lo, r), max(hi, r)
+            if 0.5 * (hi - lo) < min_std:
                 continue
             c = ref[row, col]
             sw = swr = swrr = 0.0
@@ -322,7 +342,11 @@ def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost,
     work = np.zeros((h, 4), dtype=np.int64)  # per row, summed at the end (no cross-thread reduction)
     dirs = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])
     P = source_projections(Ks, Rs, ts, Kinv)
-    for row in prange(h):
+    nt = get_num_threads()
+    for i in prange(nt * ((h + nt - 1) // nt)):
+        row = _spread_row(i, h, nt)
+        if row < 0:
+            continue
         H = np.empty((3, 3))
         m = np.empty(3)
         corners = np.empty((4, 2))
@@ -459,7 +483,11 @@ def evaluate_all(ref, srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks,
     h, w = ref.shape
     n_src = srcs.shape[0]
     P = source_projections(Ks, Rs, ts, Kinv)
-    for row in prange(h):
+    nt = get_num_threads()
+    for i in prange(nt * ((h + nt - 1) // nt)):
+        row = _spread_row(i, h, nt)
+        if row < 0:
+            continue
         H = np.empty((3, 3))
         m = np.empty(3)
         corners = np.empty((4, 2))
@@ -546,7 +574,11 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
     ic = 1.0 / (2 * sigma_color * sigma_color)
     isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
     P = source_projections(Ks, Rs, ts, Kinv)
-    for row in prange(radius, h - radius):
+    nt = get_num_threads()
+    for i in prange(nt * ((h + nt - 1) // nt)):
+        row = _spread_row(i, h, nt)
+        if row < radius or row >= h - radius:
+            continue
         H = np.empty((3, 3))
         m = np.empty(3)
         corners = np.empty((4, 2))
@@ -608,7 +640,11 @@ def consistent(srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts
     h, w = depth.shape
     n_src = srcs.shape[0]
     P = source_projections(Ks, Rs, ts, Kinv)
-    for row in prange(h):
+    nt = get_num_threads()
+    for i in prange(nt * ((h + nt - 1) // nt)):
+        row = _spread_row(i, h, nt)
+        if row < 0:
+            continue
         H = np.empty((3, 3))
         m = np.empty(3)
         corners = np.empty((4, 2))

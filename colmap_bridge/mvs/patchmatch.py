@@ -195,7 +195,10 @@ class CpuPatchMatch:
         ((H, W) depth, (3, H, W) normal, K) for seeding a finer level."""
         o = self.options
         ref, srcs, window, active, Rs, ts, R_invs, t_invs, srcs_img, Ks = self._setup(ref_name)
-        Kinv = np.linalg.inv(ref.K)
+        # C order whatever the model gives (a full-size view's K comes from COLMAP in Fortran order): one
+        # compiled kernel instead of one per memory layout
+        K_ref = np.ascontiguousarray(ref.K, dtype=np.float64)
+        Kinv = np.ascontiguousarray(np.linalg.inv(K_ref))
         dmin, dmax = _depth_range(self.rec, ref, o)
         h, w = ref.image.shape
         src_depths = np.zeros((len(srcs), h, w), dtype=np.float32)
@@ -221,11 +224,11 @@ class CpuPatchMatch:
             if o.coarse_iterations > 0 and max(h, w) >= o.coarse_min_size:
                 coarse = self._coarse(max(h, w))
                 cd, cn, ck = coarse.run_image(ref_name, geometric=False, raw=True)
-                kernel.upsample_planes(cd, cn, np.linalg.inv(ck), cd.shape[1] / w, Kinv, active, depth, normal)
+                kernel.upsample_planes(cd, cn, np.ascontiguousarray(np.linalg.inv(ck)), cd.shape[1] / w, Kinv, active, depth, normal)
                 iterations, first_it = max(o.num_iterations - o.coarse_iterations, 1), o.coarse_iterations
         cost = np.empty((h, w))
         view_costs = np.empty((len(srcs), h, w))
-        cams = (ref.K, Kinv, Ks, Rs, ts, o.window_radius, o.window_step)
+        cams = (K_ref, Kinv, Ks, Rs, ts, o.window_radius, o.window_step)
         geo = (geometric, src_depths, R_invs, t_invs, o.geom_consistency_regularizer, o.geom_consistency_max_cost)
         kernel.evaluate_all(ref.image, srcs_img, *window, active, depth, normal, *cams, *geo, cost, view_costs)
         for it in range(first_it, first_it + iterations):
@@ -234,9 +237,9 @@ class CpuPatchMatch:
                 kernel.sweep(parity, it, o.seed, ref.image, srcs_img, *window, active, depth, normal, cost, view_costs,
                              *cams, dmin, dmax, perturb, *geo)
         if raw:
-            return depth, normal, ref.K
+            return depth, normal, K_ref
         if o.polish_step > 0 and geometric == o.geom_consistency:  # only the pass whose maps are the result
-            kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, ref.K, Kinv, Ks, Rs, ts,
+            kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts,
                           o.polish_radius, o.sigma_color, o.spatial_sigma, o.polish_step)
         if o.filter:
             depth = self._filter(ref, Kinv, srcs_img, window, active, depth, normal, Ks, Rs, ts, R_invs, t_invs,
@@ -251,7 +254,8 @@ class CpuPatchMatch:
         n_src = len(srcs_img)
         keep = np.empty((h, w), dtype=np.bool_)
         geom = src_depths is not None
-        kernel.consistent(srcs_img, *window, active, depth, normal, ref.K, Kinv, Ks, Rs, ts, o.window_radius,
+        K_ref = np.ascontiguousarray(ref.K, dtype=np.float64)
+        kernel.consistent(srcs_img, *window, active, depth, normal, K_ref, Kinv, Ks, Rs, ts, o.window_radius,
                           o.window_step, o.filter_min_ncc, t_invs, np.cos(np.radians(o.filter_min_triangulation_angle)),
                           geom, src_depths if geom else np.zeros((n_src, 1, 1), dtype=np.float32), R_invs, t_invs,
                           o.filter_geom_consistency_max_cost, o.filter_min_num_consistent, keep)
