@@ -9,7 +9,7 @@ frame, facing the camera.
 from __future__ import annotations
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit, prange
 
 INVALID_COST = 2.0
 # a source joins the aggregated cost when it is within this of the best source's cost
@@ -19,13 +19,18 @@ VIEW_KEEP = 0.6
 
 
 @njit(cache=True, inline="always")
-def _spread_row(i, h, n):
-    """The row that prange index i (0 <= i < n * ceil(h / n)) handles, -1 past the last: prange gives
-    each of the n threads one contiguous block of indices, and this deals the rows out to them in
-    turn, so the subject's rows (where all the work is) are shared evenly wherever it sits."""
-    chunk = (h + n - 1) // n
-    row = (i % chunk) * n + i // chunk
-    return row if row < h else -1
+def _spread_step(h):
+    """A step coprime to h near h / golden ratio: row = (i * step) % h visits every row once, and any
+    contiguous run of i (prange gives each thread one) lands on rows spread evenly over the image,
+    so the subject's rows (where all the work is) are shared evenly by any number of threads."""
+    step = max(int(0.6180339887 * h), 1)
+    while True:
+        a, b = step, h
+        while b:
+            a, b = b, a % b
+        if a == 1:
+            return step
+        step += 1
 
 
 @njit(cache=True, inline="always")
@@ -342,11 +347,9 @@ def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost,
     work = np.zeros((h, 4), dtype=np.int64)  # per row, summed at the end (no cross-thread reduction)
     dirs = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])
     P = source_projections(Ks, Rs, ts, Kinv)
-    nt = get_num_threads()
-    for i in prange(nt * ((h + nt - 1) // nt)):
-        row = _spread_row(i, h, nt)
-        if row < 0:
-            continue
+    spread = _spread_step(h)
+    for i in prange(h):
+        row = (i * spread) % h
         H = np.empty((3, 3))
         m = np.empty(3)
         corners = np.empty((4, 2))
@@ -483,11 +486,9 @@ def evaluate_all(ref, srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks,
     h, w = ref.shape
     n_src = srcs.shape[0]
     P = source_projections(Ks, Rs, ts, Kinv)
-    nt = get_num_threads()
-    for i in prange(nt * ((h + nt - 1) // nt)):
-        row = _spread_row(i, h, nt)
-        if row < 0:
-            continue
+    spread = _spread_step(h)
+    for i in prange(h):
+        row = (i * spread) % h
         H = np.empty((3, 3))
         m = np.empty(3)
         corners = np.empty((4, 2))
@@ -574,9 +575,9 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
     ic = 1.0 / (2 * sigma_color * sigma_color)
     isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
     P = source_projections(Ks, Rs, ts, Kinv)
-    nt = get_num_threads()
-    for i in prange(nt * ((h + nt - 1) // nt)):
-        row = _spread_row(i, h, nt)
+    spread = _spread_step(h)
+    for i in prange(h):
+        row = (i * spread) % h
         if row < radius or row >= h - radius:
             continue
         H = np.empty((3, 3))
@@ -640,11 +641,9 @@ def consistent(srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts
     h, w = depth.shape
     n_src = srcs.shape[0]
     P = source_projections(Ks, Rs, ts, Kinv)
-    nt = get_num_threads()
-    for i in prange(nt * ((h + nt - 1) // nt)):
-        row = _spread_row(i, h, nt)
-        if row < 0:
-            continue
+    spread = _spread_step(h)
+    for i in prange(h):
+        row = (i * spread) % h
         H = np.empty((3, 3))
         m = np.empty(3)
         corners = np.empty((4, 2))
