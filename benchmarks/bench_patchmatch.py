@@ -181,7 +181,7 @@ def dark(ws: Path, options: PatchMatchOptions, gt_mesh: Path, bright) -> None:
     from tests.fixtures.exposure import darken_workspace, subject_mean_grey
 
     dark_ws = ws.parent / "dark"
-    shutil.copytree(ws, dark_ws, ignore=shutil.ignore_patterns("*.bin"))
+    shutil.copytree(ws, dark_ws, ignore=shutil.ignore_patterns("*.photometric.bin", "*.geometric.bin"))
     names = [PROFILED] + CpuPatchMatch(dark_ws, options).config[PROFILED]
     truth = workspace_ground_truth(dark_ws, gt_mesh)
     subject = {n: truth[n][1] > 0 for n in names}

@@ -154,7 +154,7 @@ def test_dark_capture_keeps_the_coverage_and_the_accuracy(matched, tmp_path):
     bright_ws, _ = matched
     name = "frame_000/STEREO_2A_000.png"
     dark_ws = tmp_path / "dark"
-    shutil.copytree(bright_ws, dark_ws, ignore=shutil.ignore_patterns("*.bin"))
+    shutil.copytree(bright_ws, dark_ws, ignore=shutil.ignore_patterns("*.photometric.bin", "*.geometric.bin"))
     ws = DenseWorkspace(dark_ws)
     gt_mesh = ensure_ground_truth(SAMPLE) / "ground_truth" / "frame_000" / "mesh.ply"
     names = [name] + CpuPatchMatch(dark_ws, OPTIONS).config[name]
