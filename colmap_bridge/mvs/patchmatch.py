@@ -55,9 +55,10 @@ class PatchMatchOptions:
     max_image_size: int | None = None  # longest side (px) to match at; None: full size
     # windows whose intensity std is below this many times the image's own noise std are not matched
     # (a multiple of the noise keeps its meaning at any exposure): the std of pure noise in a 25-sample
-    # window spreads by about sigma / sqrt(2 * 25), so it passes 1.5 sigma about once in a thousand
-    # windows; 2 leaves room for the estimate's error and for clipped (black) background noise
-    min_texture_snr: float = 2.0
+    # window spreads by about sigma / sqrt(2 * 25), so white noise passes 1.5 sigma about once in a
+    # thousand windows; real cameras' noise is partly correlated (demosaicing, compression), which the
+    # estimate (second differences) under-reads, hence 3
+    min_texture_snr: float = 3.0
     # final sub-step depth refinement with every pixel of the window (0 = off); relative depth step
     polish_step: float = 0.0002
     polish_radius: int = 3  # the dense window of the polish (every pixel, so smaller than window_radius)
