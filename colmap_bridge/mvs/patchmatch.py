@@ -23,6 +23,7 @@ from ..workspace import DenseWorkspace, View, shift_half_pixel
 from ..workspace.config import PATCH_MATCH_CFG
 from . import kernel
 from .bounds import hull_bounds
+from .noise import image_noise
 
 
 class Backend(StrEnum):
@@ -53,7 +54,12 @@ class PatchMatchOptions:
     depth_min: float | None = None  # mm; None (both): from the sparse points
     depth_max: float | None = None
     max_image_size: int | None = None  # longest side (px) to match at; None: full size
-    min_texture_std: float = 0.01  # windows flatter than this (intensity std, 0..1) are not matched
+    # windows whose intensity std is below this many times the image's own noise std are not matched
+    # (a multiple of the noise keeps its meaning at any exposure): the std of pure noise in a 25-sample
+    # window spreads by about sigma / sqrt(2 * 25), so white noise passes 1.5 sigma about once in a
+    # thousand windows; real cameras' noise is partly correlated (demosaicing, compression), which the
+    # estimate (second differences) under-reads, hence 3
+    min_texture_snr: float = 3.0
     # final sub-step depth refinement with every pixel of the window (0 = off); relative depth step
     polish_step: float = 0.0002
     polish_radius: int = 3  # the dense window of the polish (every pixel, so smaller than window_radius)
@@ -74,7 +80,7 @@ class PatchMatchOptions:
         positive(self, "window_radius", "window_step", "sigma_spatial", "sigma_color", "num_iterations",
                  "geom_consistency_max_cost", "filter_geom_consistency_max_cost", "polish_radius", "coarse_min_size")
         at_least(self, 0, "geom_iterations", "geom_consistency_regularizer", "filter_min_triangulation_angle",
-                 "filter_min_num_consistent", "min_texture_std", "polish_step", "filter_median_max_diff",
+                 "filter_min_num_consistent", "min_texture_snr", "polish_step", "filter_median_max_diff",
                  "coarse_iterations", "seed")
         within(self, "filter_min_ncc", -1.0, 1.0)
         require(self.window_step <= self.window_radius, "window_step", f"at most window_radius ({self.window_radius})",
@@ -134,16 +140,6 @@ def _depth_range(rec, view: View, options: PatchMatchOptions, ws: DenseWorkspace
     return max(lo - margin, 1e-3), hi + margin
 
 
-def _triangulation_ok(Kinv: np.ndarray, t_invs: np.ndarray, depth: np.ndarray, min_deg: float) -> np.ndarray:
-    """(S, H, W): the angle at the surface point between the two viewing rays is at least min_deg.
-
-    ``t_invs`` (from :func:`_relative`) are the source centres in the reference camera frame.
-    """
-    out = np.empty((len(t_invs),) + depth.shape, dtype=np.bool_)
-    kernel.triangulation_ok(depth, Kinv, t_invs, np.cos(np.radians(min_deg)), out)
-    return out
-
-
 class CpuPatchMatch:
     def __init__(self, workspace: Path, options: PatchMatchOptions, *, _finer: "CpuPatchMatch | None" = None):
         """``_finer``: build the coarse level of that matcher, sharing its model and configuration."""
@@ -153,21 +149,36 @@ class CpuPatchMatch:
         self.config = self.ws.sources
         self.rec = self.ws.reconstruction
         self._views: dict[str, View] = {}
+        self._noise: dict[str, float] = {}
         self._coarse_pm: CpuPatchMatch | None = None
 
     def view(self, name: str) -> View:
         """The view as matched: at the matching size, grey 0..1, shifted by half a pixel (see workspace.images)."""
         if name not in self._views:
             v = self.ws.load(name, self.options.max_image_size)
+            self._noise[name] = self._matched_noise(name, v.width)
             self._views[name] = replace(v, image=shift_half_pixel(v.image / 255.0))
         return self._views[name]
+
+    def _matched_noise(self, name: str, width: int) -> float:
+        """The pixel noise of the image as matched. Measured at full size, where the sensor's noise is
+        white and texture is smoother than it (a downscaled image's texture would pass for noise),
+        then carried through the downscaling (area averages of (full / width)^2 pixels divide it by
+        full / width) and the half-pixel shift (four pixels averaged with equal weights: halved)."""
+        full = self.ws.load(name).image
+        return image_noise(full / 255.0) * min(width / full.shape[1], 1.0) * 0.5
+
+    def noise(self, name: str) -> float:
+        """Std of the pixel noise in the view's matched image (see :func:`.noise.image_noise`)."""
+        self.view(name)
+        return self._noise[name]
 
     def _setup(self, ref_name: str):
         o = self.options
         ref = self.view(ref_name)
         srcs = [self.view(n) for n in self.config[ref_name]]
-        stats, weights = kernel.reference_stats(ref.image, o.window_radius, o.window_step, o.sigma_color, o.spatial_sigma)
-        active = stats[2] >= o.min_texture_std
+        stats, coef, active = kernel.reference_stats(ref.image, o.window_radius, o.window_step, o.sigma_color,
+                                                     o.spatial_sigma, o.min_texture_snr * self.noise(ref_name))
         Rs, ts, R_invs, t_invs = _relative(ref, srcs)
         shape = ref.image.shape
         srcs_img = np.zeros((len(srcs),) + shape, dtype=np.float32)
@@ -175,7 +186,7 @@ class CpuPatchMatch:
             h, w = min(shape[0], s.image.shape[0]), min(shape[1], s.image.shape[1])
             srcs_img[i, :h, :w] = s.image[:h, :w]
         Ks = np.stack([s.K for s in srcs])
-        return ref, srcs, (stats, weights), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
+        return ref, srcs, (stats, coef), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
 
     def _coarse(self, size: int) -> "CpuPatchMatch":
         if self._coarse_pm is None:
@@ -190,7 +201,10 @@ class CpuPatchMatch:
         ((H, W) depth, (3, H, W) normal, K) for seeding a finer level."""
         o = self.options
         ref, srcs, window, active, Rs, ts, R_invs, t_invs, srcs_img, Ks = self._setup(ref_name)
-        Kinv = np.linalg.inv(ref.K)
+        # C order whatever the model gives (a full-size view's K comes from COLMAP in Fortran order): one
+        # compiled kernel instead of one per memory layout
+        K_ref = np.ascontiguousarray(ref.K, dtype=np.float64)
+        Kinv = np.ascontiguousarray(np.linalg.inv(K_ref))
         h, w = ref.image.shape
         bounds = hull_bounds(self.ws, ref_name, (h, w))  # the visual hull's per-pixel range, if any
         # the hull's range replaces the sparse points' (a textureless subject may have none)
@@ -224,11 +238,11 @@ class CpuPatchMatch:
             if o.coarse_iterations > 0 and max(h, w) >= o.coarse_min_size:
                 coarse = self._coarse(max(h, w))
                 cd, cn, ck = coarse.run_image(ref_name, geometric=False, raw=True)
-                kernel.upsample_planes(cd, cn, np.linalg.inv(ck), cd.shape[1] / w, Kinv, active, depth, normal)
+                kernel.upsample_planes(cd, cn, np.ascontiguousarray(np.linalg.inv(ck)), cd.shape[1] / w, Kinv, active, depth, normal)
                 iterations, first_it = max(o.num_iterations - o.coarse_iterations, 1), o.coarse_iterations
         cost = np.empty((h, w))
         view_costs = np.empty((len(srcs), h, w))
-        cams = (ref.K, Kinv, Ks, Rs, ts, o.window_radius, o.window_step)
+        cams = (K_ref, Kinv, Ks, Rs, ts, o.window_radius, o.window_step)
         geo = (geometric, src_depths, R_invs, t_invs, o.geom_consistency_regularizer, o.geom_consistency_max_cost)
         kernel.evaluate_all(ref.image, srcs_img, *window, active, depth, normal, *cams, *geo, cost, view_costs)
         for it in range(first_it, first_it + iterations):
@@ -237,9 +251,9 @@ class CpuPatchMatch:
                 kernel.sweep(parity, it, o.seed, ref.image, srcs_img, *window, active, depth, normal, cost, view_costs,
                              *cams, dmin, dmax, perturb, *geo)
         if raw:
-            return depth, normal, ref.K
+            return depth, normal, K_ref
         if o.polish_step > 0 and geometric == o.geom_consistency:  # only the pass whose maps are the result
-            kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, ref.K, Kinv, Ks, Rs, ts,
+            kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts,
                           o.polish_radius, o.sigma_color, o.spatial_sigma, o.polish_step)
         if bounds is not None:
             depth = bounds.clip(depth)
@@ -254,18 +268,13 @@ class CpuPatchMatch:
         o = self.options
         h, w = depth.shape
         n_src = len(srcs_img)
-        cost = np.empty((h, w))
-        photo = np.empty((n_src, h, w))
-        empty = np.zeros((n_src, h, w), dtype=np.float32)
-        kernel.evaluate_all(ref.image, srcs_img, *window, active, depth, normal, ref.K, Kinv, Ks, Rs, ts, o.window_radius,
-                            o.window_step, False, empty, R_invs, t_invs, 0.0, 0.0, cost, photo)
-        good = (1.0 - photo) >= o.filter_min_ncc
-        good &= _triangulation_ok(Kinv, t_invs, depth, o.filter_min_triangulation_angle)
-        if src_depths is not None:
-            err = np.empty((n_src, h, w))
-            kernel.geometric_errors(depth, Kinv, ref.K, Ks, Rs, ts, src_depths, R_invs, t_invs, err)
-            good &= err <= o.filter_geom_consistency_max_cost
-        keep = active & (good.sum(axis=0) >= o.filter_min_num_consistent)
+        keep = np.empty((h, w), dtype=np.bool_)
+        geom = src_depths is not None
+        K_ref = np.ascontiguousarray(ref.K, dtype=np.float64)
+        kernel.consistent(srcs_img, *window, active, depth, normal, K_ref, Kinv, Ks, Rs, ts, o.window_radius,
+                          o.window_step, o.filter_min_ncc, t_invs, np.cos(np.radians(o.filter_min_triangulation_angle)),
+                          geom, src_depths if geom else np.zeros((n_src, 1, 1), dtype=np.float32), R_invs, t_invs,
+                          o.filter_geom_consistency_max_cost, o.filter_min_num_consistent, keep)
         depth = np.where(keep, depth, 0.0)
         final = src_depths is not None or not o.geom_consistency  # the photometric maps feed the geometric pass
         if o.filter_median_max_diff > 0 and final:
