@@ -32,18 +32,40 @@ def look_at(centre: np.ndarray, target: np.ndarray, up=(0.0, 1.0, 0.0)) -> tuple
     return r, -r @ centre
 
 
+def rig_layout(*, azimuth_deg: float = 34.0, texture_azimuth_deg: float = 20.0, pair_baseline_mm: float = 200.0,
+               pair_tilt_deg: float = 0.0, distance_mm: float = 800.0) -> dict[str, tuple[float, float]]:
+    """{name: (azimuth deg, height mm)}: two vertical stereo pods at -/+ ``azimuth_deg`` whose A and B
+    cameras are ``pair_baseline_mm`` apart around a midpoint raised by ``pair_tilt_deg``, a texture
+    camera beside each. The defaults are FACE_RIG."""
+    mid = distance_mm * np.tan(np.radians(pair_tilt_deg))
+    half = pair_baseline_mm / 2
+    out = {}
+    for pod, sign in (("1", -1.0), ("2", 1.0)):
+        out[f"{pod}A"] = (sign * azimuth_deg, mid + half)
+        out[f"{pod}B"] = (sign * azimuth_deg, mid - half)
+        out[f"{pod}C"] = (sign * texture_azimuth_deg, mid)
+    return {name: out[name] for name in FACE_RIG}
+
+
 def face_rig(*, width: int = 1280, height: int = 1024, fx: float = 2600.0, distance_mm: float = 800.0,
-             corner_distortion_px: float = 5.0, seed: int = 0) -> list[CalibratedCamera]:
-    """Six cameras like the legacy face system: pairs 1A/1B and 2A/2B, texture cameras 1C, 2C."""
+             corner_distortion_px: float = 5.0, seed: int = 0, layout: dict[str, tuple[float, float]] | None = None,
+             principal_offset_px: tuple[float, float] = (0.0, 0.0),
+             principal_spread_px: float = 8.0) -> list[CalibratedCamera]:
+    """Six cameras like the legacy face system: pairs 1A/1B and 2A/2B, texture cameras 1C, 2C.
+
+    ``layout`` places them (``rig_layout``; default FACE_RIG); principal points lie at the image
+    centre + ``principal_offset_px`` + a random offset of ``principal_spread_px`` (standard deviation).
+    """
     rng = np.random.default_rng(seed)
     cams = []
-    for name, (az, h) in FACE_RIG.items():
+    for name, (az, h) in (layout or FACE_RIG).items():
         a = np.radians(az)
         centre = np.array([distance_mm * np.sin(a), h, distance_mm * np.cos(a)])
         r, t = look_at(centre, np.array([0.0, 0.0, 0.0]) + rng.normal(0, 3, 3))
         fxi = fx * (1 + rng.normal(0, 0.005))
         aspect = 1 + rng.normal(0, 0.001)
-        cx, cy = width / 2 + rng.normal(0, 8), height / 2 + rng.normal(0, 8)
+        cx = width / 2 + principal_offset_px[0] + rng.normal(0, principal_spread_px)
+        cy = height / 2 + principal_offset_px[1] + rng.normal(0, principal_spread_px)
         rc = np.hypot(width / 2 / fxi, height / 2 / fxi)
         # barrel distortion of about corner_distortion_px at the corners
         k1 = corner_distortion_px / (fxi * rc**3) * (1 + rng.normal(0, 0.05))

@@ -1,9 +1,12 @@
 """The sample generator itself: runs Blender Cycles end to end on a tiny capture, and its subjects."""
+from pathlib import Path
+
 import cv2
 import numpy as np
+import pytest
 
 from colmap_bridge.exr import read_exr
-from colmap_bridge.meshio import read_mesh
+from colmap_bridge.meshio import read_mesh, read_ply
 from colmap_bridge.rig import load_capture
 from samples.generator.generate import SampleSettings, generate
 from samples.generator.subjects import SUBJECTS
@@ -36,3 +39,115 @@ def test_subjects_are_different_closed_shapes():
         assert np.all(counts == 2)  # closed and manifold: every edge has two faces
     (vf, _), (vb, _) = shapes["face"], shapes["blob"]
     assert np.abs(vf - vb).max() > 20
+
+
+def _corner_distortion_px(cam) -> float:
+    """How far lens distortion moves the image corner from where a pinhole would put it."""
+    xn = cam.pixels_to_normalized(np.array([[0.0, 0.0]]))[0]
+    pinhole = cam.K @ np.array([xn[0], xn[1], 1.0])
+    return float(np.hypot(pinhole[0], pinhole[1]))
+
+
+def test_defaults_place_the_sample_rig():
+    from samples.generator.generate import rig_cameras
+    from samples.synthetic import face_rig
+
+    legacy = face_rig(width=1280, height=1024, fx=2600.0, corner_distortion_px=6.0, seed=0)
+    for new, old in zip(rig_cameras(SampleSettings()), legacy):
+        assert new.name == old.name
+        assert np.array_equal(new.rotation, old.rotation) and np.array_equal(new.translation, old.translation)
+        assert (new.fx, new.fy, new.cx, new.cy) == (old.fx, old.fy, old.cx, old.cy)
+
+
+def test_rig_options_place_the_cameras():
+    from samples.generator.generate import rig_cameras
+
+    baseline = 2 * 1050 * np.tan(np.radians(8.5))  # A and B at +-8.5 deg around a midpoint
+    s = SampleSettings(distance_mm=1050.0, azimuth_deg=40.0, pair_baseline_mm=baseline, pair_tilt_deg=3.0,
+                       focal_px=3100.0, principal_offset_px=(30.0, -20.0), principal_spread_px=0.0,
+                       corner_distortion_px=15.0)
+    cams = {c.name: c for c in rig_cameras(s)}
+    for pod, sign in (("1", -1), ("2", 1)):
+        a, b = cams[f"{pod}A"], cams[f"{pod}B"]
+        for c in (a, b):
+            assert np.hypot(c.center[0], c.center[2]) == pytest.approx(1050.0)
+            assert np.degrees(np.arctan2(c.center[0], c.center[2])) == pytest.approx(sign * 40.0)
+            assert abs(c.fx / 3100.0 - 1) < 0.03
+            assert (c.cx - 640, c.cy - 512) == (pytest.approx(30.0), pytest.approx(-20.0))
+            assert 13.0 < _corner_distortion_px(c) < 17.0
+        assert a.center[1] - b.center[1] == pytest.approx(baseline)
+        assert (a.center[1] + b.center[1]) / 2 == pytest.approx(1050 * np.tan(np.radians(3.0)))
+
+
+def test_hard_face_hides_more_of_its_front_from_the_stereo_cameras(tmp_path):
+    share = {}
+    for subject in ("face", "face_hard"):
+        s = SampleSettings(subject=subject, width=640, height=512, markers=0)
+        generate(tmp_path / subject, s, render=False)
+        ply = read_ply(tmp_path / subject / "ground_truth" / "frame_000" / "mesh.ply")
+        v = np.stack([ply["vertex"][k] for k in "xyz"], axis=1)
+        f = ply["face"]["vertex_indices"].astype(np.int64)
+        front = v[f].mean(axis=1)[:, 2] > 20  # the face side of the head
+        share[subject] = float(np.mean(ply["face"]["stereo_views"][front] < 2))
+    # nostrils, the underside of the brow ridge, behind the ears: one stereo camera or none
+    assert share["face_hard"] > share["face"] + 0.03, share
+
+
+def test_raster_renderer_reproduces_the_committed_cycles_sample():
+    from samples.generator.generate import LIGHT_DIR, SPECKLE_SIZE, projectors_of, rig_cameras, speckle_pattern
+    from samples.generator.ground_truth import settings_of
+    from samples.generator.rasterized import Scene, render_linear
+    from samples.generator.subjects import vertex_albedo
+
+    sample = Path(__file__).resolve().parents[1] / "samples" / "face_rig"
+    s = settings_of(sample)
+    v, f = SUBJECTS[s.subject]()
+    proj = projectors_of(s)
+    scene = Scene(v, f, albedo=vertex_albedo(v, s.seed), light_dir=LIGHT_DIR, projectors=proj,
+                  patterns=[speckle_pattern(SPECKLE_SIZE, s.seed * 100 + k, s.speckle_blur()) for k in range(len(proj))])
+    cam = {c.name: c for c in rig_cameras(s)}["1A"]
+    ours = np.clip(render_linear(cam, scene, colour=False)[..., 0] * 255, 0, 255)
+    cycles = cv2.imread(str(sample / "frame_000" / "STEREO_1A_000.png"), cv2.IMREAD_GRAYSCALE).astype(float)
+    fg = (ours > 5) | (cycles > 5)
+    diff = np.abs(ours - cycles)[fg]
+    assert np.median(diff) <= 1.5 and np.percentile(diff, 95) <= 4.0  # the sample's noise is 1 DN
+    assert np.corrcoef(ours[fg], cycles[fg])[0, 1] > 0.995
+
+
+def _speckle_width_px(image: np.ndarray) -> float:
+    """Half-width at half maximum of the image's autocorrelation along rows, in pixels."""
+    crop = image[image.shape[0] // 3: 2 * image.shape[0] // 3, image.shape[1] // 3: 2 * image.shape[1] // 3]
+    crop = crop - cv2.GaussianBlur(crop, (0, 0), 8)  # the shading, not the speckle
+    spec = np.abs(np.fft.rfft(crop, axis=1)) ** 2
+    ac = np.fft.irfft(spec.mean(axis=0))
+    ac /= ac[0]
+    return float(np.argmax(ac < 0.5))
+
+
+def test_speckle_scale_contrast_and_skin_change_the_stereo_images():
+    from samples.generator.generate import SPECKLE_SIZE, projectors_of, rig_cameras, speckle_pattern
+    from samples.generator.rasterized import Scene, render_linear
+
+    v, f = SUBJECTS["face"]()
+
+    def render(**kw):
+        s = SampleSettings(width=320, height=256, **kw)
+        proj = projectors_of(s)
+        scene = Scene(v, f, projectors=proj, grey=s.skin_grey, contrast=s.speckle_contrast,
+                      falloff=s.projector_falloff,
+                      patterns=[speckle_pattern(SPECKLE_SIZE, k, s.speckle_blur()) for k in range(len(proj))])
+        return render_linear(rig_cameras(s)[0], scene, colour=False)[..., 0]
+
+    fine, coarse = render(speckle_px=1.0), render(speckle_px=3.0)
+    assert _speckle_width_px(coarse) >= 2 * _speckle_width_px(fine)
+    dark = render(speckle_px=1.0, skin_grey=0.3, speckle_contrast=0.5)
+    fg = cv2.erode((fine > 0.05).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+
+    def local_contrast(im):
+        return np.std((im - cv2.GaussianBlur(im, (0, 0), 4))[fg]) / np.mean(im[fg])
+
+    # grey 0.3 of 0.8 with a brighter dark speckle (0.5 of 0.15): about half as bright, half the contrast
+    assert dark[fg].mean() < 0.6 * fine[fg].mean()
+    assert local_contrast(dark) < 0.7 * local_contrast(fine)
+    falloff = render(speckle_px=1.0, projector_falloff=2.0)
+    assert np.array_equal(falloff > 0, fine > 0) and not np.allclose(falloff, fine)

@@ -100,8 +100,9 @@ def _speckle_image(name: str, speckle: np.ndarray):
     return img
 
 
-def _projector_light(nodes, links, geo, projector: dict, image):
-    """Speckle brightness one projector casts on the shading point: pattern x Lambert falloff."""
+def _projector_light(nodes, links, geo, projector: dict, image, contrast: float = 0.85, falloff: float = 0.0):
+    """Speckle brightness one projector casts on the shading point: pattern x Lambert falloff
+    (x (projector distance to the origin / distance) ** falloff when falloff is not 0)."""
     rel = _node(nodes, "ShaderNodeVectorMath", operation="SUBTRACT")
     rel.inputs[1].default_value = tuple(projector["centre"])
     links.new(geo.outputs["Position"], rel.inputs[0])
@@ -141,16 +142,30 @@ def _projector_light(nodes, links, geo, projector: dict, image):
     lam_pos.inputs[1].default_value = 0.0
     links.new(lam.outputs["Value"], lam_pos.inputs[0])
     level = _node(nodes, "ShaderNodeMath", operation="MULTIPLY_ADD")  # dark speckle is not black
-    level.inputs[1].default_value, level.inputs[2].default_value = 0.85, 0.15
+    level.inputs[1].default_value, level.inputs[2].default_value = contrast, 1.0 - contrast
     links.new(tex.outputs["Color"], level.inputs[0])
     lit = _node(nodes, "ShaderNodeMath", operation="MULTIPLY")
     links.new(level.outputs[0], lit.inputs[0])
     links.new(lam_pos.outputs[0], lit.inputs[1])
-    return lit.outputs[0]
+    if not falloff:
+        return lit.outputs[0]
+    dist = _node(nodes, "ShaderNodeVectorMath", operation="LENGTH")
+    links.new(rel.outputs[0], dist.inputs[0])
+    ratio = _node(nodes, "ShaderNodeMath", operation="DIVIDE")
+    ratio.inputs[0].default_value = float(np.linalg.norm(projector["centre"]))
+    links.new(dist.outputs["Value"], ratio.inputs[1])
+    power = _node(nodes, "ShaderNodeMath", operation="POWER")
+    power.inputs[1].default_value = falloff
+    links.new(ratio.outputs[0], power.inputs[0])
+    fall = _node(nodes, "ShaderNodeMath", operation="MULTIPLY")
+    links.new(lit.outputs[0], fall.inputs[0])
+    links.new(power.outputs[0], fall.inputs[1])
+    return fall.outputs[0]
 
 
 def emission_material(name: str, *, light_dir=None, projectors: list[dict] | None = None,
-                      patterns: list[np.ndarray] | None = None, grey: float = 0.8, ambient: float = 0.04):
+                      patterns: list[np.ndarray] | None = None, grey: float = 0.8, ambient: float = 0.04,
+                      contrast: float = 0.85, falloff: float = 0.0):
     """Albedo (vertex colour) lit by a soft key light, or grey skin lit only by speckle projectors.
 
     A projector is {"rotation": (3, 3) proj_from_world, "centre": (3,), "focal": f} with image
@@ -177,7 +192,7 @@ def emission_material(name: str, *, light_dir=None, projectors: list[dict] | Non
     geo = nodes.new("ShaderNodeNewGeometry")
     total = None
     for i, (proj, pattern) in enumerate(zip(projectors, patterns)):
-        light = _projector_light(nodes, links, geo, proj, _speckle_image(f"{name}-{i}", pattern))
+        light = _projector_light(nodes, links, geo, proj, _speckle_image(f"{name}-{i}", pattern), contrast, falloff)
         if total is None:
             total = light
         else:

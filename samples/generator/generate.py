@@ -25,13 +25,16 @@ from colmap_bridge.calibration.camera import CalibratedCamera
 from colmap_bridge.evaluate.raster import rasterize
 from colmap_bridge.exr import write_exr
 from colmap_bridge.meshio import write_ply
-from samples.synthetic import face_rig, look_at
+from samples.synthetic import face_rig, look_at, rig_layout
 
 from .subjects import SUBJECTS, moved, vertex_albedo
 
 PIXEL_SIZE_MM = 0.0048
 MARKER_RADIUS_MM = 0.8
-PROJECTOR_AZIMUTHS_DEG = (-34.0, 34.0)
+PROJECTOR_BEHIND_MM = 20.0  # each projector sits in its stereo pod, this much farther than the cameras
+PROJECTOR_FOCAL = 1.25  # pattern half-width is 0.4 of the distance
+SPECKLE_SIZE = 2048  # pattern pixels per side
+LEGACY_SPECKLE_BLUR = 1.6  # pattern pixels (about 1.6 camera pixels at the sample's distance and focal length)
 LIGHT_DIR = np.array([0.2, 0.35, 1.0]) / np.linalg.norm([0.2, 0.35, 1.0])
 
 
@@ -47,6 +50,41 @@ class SampleSettings:
     samples: int = 16
     noise_dn: float = 1.0
     markers: int = 24
+    renderer: str = "cycles"  # or "raster": same shading without Blender, seconds instead of minutes
+    # rig geometry (the defaults are the sample's rig)
+    distance_mm: float = 800.0  # cameras from the subject
+    azimuth_deg: float = 34.0  # stereo pods at -/+ this
+    texture_azimuth_deg: float = 20.0
+    pair_baseline_mm: float = 200.0  # between a pod's A and B cameras (vertical)
+    pair_tilt_deg: float = 0.0  # elevation of the pods' midpoints
+    focal_px: float | None = None  # None: 2600 px at 1280 px width, scaled with the width
+    principal_offset_px: tuple[float, float] = (0.0, 0.0)  # every principal point's offset from the centre
+    principal_spread_px: float = 8.0  # plus a random offset per camera (standard deviation)
+    # speckle and skin
+    speckle_px: float | None = None  # speckle blur in camera pixels on the subject; None: 1.6 pattern pixels
+    speckle_contrast: float = 0.85  # dark speckle is 1 - contrast of the bright
+    projector_falloff: float = 0.0  # light x (projector distance / distance) ** falloff
+    skin_grey: float = 0.8  # albedo under the projectors
+    skin_tone: float = 1.0  # texture albedo scale (< 1: darker skin)
+
+    def __post_init__(self):
+        object.__setattr__(self, "principal_offset_px", tuple(float(x) for x in self.principal_offset_px))
+
+    @property
+    def focal(self) -> float:
+        return self.focal_px if self.focal_px is not None else 2600.0 * self.width / 1280
+
+    @property
+    def projector_distance_mm(self) -> float:
+        return self.distance_mm + PROJECTOR_BEHIND_MM
+
+    def speckle_blur(self) -> float:
+        """Blur of the speckle pattern in pattern pixels that gives ``speckle_px`` camera pixels on the subject."""
+        if self.speckle_px is None:
+            return LEGACY_SPECKLE_BLUR
+        pattern_mm = self.projector_distance_mm / (PROJECTOR_FOCAL * SPECKLE_SIZE)  # one pattern pixel at the subject
+        camera_mm = self.distance_mm / self.focal
+        return self.speckle_px * camera_mm / pattern_mm
 
 
 def is_texture(camera: CalibratedCamera) -> bool:
@@ -54,8 +92,11 @@ def is_texture(camera: CalibratedCamera) -> bool:
 
 
 def rig_cameras(s: SampleSettings) -> list[CalibratedCamera]:
-    return face_rig(width=s.width, height=s.height, fx=2600.0 * s.width / 1280,
-                    corner_distortion_px=s.corner_distortion_px, seed=s.seed)
+    layout = rig_layout(azimuth_deg=s.azimuth_deg, texture_azimuth_deg=s.texture_azimuth_deg,
+                        pair_baseline_mm=s.pair_baseline_mm, pair_tilt_deg=s.pair_tilt_deg, distance_mm=s.distance_mm)
+    return face_rig(width=s.width, height=s.height, fx=s.focal, distance_mm=s.distance_mm,
+                    corner_distortion_px=s.corner_distortion_px, seed=s.seed, layout=layout,
+                    principal_offset_px=s.principal_offset_px, principal_spread_px=s.principal_spread_px)
 
 
 def write_calibration(out: Path, cameras: list[CalibratedCamera]) -> None:
@@ -88,6 +129,8 @@ MARKER_SEPARATION_MM = 15.0
 
 def marker_points(vertices: np.ndarray, count: int, seed: int) -> np.ndarray:
     """Mesh vertices on the front of the subject, at least MARKER_SEPARATION_MM apart."""
+    if count <= 0:
+        return np.zeros((0, 3))
     front = np.nonzero(vertices[:, 2] > 0.5 * vertices[:, 2].max())[0]
     rng = np.random.default_rng(seed + 17)
     chosen: list[int] = []
@@ -111,39 +154,74 @@ def _encode(camera: CalibratedCamera, linear: np.ndarray, noise: float, seed: in
     return cv2.imencode(f".{fmt}", img)[1].tobytes()
 
 
-def render_frame(out: Path, key: str, cameras, vertices, faces, s: SampleSettings, frame: int) -> None:
-    from . import cycles
-
-    cycles.new_scene(samples=s.samples, seed=s.seed)
-    obj = cycles.add_mesh("subject", vertices, faces, colours=vertex_albedo(vertices, s.seed))
-    projectors = []
-    for azimuth in PROJECTOR_AZIMUTHS_DEG:  # one projector in each stereo pod, between its A and B cameras
+def projectors_of(s: SampleSettings) -> list[dict]:
+    """One projector in each stereo pod, between its A and B cameras, aimed at the subject."""
+    out = []
+    mid = s.projector_distance_mm * np.tan(np.radians(s.pair_tilt_deg))
+    for azimuth in (-s.azimuth_deg, s.azimuth_deg):
         a = np.radians(azimuth)
-        r, t = look_at(np.array([820 * np.sin(a), 0.0, 820 * np.cos(a)]), np.zeros(3))
-        projectors.append({"rotation": r, "centre": -r.T @ t, "focal": 1.25})
-    patterns = [cycles.speckle_pattern(2048, s.seed * 100 + frame * 10 + k) for k in range(len(projectors))]
-    speckle = cycles.emission_material("speckle", projectors=projectors, patterns=patterns)
-    albedo = cycles.emission_material("albedo", light_dir=LIGHT_DIR)
+        r, t = look_at(np.array([s.projector_distance_mm * np.sin(a), mid, s.projector_distance_mm * np.cos(a)]),
+                       np.zeros(3))
+        out.append({"rotation": r, "centre": -r.T @ t, "focal": PROJECTOR_FOCAL})
+    return out
+
+
+def render_frame(out: Path, key: str, cameras, vertices, faces, s: SampleSettings, frame: int) -> None:
+    projectors = projectors_of(s)
+    patterns = [speckle_pattern(SPECKLE_SIZE, s.seed * 100 + frame * 10 + k, s.speckle_blur())
+                for k in range(len(projectors))]
+    albedo = vertex_albedo(vertices, s.seed, s.skin_tone)
+    if s.renderer == "raster":
+        from .rasterized import Scene, render_linear
+
+        scene = Scene(vertices, faces, albedo=albedo, light_dir=LIGHT_DIR, projectors=projectors, patterns=patterns,
+                      grey=s.skin_grey, contrast=s.speckle_contrast, falloff=s.projector_falloff)
+        render = lambda cam: render_linear(cam, scene, colour=is_texture(cam))  # noqa: E731
+    else:
+        from . import cycles
+
+        cycles.new_scene(samples=s.samples, seed=s.seed)
+        obj = cycles.add_mesh("subject", vertices, faces, colours=albedo)
+        speckle = cycles.emission_material("speckle", projectors=projectors, patterns=patterns, grey=s.skin_grey,
+                                           contrast=s.speckle_contrast, falloff=s.projector_falloff)
+        albedo_mat = cycles.emission_material("albedo", light_dir=LIGHT_DIR)
+
+        def render(cam):
+            obj.data.materials.clear()
+            obj.data.materials.append(albedo_mat if is_texture(cam) else speckle)
+            return cycles.render_linear(cam)
     for i, cam in enumerate(cameras):
-        obj.data.materials.clear()
-        obj.data.materials.append(albedo if is_texture(cam) else speckle)
-        linear = cycles.render_linear(cam)
+        linear = render(cam)
         prefix = "TEXTURE" if is_texture(cam) else "STEREO"
         data = _encode(cam, linear, s.noise_dn, s.seed * 1000 + frame * 10 + i, s.image_format)
         atomic.write_bytes(out / f"frame_{key}" / f"{prefix}_{cam.name}_{key}.{s.image_format}", data)
 
 
+def speckle_pattern(size: int, seed: int, dot_px: float) -> np.ndarray:
+    from .cycles import speckle_pattern as pattern  # numpy and OpenCV only; no Blender needed
+
+    return pattern(size, seed, dot_px)
+
+
 def render_markers(out: Path, cameras, points: np.ndarray, s: SampleSettings) -> None:
-    from . import cycles
-
-    cycles.new_scene(samples=max(s.samples, 64), seed=s.seed)
-    import bpy
-
     from .subjects import sphere_grid
 
     d, f = sphere_grid(12, 24)
     verts = np.concatenate([p + d * MARKER_RADIUS_MM for p in points])
     faces = np.concatenate([f + k * len(d) for k in range(len(points))])
+    if s.renderer == "raster":
+        from .rasterized import Scene, render_linear
+
+        # white emission: the speckle shading with no projector, grey 0 and ambient 1
+        scene = Scene(verts, faces, grey=0.0, ambient=1.0)
+        for cam in cameras:
+            _write_marker_image(out, cam, render_linear(cam, scene, colour=False)[..., 0])
+        return
+    from . import cycles
+
+    cycles.new_scene(samples=max(s.samples, 64), seed=s.seed)
+    import bpy
+
     obj = cycles.add_mesh("markers", verts, faces)
     mat = bpy.data.materials.new("white")
     if mat.node_tree is None:  # Blender < 5 creates materials without nodes
@@ -155,9 +233,12 @@ def render_markers(out: Path, cameras, points: np.ndarray, s: SampleSettings) ->
     mat.node_tree.links.new(emit.outputs[0], nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
     obj.data.materials.append(mat)
     for cam in cameras:
-        linear = cycles.render_linear(cam)[..., 0]
-        img = np.clip(linear * 65535, 0, 65535).round().astype(np.uint16)
-        atomic.write_bytes(out / "markers" / f"MARKERS_{cam.name}.png", cv2.imencode(".png", img)[1].tobytes())
+        _write_marker_image(out, cam, cycles.render_linear(cam)[..., 0])
+
+
+def _write_marker_image(out: Path, cam: CalibratedCamera, linear: np.ndarray) -> None:
+    img = np.clip(linear * 65535, 0, 65535).round().astype(np.uint16)
+    atomic.write_bytes(out / "markers" / f"MARKERS_{cam.name}.png", cv2.imencode(".png", img)[1].tobytes())
 
 
 def generate(out: str | Path, settings: SampleSettings = SampleSettings(), *, render: bool = True,
@@ -171,6 +252,8 @@ def generate(out: str | Path, settings: SampleSettings = SampleSettings(), *, re
     s = settings
     if s.subject not in SUBJECTS:
         raise ValueError(f"unknown subject {s.subject!r}, expected one of {', '.join(SUBJECTS)}")
+    if s.renderer not in ("cycles", "raster"):
+        raise ValueError(f"unknown renderer {s.renderer!r}, expected cycles or raster")
     cameras = rig_cameras(s)
     write_calibration(out, cameras)
     rest, faces = SUBJECTS[s.subject]()
@@ -182,7 +265,7 @@ def generate(out: str | Path, settings: SampleSettings = SampleSettings(), *, re
         write_ground_truth(gt_root / f"frame_{key}", cameras, vertices, faces)
         if render:
             render_frame(out, key, cameras, vertices, faces, s, frame)
-    if render:
+    if render and s.markers > 0:
         render_markers(out, cameras, points, s)
     atomic.write_text(out / "sample.json", json.dumps({"generator": "samples.generator", **asdict(s)}, indent=2) + "\n")
     return out

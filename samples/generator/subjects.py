@@ -51,6 +51,49 @@ def face(resolution: int = 1) -> tuple[np.ndarray, np.ndarray]:
     return base + normal * disp[:, None], faces
 
 
+def _sigmoid(x):
+    return 0.5 * (1 + np.tanh(x))
+
+
+def face_hard(resolution: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """A head harder to capture than ``face``: surface that hides from some cameras and edges.
+
+    A brow ridge over deep-set eyes, a nose with nostrils under its tip, full lips with a mouth
+    line, ears standing 20 mm off the sides with a hollow inside, a chin over a neck (the jaw
+    undercut), and hair 3 mm thick ending at a hairline (a ledge). About 150 x 260 x 200 mm.
+    """
+    d, faces = sphere_grid(270 * resolution, 540 * resolution)  # ~1 mm vertex spacing: nostrils are 3 mm wide
+    axes = np.array([75.0, 105.0, 92.0])
+    base = d * axes
+    x, y, z = base[:, 0], base[:, 1], base[:, 2]
+    front = np.clip(z / axes[2], 0, 1) ** 1.5
+    disp = (
+        _bump(x, y, 0, -2, 7, 24, 26) + _bump(x, y, 0, -24, 10, 8, 8)  # nose ridge and tip
+        + _bump(x, y, 7, -31, 3.0, 2.5, -9) + _bump(x, y, -7, -31, 3.0, 2.5, -9)  # nostrils under the tip
+        + _bump(x, y, 31, 24, 12, 9, -18) + _bump(x, y, -31, 24, 12, 9, -18)  # deep-set eye sockets
+        + _bump(x, y, 30, 39, 22, 5, 9) + _bump(x, y, -30, 39, 22, 5, 9) + _bump(x, y, 0, 37, 10, 6, 5)  # brow ridge
+        + _bump(x, y, 40, -12, 16, 14, 5) + _bump(x, y, -40, -12, 16, 14, 5)  # cheeks
+        + _bump(x, y, 0, -46, 16, 4, 6) + _bump(x, y, 0, -54, 14, 4, 6)  # upper and lower lip
+        + _bump(x, y, 0, -50, 20, 1.2, -4)  # mouth line
+        + _bump(x, y, 0, -80, 16, 10, 9)  # chin
+    ) * front
+    side = np.clip(np.abs(d[:, 0]) - 0.75, 0, None) / 0.25  # 0 ahead of the cheek, 1 at the side
+    ears = side * (_bump(z, y, -8, 5, 9, 22, 22) + _bump(z, y, -6, 3, 4, 9, -7))  # rim and hollow (concha)
+    # hair on the top and back of the head, ending at a hairline high on the forehead and over the temples
+    hairline = 68 - 48 * np.clip(np.abs(d[:, 0]) + np.clip(-d[:, 2], 0, 1), 0, 1)
+    hair = 3.0 * _sigmoid((y - hairline) / 0.6) * (1 - side * (np.abs(y - 5) < 30))
+    normal = d / axes
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    v = base + normal * (disp + ears + hair)[:, None]
+    # the neck: below the chin the head narrows and runs on down
+    t = np.clip((-d[:, 1] - 0.8) / 0.2, 0, 1)
+    s = t * t * (3 - 2 * t)
+    v[:, 0] *= 1 - 0.25 * s
+    v[:, 2] *= 1 - 0.25 * s
+    v[:, 1] -= 50 * s
+    return v, faces
+
+
 def blob(resolution: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """A lumpy sculpture (radius about 95 mm): low-frequency harmonics, nothing face-like."""
     d, faces = sphere_grid(180 * resolution, 360 * resolution)
@@ -61,11 +104,12 @@ def blob(resolution: int = 1) -> tuple[np.ndarray, np.ndarray]:
     return d * r[:, None], faces
 
 
-SUBJECTS = {"face": face, "blob": blob}
+SUBJECTS = {"face": face, "blob": blob, "face_hard": face_hard}
 
 
-def vertex_albedo(vertices: np.ndarray, seed: int) -> np.ndarray:
-    """Skin-like RGB in [0, 1] per vertex: tint varying over the head plus freckle-scale detail."""
+def vertex_albedo(vertices: np.ndarray, seed: int, tone: float = 1.0) -> np.ndarray:
+    """Skin-like RGB in [0, 1] per vertex: tint varying over the head plus freckle-scale detail;
+    ``tone`` < 1 darkens the skin."""
     rng = np.random.default_rng(seed)
     k = rng.normal(0, 1, (24, 3)) / np.array([25.0, 25.0, 25.0])
     ph = rng.uniform(0, 2 * np.pi, 24)
@@ -73,7 +117,8 @@ def vertex_albedo(vertices: np.ndarray, seed: int) -> np.ndarray:
     coarse = np.sin(vertices @ k[:6].T + ph[:6]).mean(axis=1)
     base = np.array([0.78, 0.56, 0.46])
     tint = np.stack([0.06 * coarse, 0.03 * coarse, -0.02 * coarse], axis=1)
-    return np.clip(base + tint + 0.08 * fine[:, None], 0, 1)
+    rgb = base + tint + 0.08 * fine[:, None]
+    return np.clip(rgb if tone == 1.0 else rgb * tone, 0, 1)
 
 
 def moved(vertices: np.ndarray, frame: int, seed: int) -> np.ndarray:
