@@ -106,9 +106,9 @@ def run_frame(capture: Capture, frame: CaptureFrame, out: Path, options: Reconst
     # --- report
     steps.start("report")
     stats = {r.name: r.stats for r in runner.results}
-    report_inputs = ([fused, Path(f"{fused}.vis"), mesh, ws_path / "sparse"] + map_inputs
+    report_inputs = ([raw, fused, Path(f"{fused}.vis"), mesh, ws_path / "sparse"] + map_inputs
                      + ([gt_mesh] if gt_mesh else []))
-    runner.run("report", lambda resume: _report(folder, ws, matchers, stats, up, gt_mesh, options, frame.key),
+    runner.run("report", lambda resume: _report(folder, ws, matchers, stats, up, gt_mesh, options, frame.key, raw),
                inputs=report_inputs, params={"report": asdict(options.report), "gt": str(gt_mesh) if gt_mesh else None,
                                              "up": [float(u) for u in up]},
                outputs=[folder / "report.json", folder / "report.html"])
@@ -158,8 +158,8 @@ def _mesh(ws: DenseWorkspace, fused: Path, mesh: Path, options: ReconstructOptio
 
 
 def _report(folder: Path, ws: DenseWorkspace, matchers, stats: dict, up, gt_mesh, options: ReconstructOptions,
-            key: str) -> dict:
+            key: str, raw: Path) -> dict:
     t0 = time.perf_counter()
     report = build_report(folder, ws, matchers, stats, up, gt_mesh=gt_mesh, options=options.report,
-                          title=f"frame {key}")
+                          title=f"frame {key}", raw_fused=raw)
     return {"quality": report["quality"], "seconds": time.perf_counter() - t0}

@@ -25,6 +25,7 @@ from ..mvs.registry import matcher as registered
 from ..validation import check_fields, positive, at_least
 from ..workspace import DenseWorkspace, View, read_grey, resize_grey
 from . import pictures
+from .waterfall import foreground, foreground_shares, map_points, truth_waterfall
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,6 +71,9 @@ def _coverage(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, vert
         stats[view.name] = {"matched_pct_of_image": 100 * float(matched.mean()),
                             "meshed_pct_of_matched": 100 * float((meshed & matched).sum() / max(matched.sum(), 1)),
                             "filled_pct_of_matched": 100 * float((meshed & ~matched).sum() / max(matched.sum(), 1))}
+        if path.is_file():  # what of the subject's own pixels ends up matched and meshed (no truth needed)
+            stats[view.name] |= foreground_shares(foreground(grey), {m: maps[(view.name, m)] > 0 for m in matchers},
+                                                  meshed)
         pics[f"coverage {Path(view.name).stem}"] = pictures.coverage_picture(grey, matched, meshed)
     return stats, pics
 
@@ -84,7 +88,23 @@ def _triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> dict:
             "triangle_quality_median": float(np.median(quality)), "triangle_quality_p5": float(np.percentile(quality, 5))}
 
 
-def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions, frame) -> tuple[dict, dict]:
+def _waterfall(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, raw, cloud, vertices, faces, gv, gf,
+               views, options: ReportOptions) -> dict:
+    """Completeness against the truth after each stage (report/waterfall.py)."""
+    stages = {f"matcher {m}": [map_points(v.scaled(maps[(v.name, m)].shape[1], maps[(v.name, m)].shape[0]),
+                                          maps[(v.name, m)]) for v in stereo] for m in matchers}
+    stages["matchers"] = None  # their union
+    if raw is not None:
+        stages["fusion"] = raw.xyz
+    stages["cleanup"] = cloud.xyz
+    stages["mesh"], _ = sample_surface(vertices, faces, options.sample_spacing_mm or options.mesh_tolerance_mm / 5,
+                                       seed=1)
+    return truth_waterfall(stages, gv, gf, stereo_views=views, min_stereo_views=options.min_stereo_views,
+                           tolerance_mm=options.mesh_tolerance_mm)
+
+
+def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions, frame,
+                  waterfall=None) -> tuple[dict, dict]:
     from ..evaluate import score_points
 
     gt = read_ply(gt_mesh)
@@ -103,7 +123,8 @@ def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions,
         if sel.any():
             regions[label] = {"points": int(sel.sum()), "accuracy_mm": float(np.mean(to_gt[sel])),
                               "within_tolerance_pct": 100 * float(np.mean(to_gt[sel] <= options.cloud_tolerance_mm))}
-    out = {"mesh": str(gt_mesh), "fused": fused.to_dict(), "mesh_scores": mesh.to_dict(), "fused_by_support": regions,
+    out = {"mesh": str(gt_mesh), "fused": fused.to_dict(),
+           **({"waterfall": waterfall(gv, gf, gt["face"].get("stereo_views"))} if waterfall else {}), "mesh_scores": mesh.to_dict(), "fused_by_support": regions,
            "mesh_accuracy_mm": mesh.accuracy_mm, "mesh_completeness_pct": mesh.recall_pct,
            "mesh_completeness_within_mm": options.mesh_tolerance_mm, "fused_f1_pct": fused.f1_pct,
            "fused_f1_tolerance_mm": options.cloud_tolerance_mm}
@@ -113,9 +134,10 @@ def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions,
 
 def build_report(frame_dir: Path, workspace: str | Path | DenseWorkspace, matchers: tuple[str, ...], stage_stats: dict,
                  up: np.ndarray, *, gt_mesh: Path | None = None, options: ReportOptions = ReportOptions(),
-                 title: str = "") -> dict:
+                 title: str = "", raw_fused: Path | None = None) -> dict:
     """Write ``frame_dir/report.json`` and ``report.html`` (of ``frame_dir``'s fused.ply and mesh.ply and
-    the workspace's maps); returns the JSON content."""
+    the workspace's maps); returns the JSON content. ``raw_fused``: the cloud before cleanup, for the
+    ground-truth waterfall."""
     options.validate()
     ws = workspace if isinstance(workspace, DenseWorkspace) else DenseWorkspace(workspace)
     stereo = ws.stereo_views()
@@ -149,11 +171,19 @@ def build_report(frame_dir: Path, workspace: str | Path | DenseWorkspace, matche
         "meshed_pct_of_matched": float(np.mean(meshed)) if meshed else 0.0,
         "multi_camera_points_pct": 100 * float(np.mean(cams >= 2)) if len(cams) else 0.0,
     }
+    fg = [c["meshed_pct_of_foreground"] for c in coverage.values() if "meshed_pct_of_foreground" in c]
+    if fg:
+        report["quality"]["meshed_pct_of_foreground"] = float(np.mean(fg))
     if gt_mesh is not None:
-        report["ground_truth"], gt_pics = _ground_truth(Path(gt_mesh), cloud, vertices, faces, options, frame)
+        raw = read_fused(raw_fused) if raw_fused is not None and Path(raw_fused).is_file() else None
+        waterfall = lambda gv, gf, views: _waterfall(ws, stereo, maps, matchers, raw, cloud, vertices, faces,  # noqa: E731
+                                                     gv, gf, views, options)
+        report["ground_truth"], gt_pics = _ground_truth(Path(gt_mesh), cloud, vertices, faces, options, frame,
+                                                        waterfall)
         pics |= gt_pics
         report["quality"] |= {k: report["ground_truth"][k] for k in ("mesh_accuracy_mm", "mesh_completeness_pct",
                                                                       "mesh_completeness_within_mm", "fused_f1_pct")}
+        report["quality"]["completeness_waterfall_pct"] = report["ground_truth"]["waterfall"]["completeness_pct"]
     report["pictures"] = list(pics)
     atomic.write_text(frame_dir / "report.json", json.dumps(report, indent=2) + "\n")
     atomic.write_text(frame_dir / "report.html", render_html(report, pics))
