@@ -78,13 +78,20 @@ class SampleSettings:
     def projector_distance_mm(self) -> float:
         return self.distance_mm + PROJECTOR_BEHIND_MM
 
+    def _pattern_px_per_camera_px(self) -> float:
+        pattern_mm = self.projector_distance_mm / (PROJECTOR_FOCAL * SPECKLE_SIZE)  # one pattern pixel at the subject
+        camera_mm = self.distance_mm / self.focal
+        return camera_mm / pattern_mm
+
     def speckle_blur(self) -> float:
         """Blur of the speckle pattern in pattern pixels that gives ``speckle_px`` camera pixels on the subject."""
         if self.speckle_px is None:
             return LEGACY_SPECKLE_BLUR
-        pattern_mm = self.projector_distance_mm / (PROJECTOR_FOCAL * SPECKLE_SIZE)  # one pattern pixel at the subject
-        camera_mm = self.distance_mm / self.focal
-        return self.speckle_px * camera_mm / pattern_mm
+        return self.speckle_px * self._pattern_px_per_camera_px()
+
+    def speckle_camera_px(self) -> float:
+        """The speckle blur in camera pixels on the subject (what ``speckle_px`` sets)."""
+        return self.speckle_blur() / self._pattern_px_per_camera_px()
 
 
 def is_texture(camera: CalibratedCamera) -> bool:
@@ -105,15 +112,38 @@ def write_calibration(out: Path, cameras: list[CalibratedCamera]) -> None:
         write_tsai(out / "tsai" / f"calib_{cam.name}.cal", TsaiParameters.from_camera(cam, pixel_size_mm=PIXEL_SIZE_MM))
 
 
+VISIBILITY_PX_PER_EDGE = 3.0  # a triangle must span this many pixels for the z-buffer to find it surely
+
+
+def visibility_supersampling(camera: CalibratedCamera, vertices: np.ndarray, faces: np.ndarray) -> int:
+    """How much finer than the camera to rasterise so that triangles span several pixels.
+
+    A face counts as seen when it owns a pixel; triangles smaller than a pixel (a fine subject in a
+    reduced-size capture) would own none at random. 1 for the sample (1.6 mm triangles, 0.3 mm pixels).
+    """
+    edge = float(np.median(np.linalg.norm(vertices[faces[:, 1]] - vertices[faces[:, 0]], axis=1)))
+    depth = float(np.linalg.norm(camera.world_to_camera(vertices.mean(axis=0, keepdims=True))))
+    footprint = depth / camera.fx
+    return max(1, int(np.ceil(VISIBILITY_PX_PER_EDGE * footprint / edge)))
+
+
+def _seen_faces(camera: CalibratedCamera, vertices: np.ndarray, faces: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    s = visibility_supersampling(camera, vertices, faces)
+    if s > 1:
+        fine = camera.replace(width=camera.width * s, height=camera.height * s, fx=camera.fx * s, fy=camera.fy * s,
+                              cx=camera.cx * s, cy=camera.cy * s)
+        ids = rasterize(fine, vertices, faces)[1]
+    seen = np.zeros(len(faces), dtype=bool)
+    seen[ids[ids >= 0]] = True
+    return seen
+
+
 def write_ground_truth(folder: Path, cameras: list[CalibratedCamera], vertices: np.ndarray, faces: np.ndarray) -> None:
     renders = {cam.name: rasterize(cam, vertices, faces) for cam in cameras}
     views = np.zeros(len(faces), dtype=np.uint8)
     for cam in cameras:
         if not is_texture(cam):
-            ids = renders[cam.name][1]
-            seen = np.zeros(len(faces), dtype=bool)
-            seen[ids[ids >= 0]] = True
-            views += seen
+            views += _seen_faces(cam, vertices, faces, renders[cam.name][1])
     write_ply(folder / "mesh.ply", vertices, faces, face_props={"stereo_views": views},
               comments=("colmap-bridge sample ground truth, world millimetres",
                         "stereo_views: number of stereo cameras that see the face"))
