@@ -13,7 +13,7 @@ from ..contract.workspace_meta import WorkspaceMeta, write_workspace_meta
 from ..errors import RigError
 from ..progress import Progress, Steps
 from ..rig.capture import Capture, CaptureOptions, load_capture
-from ..rig.images import check_decodes
+from ..rig.capture_check import check_capture, report_findings
 from ..rig.rig_file import write_rig
 from ..rig.validate import Level, RigReport, validate_rig
 from .reconstruction import build_reconstruction
@@ -46,6 +46,7 @@ class ImportResult:
     num_points3D: int
     median_reprojection_px: float
     summary: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)  # what the capture check converted or left out
 
 
 def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOptions = ImportOptions(), *,
@@ -67,14 +68,16 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
     stage("read capture")
     capture = load_capture(capture_dir, options.capture)
     stage("validate rig")
+    # the images before the geometry: a damaged file is the cause of whatever the rest would report
+    # (a run has checked every frame already; this frame's images again are cheap beside its import,
+    # and put the check in the workspace's own rig report)
+    check = check_capture(capture)
     report = validate_rig(capture.rig, working_radius_mm=options.working_radius_mm, tolerance_px=options.tolerance_px)
+    report.findings[:0] = report_findings(check, capture)
     errors = [f for f in report.findings if f.level is Level.ERROR]
     if errors and not options.allow_invalid_rig:
         raise RigError(f"rig validation failed: {errors[0].subject}: {errors[0].message}"
                        + (f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""), file=capture.root)
-    for frame in capture.frames:
-        for path in frame.images.values():
-            check_decodes(path)
     cancel.check()
     quiet_colmap()
     with atomic.atomic_dir(workspace) as tmp:
@@ -107,4 +110,4 @@ def import_rig(capture_dir: str | Path, workspace: str | Path, options: ImportOp
         summary = meta.to_dict()
         steps.finish()
     return ImportResult(workspace=workspace, capture=capture, report=report, num_points3D=summary["sparse"]["num_points3D"],
-                        median_reprojection_px=median, summary=summary)
+                        median_reprojection_px=median, summary=summary, notes=check.notes)
