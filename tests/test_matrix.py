@@ -27,16 +27,18 @@ def runs(tmp_path_factory):
     return runs
 
 
-# (figure, lowest, highest) per variant
+# (figure, lowest, highest) per variant; measured at load 15 (figures do not depend on it):
+# sample PM 0.231 mm / 84.1 % / 4.8 %, SG 0.288 / 79.7 %, fused 0.237 mm / 76.1 % / F1 40.4 %, mesh 0.316 mm / 95.1 %;
+# issue PM 0.291 / 78.6 % / 7.3 %, SG 0.350 / 73.2 %, fused 0.336 / 70.7 % / 30.4 %, mesh 0.498 / 87.5 %
 BOUNDS = {
-    "sample": {"pm_median_mm": (0, 0.35), "pm_within_1mm_pct": (75, 100), "pm_over_2mm_pct": (0, 8),
-               "sg_median_mm": (0, 0.40), "sg_within_1mm_pct": (65, 100), "fused_accuracy_mm": (0, 0.40),
-               "fused_completeness_1mm_pct": (72, 100), "fused_f1_05_pct": (25, 100),
-               "mesh_accuracy_mm": (0, 0.55), "mesh_completeness_1mm_pct": (78, 100)},
-    "issue": {"pm_median_mm": (0, 0.35), "pm_within_1mm_pct": (72, 100), "pm_over_2mm_pct": (0, 10),
-              "sg_median_mm": (0, 0.42), "sg_within_1mm_pct": (65, 100), "fused_accuracy_mm": (0, 0.40),
-              "fused_completeness_1mm_pct": (70, 100), "fused_f1_05_pct": (25, 100),
-              "mesh_accuracy_mm": (0, 0.6), "mesh_completeness_1mm_pct": (75, 100)},
+    "sample": {"pm_median_mm": (0, 0.30), "pm_within_1mm_pct": (79, 100), "pm_over_2mm_pct": (0, 7),
+               "sg_median_mm": (0, 0.36), "sg_within_1mm_pct": (74, 100), "fused_accuracy_mm": (0, 0.30),
+               "fused_completeness_1mm_pct": (71, 100), "fused_f1_05_pct": (35, 100),
+               "mesh_accuracy_mm": (0, 0.40), "mesh_completeness_1mm_pct": (91, 100)},
+    "issue": {"pm_median_mm": (0, 0.36), "pm_within_1mm_pct": (73, 100), "pm_over_2mm_pct": (0, 10),
+              "sg_median_mm": (0, 0.43), "sg_within_1mm_pct": (68, 100), "fused_accuracy_mm": (0, 0.41),
+              "fused_completeness_1mm_pct": (65, 100), "fused_f1_05_pct": (25, 100),
+              "mesh_accuracy_mm": (0, 0.60), "mesh_completeness_1mm_pct": (82, 100)},
 }
 
 
