@@ -62,7 +62,10 @@ def test_cfg_files_round_trip_and_a_broken_one_is_named(tmp_path):
 def test_workspace_json_round_trips_and_bad_fields_are_named(small_workspace, tmp_path):
     meta = read_workspace_meta(small_workspace.workspace)
     assert meta.pairs == [("1A", "1B"), ("2A", "2B")] and meta.roles["1C"] == "texture"
-    assert meta.depth_ranges == {} and meta.working_volume is None and meta.masks == {}
+    # import writes every image's depth range (sparse points, else the working volume) and the volume
+    assert set(meta.depth_ranges) == {n for images in meta.frames.values() for n in images.values()}
+    assert all(near < 700 and far > 780 for near, far in meta.depth_ranges.values())  # the subject is 705..800 mm away
+    assert np.linalg.norm(meta.working_volume.centre) < meta.working_volume.radius_mm and meta.masks == {}
     doc = json.loads((small_workspace.workspace / "workspace.json").read_text())
     assert list(meta.to_dict()) == list(doc)  # nothing optional is written when not known
     from dataclasses import replace
@@ -75,7 +78,7 @@ def test_workspace_json_round_trips_and_bad_fields_are_named(small_workspace, tm
     name = meta.frames["000"]["1A"]
     assert one.depth_range(name) == (600.0, 900.0) and one.mask_path(name) == tmp_path / "masks/1A.png"
     assert one.depth_range(meta.frames["000"]["1B"]) is None and one.mask_path(meta.frames["000"]["1B"]) is None
-    for key, value, needle in (("pairs", [["1A"]], "[top, bottom]"), ("roles", {"1A": "projector"}, "roles"),
+    for key, value, needle in (("pairs", [["1A"]], "[reference, source]"), ("roles", {"1A": "projector"}, "roles"),
                                ("version", 9, "version"), ("depth_ranges", {"x": [900, 600]}, "near < far"),
                                ("working_volume", {"centre": [0, 0], "radius_mm": 1}, "working_volume"),
                                ("pairs", [["1A", "9Z"]], "9Z")):

@@ -57,7 +57,7 @@ def frame_memory(cap, options, matchers: tuple[str, ...]) -> dict[str, float]:
         need[PATCHMATCH] = (PATCHMATCH_VIEW_B * total_px * 1.25
                             + largest * (PATCHMATCH_PER_SOURCE_B * n_src + PATCHMATCH_REFERENCE_B))
     if SEEDGROW in matchers and rig.pairs:
-        pair_px = [max(px.get(p.top, 0), px.get(p.bottom, 0)) for p in rig.pairs]
+        pair_px = [max(px.get(p.reference, 0), px.get(p.source, 0)) for p in rig.pairs]
         need[SEEDGROW] = SEEDGROW_PAIR_WORK_B * max(pair_px) + SEEDGROW_PAIR_KEPT_B * sum(pair_px)
     need["fusion"] = FUSION_MAP_B * total_px * max(len(matchers), 1)
     return {k: v + BASE_B for k, v in need.items()}
