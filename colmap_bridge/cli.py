@@ -154,8 +154,9 @@ def cmd_seed_grow(args) -> int:
         print(f"  {label:<14} seeds {st['seeds']:>4}  grown {st['grown']:>8}  kept {st['points']:>8}  "
               f"({st['seed_s'] + st['grow_s'] + st['check_s']:.1f} s)")
         if st["seeds"] == 0:
-            print(f"warning: {label}: no seed survived; does the seed volume (seed_xmin..seed_zmax, world mm) "
-                  f"hold the subject? ({st['seed_candidates']} grid points were in view)", file=sys.stderr)
+            print(f"warning: {label}: no seed survived of {st['seed_candidates']} candidates; does the depth range "
+                  f"(import's --depth-range) or the seed volume (seed_xmin..seed_zmax, world mm) hold the subject?",
+                  file=sys.stderr)
     if result.frames_skipped:
         print(f"  unchanged, kept: frames {', '.join(result.frames_skipped)}")
     return 0

@@ -79,7 +79,9 @@ def test_rectified_pair_has_vertical_epipolar_lines(sample):
 
 def test_legacy_parameter_file(tmp_path):
     defaults = SeedGrowOptions()
-    assert (defaults.seed_xmin, defaults.seed_zmax, defaults.seedspacing, defaults.fixedpatchdiameter) == (-300, 300, 80, 16)
+    # no seed box by default (seeds on the pixel lattice over each image's depth range); a box that
+    # names one bound has the legacy +-300 mm for the others
+    assert defaults.seed_box() is None and (defaults.seedspacing, defaults.fixedpatchdiameter) == (80, 16)
     assert (defaults.adaptive, defaults.precisionlimit, defaults.maxskewerror) == (0.85, 0.35, 0.35)
     assert (defaults.seedchi2sigmalimit, defaults.growchi2sigmalimit) == (200, 1000)
     par = tmp_path / "stereo.par"
@@ -88,7 +90,8 @@ def test_legacy_parameter_file(tmp_path):
     options = read_parameter_file(par)
     assert (options.seed_xmin, options.seed_xmax, options.seedspacing) == (-150, 150, 40)
     assert (options.fixedpatchdiameter, options.adaptive, options.growchi2sigmalimit) == (20, 0.9, 800)
-    assert options.seed_ymin == -300  # untouched names keep their defaults
+    lo, hi = options.seed_box()
+    assert list(lo) == [-150, -300, -300] and list(hi) == [150, 300, 300]  # unnamed bounds: the legacy box
     assert set(LEGACY_NAMES) <= {f.name for f in dataclasses.fields(SeedGrowOptions)}
     for text, field in (("seedspacig 40\n", "seedspacig"), ("seedspacing forty\n", "seedspacing"),
                         ("seed_xmin 400\n", "seed_xmin")):

@@ -76,3 +76,22 @@ def test_any_orientation_gives_the_same_depths(cones, horizontal, degrees):
     assert both.sum() >= (0.98 if exact else 0.93) * min(density, base_density) * nocc.sum(), figures
     assert np.median(diff) <= (0.01 if exact else 0.05), figures
     assert np.mean(diff > 1.0) <= (0.001 if exact else 0.01), figures
+
+
+def test_defaults_seed_from_the_depth_range_alone(cones, horizontal):
+    """No seed volume (the default): seeds on the pixel lattice over the depth range the workspace
+    gives each image. The pair lies metres from the world origin, far outside any fixed box; it
+    must match as well as with a box fitted to its frustum."""
+    from colmap_bridge.mvs.seedgrow import match_pair
+    from colmap_bridge.mvs.seedgrow.outputs import depth_on_pixels
+    from tests.fixtures.stereo_pair import BASELINE, FOCAL
+
+    ref, tgt, gt, nocc, d_range = cones
+    near, far = FOCAL * BASELINE / d_range[1], FOCAL * BASELINE / d_range[0]
+    state = match_pair(ref, tgt, depth_range=(near, far))
+    disparity = FOCAL * BASELINE / depth_on_pixels(ref, state.pair.R_ref, state.pair.K, state.z)
+    density, bad = score(disparity, gt, nocc)
+    boxed = score(horizontal[0], gt, nocc)
+    assert density >= boxed[0] - 0.01 and bad <= boxed[1] + 0.003, (density, bad, boxed)
+    with pytest.raises(Exception, match="depth range"):
+        match_pair(ref, tgt)  # neither a box nor a range: said, not silently empty

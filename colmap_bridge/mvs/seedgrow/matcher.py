@@ -39,6 +39,7 @@ class PairState:
     ref_valid: np.ndarray  # the rectified pixel comes from inside the original image
     tgt_valid: np.ndarray
     noise: float  # image noise sigma (grey levels) the thresholds are measured in
+    depth_range: tuple[float, float] | None  # the reference image's (near, far) mm, where the workspace has one
     z: np.ndarray | None = None  # rectified reference depth (mm), nan = none
     confidence: np.ndarray | None = None
     chi2: np.ndarray | None = None
@@ -69,27 +70,35 @@ def _prepare(views: WorkspaceViews, job: PairJob, options: SeedGrowOptions) -> P
         # a high-pass estimator far more than from the fits' residuals
         noise = 0.5 * sum(noise_sigma(v.image, background=options.background_level) for v in (pair.ref, pair.tgt))
     # patches use the valid samples they cover (kernels._sample_ok), so the masks stay as they are
-    state = PairState(job, pair, gy, pair.ref_valid, pair.tgt_valid, noise)
+    state = PairState(job, pair, gy, pair.ref_valid, pair.tgt_valid, noise, views.depth_range(job.frame, job.ref))
     state.stats["image_noise_sigma"] = round(float(noise), 3)
     return state
 
 
 def seed_pixels(state: PairState, options: SeedGrowOptions):
-    """Grid points of the seed volume seen by both cameras: their reference pixels and the
-    disparity range of the volume along each pixel's ray."""
+    """Seed candidates: reference pixels and the disparity range to search along each one's ray.
+
+    With a seed volume (the legacy box): its grid points seen by both cameras and the pixel lattice,
+    each searched over the box's depths along its ray. Without one (the default): the pixel lattice,
+    searched over the reference image's depth range, which import derives for any rig."""
     o = options
-    axes = [np.arange(lo, hi + 1e-9, o.seedspacing) for lo, hi in
-            ((o.seed_xmin, o.seed_xmax), (o.seed_ymin, o.seed_ymax), (o.seed_zmin, o.seed_zmax))]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     pair = state.pair
-    uv, z = pair.project_ref(grid)
-    uvt, zt = pair.project_tgt(grid)
     h, w = pair.shape
-    xi, yi = np.round(uv[:, 0]).astype(np.int64), np.round(uv[:, 1]).astype(np.int64)
-    xt, yt = np.round(uvt[:, 0]).astype(np.int64), np.round(uvt[:, 1]).astype(np.int64)
-    inside = (z > 0) & (zt > 0) & (xi >= 0) & (yi >= 0) & (xi < w) & (yi < h) & (xt >= 0) & (yt >= 0) & (xt < w) & (yt < h)
-    inside[inside] = state.ref_valid[yi[inside], xi[inside]] & state.tgt_valid[yt[inside], xt[inside]]
-    keys = yi[inside] * w + xi[inside]
+    box = o.seed_box()
+    keys = np.zeros(0, np.int64)
+    if box is not None:
+        axes = [np.arange(lo, hi + 1e-9, o.seedspacing) for lo, hi in zip(*box)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        uv, z = pair.project_ref(grid)
+        uvt, zt = pair.project_tgt(grid)
+        xi, yi = np.round(uv[:, 0]).astype(np.int64), np.round(uv[:, 1]).astype(np.int64)
+        xt, yt = np.round(uvt[:, 0]).astype(np.int64), np.round(uvt[:, 1]).astype(np.int64)
+        inside = (z > 0) & (zt > 0) & (xi >= 0) & (yi >= 0) & (xi < w) & (yi < h) & (xt >= 0) & (yt >= 0) & (xt < w) & (yt < h)
+        inside[inside] = state.ref_valid[yi[inside], xi[inside]] & state.tgt_valid[yt[inside], xt[inside]]
+        keys = yi[inside] * w + xi[inside]
+    elif state.depth_range is None:
+        raise WorkspaceError(f"{state.job.label}: no seed volume and no depth range for {pair.ref.name} "
+                             "(import writes one; or give seed_xmin..seed_zmax)", field="seed_xmin")
     if o.seed_pixel_step > 0:
         # a pixel lattice as well: the grid's projections thin out where the volume is deep (a
         # parallel pair's frustum), and a region the growth cannot reach needs a seed of its own
@@ -99,17 +108,24 @@ def seed_pixels(state: PairState, options: SeedGrowOptions):
         keys = np.concatenate([keys, ly[lattice] * w + lx[lattice]])
     keys = np.unique(keys)
     ys, xs = keys // w, keys % w
-    # depth interval of the seed box along each pixel's ray (slab intersection in world space)
     K = pair.K
     rays = np.stack([(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones(len(xs))], -1)
     dirs = rays @ pair.rect_from_world  # world direction per unit of rectified depth
-    lo = np.array([o.seed_xmin, o.seed_ymin, o.seed_zmin])
-    hi = np.array([o.seed_xmax, o.seed_ymax, o.seed_zmax])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (lo - pair.ref.centre) / dirs
-        t2 = (hi - pair.ref.centre) / dirs
-    near = np.nanmax(np.minimum(t1, t2), axis=1).clip(min=1.0)
-    far = np.nanmin(np.maximum(t1, t2), axis=1)
+    if box is not None:
+        # depth interval of the seed box along each pixel's ray (slab intersection in world space)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (box[0] - pair.ref.centre) / dirs
+            t2 = (box[1] - pair.ref.centre) / dirs
+        near = np.nanmax(np.minimum(t1, t2), axis=1).clip(min=1.0)
+        far = np.nanmin(np.maximum(t1, t2), axis=1)
+    else:
+        # the image's depths are along its own optical axis; rectified depth differs by the cosine
+        # between the two axes along each ray
+        along = dirs @ pair.ref.R[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            near, far = state.depth_range[0] / along, state.depth_range[1] / along
+        near = np.where(along > 0, near, np.inf).clip(min=1.0)
+        far = np.where(along > 0, far, 0.0)
     keep = far > near
     xs, ys, near, far = xs[keep], ys[keep], near[keep], far[keep]
     return xs, ys, pair.disparity_of_depth(far), pair.disparity_of_depth(near)
@@ -373,11 +389,13 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
 
 
 def match_pair(ref: View, tgt: View, options: SeedGrowOptions = SeedGrowOptions(), *,
-               cancel: CancelToken | None = None) -> PairState:
+               depth_range: tuple[float, float] | None = None, cancel: CancelToken | None = None) -> PairState:
     """Seed-and-grow on one pair of loaded views (any orientation), in memory: the state holds the
-    rectified reference depth ``z`` (use :func:`outputs.depth_on_pixels` for the view's grid)."""
+    rectified reference depth ``z`` (use :func:`outputs.depth_on_pixels` for the view's grid).
+    Seeds are searched over ``depth_range`` (near, far mm along the reference camera's axis, both
+    views' range) unless ``options`` gives a seed volume."""
     options.validate()
-    return match_frame(PairViews(ref, tgt), PairViews.FRAME, options, cancel=cancel)[0]
+    return match_frame(PairViews(ref, tgt, depth_range), PairViews.FRAME, options, cancel=cancel)[0]
 
 
 def write_frame(workspace: Path, states: list[PairState]) -> None:

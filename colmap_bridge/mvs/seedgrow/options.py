@@ -9,6 +9,8 @@ import re
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
+import numpy as np
+
 from ...errors import BridgeError
 from ...validation import at_least, check_fields, image_size, positive, require, size_or_none, within
 
@@ -17,17 +19,22 @@ LEGACY_NAMES = ("seed_xmin", "seed_xmax", "seed_ymin", "seed_ymax", "seed_zmin",
                 "growchi2sigmalimit")
 # Keys of the legacy file that belong to later stages (meshing, holes, smoothing): accepted, not used here.
 OTHER_STAGE_NAMES = ("maxedgelen", "ftype", "maxpatchdiameter")
+BOX_NAMES = ("seed_xmin", "seed_xmax", "seed_ymin", "seed_ymax", "seed_zmin", "seed_zmax")
+LEGACY_BOX_MM = 300.0  # the legacy system's seed volume, +- this on each axis
 
 
 @dataclass(frozen=True, kw_only=True)
 class SeedGrowOptions:
-    # Seed volume (world mm, the calibration's frame) and the spacing of its regular grid.
-    seed_xmin: float = -300.0
-    seed_xmax: float = 300.0
-    seed_ymin: float = -300.0
-    seed_ymax: float = 300.0
-    seed_zmin: float = -300.0
-    seed_zmax: float = 300.0
+    # Seed volume (world mm, the calibration's frame) and the spacing of its regular grid. All six
+    # None (the default): no box; seeds on the pixel lattice, each searched over its image's depth
+    # range in workspace.json (sparse points, else the rig's working volume), so any rig at any
+    # distance seeds. Any one given: a box, the others at the legacy system's +-300 mm.
+    seed_xmin: float | None = None
+    seed_xmax: float | None = None
+    seed_ymin: float | None = None
+    seed_ymax: float | None = None
+    seed_zmin: float | None = None
+    seed_zmax: float | None = None
     seedspacing: float = 80.0
     # (ours) seed candidates also on a lattice of reference pixels this far apart (px; 0 = the
     # legacy grid alone), each searched over the seed volume's depths along its ray
@@ -76,11 +83,24 @@ class SeedGrowOptions:
     left_right_max_diff: float = 1.0
     occlusion_margin: float = 3.0  # mm: the other pair's surface this much nearer means it cannot see the point
 
+    def seed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lower, upper) corners of the seed volume (world mm), or None: no box (the default)."""
+        given = [getattr(self, n) for n in BOX_NAMES]
+        if all(v is None for v in given):
+            return None
+        full = [LEGACY_BOX_MM * (1 if n.endswith("max") else -1) if v is None else v for n, v in zip(BOX_NAMES, given)]
+        return np.array(full[0::2], float), np.array(full[1::2], float)
+
     def validate(self) -> "SeedGrowOptions":
         check_fields(self)
-        for lo, hi in (("seed_xmin", "seed_xmax"), ("seed_ymin", "seed_ymax"), ("seed_zmin", "seed_zmax")):
-            require(getattr(self, lo) < getattr(self, hi), lo, f"a value below {hi} ({getattr(self, hi):g})",
-                    getattr(self, lo))
+        box = self.seed_box()
+        if box is not None:
+            for axis, name in enumerate("xyz"):
+                require(box[0][axis] < box[1][axis], f"seed_{name}min", f"a value below seed_{name}max ({box[1][axis]:g})",
+                        box[0][axis])
+        else:
+            require(self.seed_pixel_step > 0, "seed_pixel_step",
+                    "a lattice step > 0 px when no seed volume (seed_xmin..seed_zmax) is given", self.seed_pixel_step)
         positive(self, "seedspacing", "precisionlimit", "maxskewerror", "seedchi2sigmalimit", "growchi2sigmalimit",
                  "pixelsigma", "lsm_iterations")
         require(4 <= self.fixedpatchdiameter <= self.maxpatchdiameter, "fixedpatchdiameter",
@@ -100,6 +120,8 @@ class SeedGrowOptions:
 def _convert(name: str, kind: str, raw: str, *, file: Path | None = None):
     if kind == "int | None":  # a size; the legacy spelling of "no limit" is -1
         return size_or_none(_convert(name, "int", raw, file=file))
+    if kind == "float | None":
+        return _convert(name, "float", raw, file=file)
     try:
         if kind == "bool":
             if raw.lower() not in ("0", "1", "true", "false", "yes", "no", "on", "off"):

@@ -46,6 +46,9 @@ class WorkspaceViews:
     def image_name(self, frame: str, camera: str) -> str:
         return self.ws.image_name(frame, camera)
 
+    def depth_range(self, frame: str, camera: str) -> tuple[float, float] | None:
+        return self.ws.depth_range(self.image_name(frame, camera))
+
     def view(self, frame: str, camera: str) -> View:
         key = (frame, camera)
         if key not in self._cache:
@@ -59,7 +62,8 @@ class PairViews:
 
     FRAME = "pair"
 
-    def __init__(self, ref: View, tgt: View):
+    def __init__(self, ref: View, tgt: View, depth_range: tuple[float, float] | None = None):
+        self._depth_range = depth_range
         if ref.image is None or tgt.image is None:
             raise ValueError("PairViews needs views with their grey images loaded")
         self._views = {ref.camera or "ref": ref, tgt.camera or "tgt": tgt}
@@ -73,3 +77,6 @@ class PairViews:
 
     def view(self, frame: str, camera: str) -> View:
         return self._views[camera]
+
+    def depth_range(self, frame: str, camera: str) -> tuple[float, float] | None:
+        return self._depth_range
