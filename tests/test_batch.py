@@ -104,7 +104,7 @@ def test_two_workers_equal_the_sequential_run(batched, sequential):
     assert [f["name"] for f in doc["frames"]] == KEYS and "failed" not in doc
     assert len({f["worker"] for f in doc["frames"]}) == 2  # both workers took frames
     for f in doc["frames"]:
-        assert f["ran"] == ["import", "patchmatch", "fusion", "cleanup", "mesh", "report"]
+        assert f["ran"] == ["import", "hull", "patchmatch", "fusion", "cleanup", "mesh", "report"]
         assert f["quality"]["manifold"] and f["quality"]["fused_points"] > 1000
         assert set(f["timings"]["stages_s"]) == set(f["ran"]) and f["timings"]["total_s"] > 0
         u = f["usage"]

@@ -74,7 +74,7 @@ def test_output_layout_and_manifest(built):
     assert report["mesh"]["topology"]["manifold"] and "ground_truth" not in report
     params = json.loads((f / "params.json").read_text())
     assert params["options"]["patchmatch"]["max_image_size"] == SIZE and params["matchers"] == ["patchmatch"]
-    assert set(json.loads((f / "timings.json").read_text())["stages"]) == set(STAGES) - {"seedgrow"}
+    assert set(json.loads((f / "timings.json").read_text())["stages"]) == set(STAGES) - {"seedgrow", "carve"}  # carve runs only when named
     _no_temporaries(out)
 
 

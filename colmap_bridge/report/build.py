@@ -78,7 +78,8 @@ def _coverage(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, vert
                             "meshed_pct_of_matched": 100 * float((meshed & matched).sum() / max(matched.sum(), 1)),
                             "filled_pct_of_matched": 100 * float((meshed & ~matched).sum() / max(matched.sum(), 1))}
         if path.is_file():  # what of the subject's own pixels ends up matched and meshed (no truth needed)
-            stats[view.name] |= foreground_shares(foreground(grey), {m: maps[(view.name, m)] > 0 for m in matchers},
+            stats[view.name] |= foreground_shares(foreground(grey), {m: maps[(view.name, m)] > 0 for m in matchers
+                                                                         if (view.name, m) in maps},
                                                   meshed)
         pics[f"coverage {Path(view.name).stem}"] = pictures.coverage_picture(grey, matched, meshed)
     return stats, pics
