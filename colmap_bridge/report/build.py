@@ -62,12 +62,11 @@ def _depth_section(ws: DenseWorkspace, stereo: list[View], matchers: tuple[str, 
 def _coverage(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, vertices, faces) -> tuple[dict, dict]:
     stats, pics = {}, {}
     for view in stereo:
-        own = [maps[(view.name, m)] for m in matchers if (view.name, m) in maps]
+        # the matchers that cover this image (seed-and-grow covers paired cameras only)
+        own = {m: maps[(view.name, m)] > 0 for m in matchers if (view.name, m) in maps}
         if not own:
             continue
-        matched = np.zeros_like(own[0], dtype=bool)
-        for depth in own:
-            matched |= depth > 0
+        matched = np.logical_or.reduce(list(own.values()))
         h, w = matched.shape
         cam = view.scaled(w, h).calibrated()
         _, ids = rasterize(cam, vertices, faces, pixel_offset=0.0)
@@ -78,9 +77,7 @@ def _coverage(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, vert
                             "meshed_pct_of_matched": 100 * float((meshed & matched).sum() / max(matched.sum(), 1)),
                             "filled_pct_of_matched": 100 * float((meshed & ~matched).sum() / max(matched.sum(), 1))}
         if path.is_file():  # what of the subject's own pixels ends up matched and meshed (no truth needed)
-            stats[view.name] |= foreground_shares(foreground(grey), {m: maps[(view.name, m)] > 0 for m in matchers
-                                                                         if (view.name, m) in maps},
-                                                  meshed)
+            stats[view.name] |= foreground_shares(foreground(grey), own, meshed)
         pics[f"coverage {Path(view.name).stem}"] = pictures.coverage_picture(grey, matched, meshed)
     return stats, pics
 
