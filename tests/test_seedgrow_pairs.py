@@ -83,14 +83,12 @@ def test_defaults_seed_from_the_depth_range_alone(cones, horizontal):
     gives each image. The pair lies metres from the world origin, far outside any fixed box; it
     must match as well as with a box fitted to its frustum."""
     from colmap_bridge.mvs.seedgrow import match_pair
-    from colmap_bridge.mvs.seedgrow.outputs import depth_on_pixels
-    from tests.fixtures.stereo_pair import BASELINE, FOCAL
+    from tests.fixtures.stereo_pair import BASELINE, FOCAL, disparity_on
 
     ref, tgt, gt, nocc, d_range = cones
     near, far = FOCAL * BASELINE / d_range[1], FOCAL * BASELINE / d_range[0]
     state = match_pair(ref, tgt, depth_range=(near, far))
-    disparity = FOCAL * BASELINE / depth_on_pixels(ref, state.pair.R_ref, state.pair.K, state.z)
-    density, bad = score(disparity, gt, nocc)
+    density, bad = score(disparity_on(ref, state), gt, nocc)
     boxed = score(horizontal[0], gt, nocc)
     assert density >= boxed[0] - 0.01 and bad <= boxed[1] + 0.003, (density, bad, boxed)
     with pytest.raises(Exception, match="depth range"):
