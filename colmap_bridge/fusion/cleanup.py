@@ -22,16 +22,20 @@ class CleanupOptions:
     # its distance off their fitted plane (the classic mean-distance test alone also removes the
     # sparse but true points of surfaces seen at grazing angles: measured -6 % recall on the sample)
     outlier_std_ratio: float = 3.0
-    # and, for isolated points, their mean distance
-    isolated_std_ratio: float = 6.0
+    # and, for isolated points, their mean distance (0 = off, the default). Sparse is not wrong: on the
+    # issue variant at full size (benchmarks/bench_matrix.py) this test at 6 removed 1027 points of which
+    # 92.7 % lay within 0.5 mm of the truth and 6 beyond 2 mm, and cost 1.5 points of completeness, all on
+    # surface only one pair sees (its points are sparser: one pair's pixels, often one matcher's); floating
+    # clusters, which it cannot catch either, are meshing's small parts
+    isolated_std_ratio: float = 0.0
     voxel_mm: float = 0.0  # keep one point per voxel of this size (0 = off)
     normal_neighbours: int = 16  # plane fit over this many neighbours (0 = keep fusion's normals)
     chunk: int = 100_000
 
     def validate(self) -> "CleanupOptions":
         check_fields(self)
-        at_least(self, 0, "outlier_neighbours", "voxel_mm", "normal_neighbours")
-        positive(self, "outlier_std_ratio", "isolated_std_ratio", "chunk")
+        at_least(self, 0, "outlier_neighbours", "voxel_mm", "normal_neighbours", "isolated_std_ratio")
+        positive(self, "outlier_std_ratio", "chunk")
         require(self.normal_neighbours == 0 or self.normal_neighbours >= 3, "normal_neighbours",
                 "0 (keep fusion's normals) or at least 3 neighbours for a plane", self.normal_neighbours)
         return self
@@ -42,7 +46,8 @@ class CleanupOptions:
 
 def statistical_outliers(xyz: np.ndarray, k: int, std_ratio: float, isolated_ratio: float,
                          tree: cKDTree | None = None, chunk: int = 100_000) -> np.ndarray:
-    """(N,) bool: points unusually far off the plane of their k nearest neighbours, or unusually isolated."""
+    """(N,) bool: points unusually far off the plane of their k nearest neighbours, or (``isolated_ratio`` > 0)
+    unusually isolated."""
     if k <= 0 or len(xyz) <= k:
         return np.zeros(len(xyz), dtype=bool)
     tree = tree or cKDTree(xyz)
@@ -55,7 +60,10 @@ def statistical_outliers(xyz: np.ndarray, k: int, std_ratio: float, isolated_rat
         normal = _smallest_axis(nb - centre[:, None])
         off[s:s + chunk] = np.abs(np.einsum("ij,ij->i", xyz[s:s + chunk] - centre, normal))
         spread[s:s + chunk] = d[:, 1:].mean(axis=1)
-    return (off > off.mean() + std_ratio * off.std()) | (spread > spread.mean() + isolated_ratio * spread.std())
+    out = off > off.mean() + std_ratio * off.std()
+    if isolated_ratio > 0:
+        out |= spread > spread.mean() + isolated_ratio * spread.std()
+    return out
 
 
 def _smallest_axis(centred: np.ndarray) -> np.ndarray:
