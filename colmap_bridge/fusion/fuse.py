@@ -33,6 +33,9 @@ class FusionOptions:
     max_image_size: int | None = None  # must match the size the depth maps were computed at; None: full size
     link_all_views: bool = True  # let fusion test every stereo view against every other (see workspace.py)
     combine: CombineOptions = field(default_factory=CombineOptions)
+    # pixels a matcher that cross-checks its own pair (seed-and-grow) matched and fusion left out come
+    # back as points where their neighbours agree (fusion/unfused.py): surface only one pair sees
+    keep_pair_checked: bool = True
     # COLMAP fuses images in parallel tasks whose results vary in order and grouping run to run; one
     # thread makes fusion deterministic, so an unchanged rerun skips the stages after it
     num_threads: int = 1
@@ -84,6 +87,36 @@ def _support(cloud: FusedCloud, fws: FusionWorkspace) -> dict[str, int]:
     return out
 
 
+def _restore_pair_checked(workspace: Path, fws: FusionWorkspace, cloud: FusedCloud,
+                          options: FusionOptions) -> tuple[FusedCloud, dict]:
+    """fusion/unfused.py over the maps fusion took (after the combine rules) of the matchers that
+    cross-check their own pair."""
+    from ..mvs.registry import matcher as registered
+    from ..mvs.seedgrow.views import pair_jobs
+    from ..workspace.maps import map_path, read_map
+    from .sources import SourceMaps, load_source
+    from .unfused import restore_pair_checked
+
+    ws = DenseWorkspace(workspace)
+    maps = {}
+    for vname in fws.names:
+        m, real = fws.matcher_of[vname], fws.real_name[vname]
+        if not registered(m).writes_confidence or registered(m).fallback:
+            continue
+        maps[(real, m)] = SourceMaps(read_map(map_path(fws.path, vname, "geometric")),
+                                     read_map(map_path(fws.path, vname, "geometric", "normal")),
+                                     load_source(ws, real, m).confidence)
+    if not maps:
+        return cloud, {}
+    partners = {}
+    for job in pair_jobs(ws):
+        a, b = ws.image_name(job.frame, job.ref), ws.image_name(job.frame, job.tgt)
+        partners[a], partners[b] = b, a
+    return restore_pair_checked(ws, cloud, maps, partners, max_depth_error=options.max_depth_error,
+                                match_error_px=options.max_reproj_error,
+                                min_confidence=options.combine.override_confidence)
+
+
 def fuse(workspace: str | Path, matchers: tuple[str, ...], options: FusionOptions = FusionOptions(), *,
          scratch_dir: str | Path | None = None, cancel: CancelToken | None = None,
          keep_workspace: str | Path | None = None) -> tuple[FusedCloud, dict]:
@@ -109,6 +142,9 @@ def fuse(workspace: str | Path, matchers: tuple[str, ...], options: FusionOption
         cloud = read_fused(raw)
         stats = dict(fws.stats) | _support(cloud, fws) | {"fused_points": len(cloud)}
         cloud = _remap_visibility(cloud, fws.index_map)
+        if options.keep_pair_checked:
+            cloud, restored = _restore_pair_checked(workspace, fws, cloud, options)
+            stats["pair_checked_points"] = sum(restored.values())
         if keep_workspace:
             shutil.rmtree(keep_workspace, ignore_errors=True)
             shutil.move(str(fws.path), str(keep_workspace))
