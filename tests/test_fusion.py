@@ -177,3 +177,33 @@ def test_fusion_is_deterministic_and_files_round_trip(matched, clouds, tmp_path)
 def test_fusion_options_reach_colmap():
     o = replace(FusionOptions(), min_num_pixels=3, max_reproj_error=1.5).colmap()
     assert o.min_num_pixels == 3 and o.max_reproj_error == 1.5 and FusionOptions().colmap().min_num_pixels == 2
+
+
+def test_pair_checked_pixels_without_a_partner_map_come_back_on_the_true_surface(matched, truth, tmp_path):
+    """Surface only one pair sees, where the partner's map holds nothing (its pixel shows a neighbouring
+    point or a hole, as beside a self-occlusion): fusion alone has no second pixel and drops it; the
+    pair's own cross-check (seed-and-grow's) brings it back, on the true surface, and a confident but
+    wrong single pixel (a speck) stays out."""
+    ws = shutil.copytree(matched, tmp_path / "ws")
+    d = DenseWorkspace(ws)
+    rng = np.random.default_rng(1)
+    for frame, images in d.meta.frames.items():
+        for a, b in d.meta.pairs:
+            ref, tgt = d.image_name(frame, a), d.image_name(frame, b)
+            d.write_map(tgt, "seedgrow", np.zeros_like(d.read_map(tgt, "seedgrow")))  # the partner: nothing
+            depth, conf = d.read_map(ref, "seedgrow"), d.read_map(ref, "seedgrow", "confidence")
+            speck = (depth > 0) & (rng.random(depth.shape) < 0.01)
+            # 8-20 mm: 2-5 pixels of disparity at this size (a pixel spans 1.2 mm of skin, the pair's
+            # rays meet at 17 degrees), what the disparity-gradient rule can tell from the surface
+            depth[speck] += rng.uniform(8, 20, speck.sum()) * rng.choice([-1, 1], speck.sum())
+            conf[speck] = 0.95
+            d.write_map(ref, "seedgrow", depth)
+            d.write_map(ref, "seedgrow", conf, "confidence")
+    opts = FusionOptions(max_image_size=SIZE)
+    without, _ = fuse(ws, ("seedgrow",), replace(opts, keep_pair_checked=False))
+    restored, stats = fuse(ws, ("seedgrow",), opts)
+    assert stats["pair_checked_points"] > 1000, stats
+    assert (len(without) == 0 or _kept(without, truth) < 10) and _kept(restored, truth) > 85
+    v, f, views, _ = truth
+    s = score_points(restored.xyz, v, f, tolerance_mm=TOL, gt_visible_faces=views >= 2)
+    assert s.precision_pct > 99.5 and s.accuracy_mm < 0.25, s

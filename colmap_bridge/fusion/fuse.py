@@ -87,6 +87,12 @@ def _support(cloud: FusedCloud, fws: FusionWorkspace) -> dict[str, int]:
     return out
 
 
+# neighbouring pixels of one visible surface differ by less than a pixel of disparity per pixel apart
+# (the disparity-gradient limit of binocular matching: steeper, the surface would hide part of itself
+# from one camera of the pair); a pixel whose neighbours all jump by more is a wrong match
+PAIR_MATCH_ERROR_PX = 1.0
+
+
 def _restore_pair_checked(workspace: Path, fws: FusionWorkspace, cloud: FusedCloud,
                           options: FusionOptions) -> tuple[FusedCloud, dict]:
     """fusion/unfused.py over the maps fusion took (after the combine rules) of the matchers that
@@ -113,7 +119,7 @@ def _restore_pair_checked(workspace: Path, fws: FusionWorkspace, cloud: FusedClo
         a, b = ws.image_name(job.frame, job.ref), ws.image_name(job.frame, job.tgt)
         partners[a], partners[b] = b, a
     return restore_pair_checked(ws, cloud, maps, partners, max_depth_error=options.max_depth_error,
-                                match_error_px=options.max_reproj_error,
+                                match_error_px=PAIR_MATCH_ERROR_PX,
                                 min_confidence=options.combine.override_confidence)
 
 

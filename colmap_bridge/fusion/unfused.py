@@ -15,9 +15,10 @@ only matchers that cross-check their own pair, ``writes_confidence`` in mvs/regi
 A pixel comes back when no fused point projects into its 3x3 neighbourhood at its depth (within
 fusion's own relative depth limit), its confidence is at least the combine rule's
 ``override_confidence`` (the level at which the matcher's word already outvotes PatchMatch), and
-it is not alone: at least half of its 8 neighbours carry a depth within the depth noise the pair's
-geometry predicts (a match error of ``max_reproj_error`` pixels along the pair's baseline; one
-wrong disparity is a speck, a true surface a patch). Outliers among them are the cleanup's to
+it is not alone: at least half of its 8 neighbours carry a depth within what one pixel of disparity
+means for the pair's geometry at that point (the disparity-gradient limit: neighbours on one visible
+surface differ by less than a pixel of disparity; one wrong disparity is a speck, a true surface a
+patch). Outliers among them are the cleanup's to
 remove (off their neighbours' plane), as for every fused point.
 """
 from __future__ import annotations
