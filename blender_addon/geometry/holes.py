@@ -18,10 +18,12 @@ from . import topology
 from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .fairing import WEIGHTS, fair
 from .height_patch import height_problem, hole_frame, is_height_field, lift
+from .rim import RimEdits, edit_rims
 from .refine import DENSITY, _rekey, delaunay_flips, improve_patches, refine_patches, tangential_relaxation
 from .triangulate import triangulate_holes
 
 PLANAR_RELAXATION_ROUNDS = 4  # in-plane smoothing and Delaunay swaps after the planar remeshing
+USE_RIM_SIZE = False
 
 
 class OuterBorder(str, Enum):
@@ -51,6 +53,9 @@ class HoleOptions:
     # patch holes whose surroundings are a height field in their plane (most scan holes; the
     # others are patched in space)
     planar: bool = True
+    # merge and split rim vertices where the rim's own shape rules out good triangles (.rim); the
+    # scanned surface stays (splits lie in their faces, merges within 0.2 % of the edge length)
+    edit_rims: bool = True
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
     def __post_init__(self):
@@ -95,6 +100,7 @@ class HoleReport:
     borders: list[LoopStats] = field(default_factory=list)
     holes: list[HoleRecord] = field(default_factory=list)
     fairing_iterations: int = 0
+    rim: RimEdits = field(default_factory=RimEdits)  # the rim edits before filling (.rim)
 
     @property
     def holes_found(self) -> int:
@@ -113,7 +119,7 @@ class HoleReport:
                 "filled": len(self.filled), "skipped": len(self.skipped),
                 "new_vertices": sum(h.new_vertices for h in self.holes),
                 "new_faces": sum(h.new_faces for h in self.holes),
-                "fairing_iterations": self.fairing_iterations,
+                "fairing_iterations": self.fairing_iterations, "rim": self.rim.to_dict(),
                 "borders": [b.to_dict() for b in self.borders],
                 "holes": [h.to_dict() for h in self.holes]}
 
@@ -196,25 +202,14 @@ class _MeshIndex:
         return exists
 
 
-def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Progress | None = None):
-    """Fill the holes of a triangle mesh, leaving its outer border open.
-
-    vertices : (n, 3) float, mm. faces : (m, 3) int triangles.
-    progress : optional callable(fraction 0..1, message) called between stages; returning False
-        stops the work with :class:`~..errors.Cancelled` (nothing is changed, inputs are never modified).
-    Returns (vertices (n + k, 3) float64 with new vertices appended, faces (m + j, 3) int64 with
-    new triangles appended, HoleReport). Inputs are not modified.
-    """
-    options = options or HoleOptions()
-    step = checked(progress, "hole filling")
-    vertices, faces = topology.as_mesh(vertices, faces)
+def _holes_to_fill(vertices, faces, options: HoleOptions, report: HoleReport):
+    """Boundary loops, the outer border(s) and the holes to fill: (loops, [(record, loop)])."""
     n = len(vertices)
-    report = HoleReport()
-    step(0.0, "finding boundary loops")
     loops = find_boundary_loops(faces, n)
     report.loops_found = len(loops)
+    report.holes, report.borders = [], []
     if not loops:
-        return vertices, faces, report
+        return loops, []
     stats = [loop_stats(vertices, l) for l in loops]
     borders = _borders(loops, stats, faces, n, options)
     report.borders = [stats[i] for i in sorted(borders)]
@@ -226,11 +221,62 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
         report.holes.append(record)
         if not record.reason:
             todo.append((record, loop))
+    return loops, todo
+
+
+def _target_lengths(index: "_MeshIndex", options: HoleOptions) -> np.ndarray:
+    target = index.mean_edge
+    return target if options.maxedgelen is None else np.minimum(target, options.maxedgelen)
+
+
+def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Progress | None = None,
+               editable_faces=None):
+    """Fill the holes of a triangle mesh, leaving its outer border open.
+
+    vertices : (n, 3) float, mm. faces : (m, 3) int triangles.
+    progress : optional callable(fraction 0..1, message) called between stages; returning False
+        stops the work with :class:`~..errors.Cancelled` (nothing is changed, inputs are never modified).
+    editable_faces : optional (m,) bool, the faces the rim edits may touch (default all; with
+        ``options.edit_rims`` False none).
+    Returns (vertices, faces, HoleReport); inputs are not modified. The scanned surface is kept:
+    the input's vertices are the first n rows, unmoved. Faces are the input's in order, except
+    where the rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge are left
+    out, merged or split faces are rewritten in place, further pieces of split faces follow;
+    then the split vertices follow the input's. The holes' new vertices and triangles come last,
+    one contiguous range per hole (HoleRecord.first_vertex / first_face). Without rim edits
+    (``report.rim.edited`` False) the input's faces are an unchanged prefix.
+    """
+    options = options or HoleOptions()
+    step = checked(progress, "hole filling")
+    vertices, faces = topology.as_mesh(vertices, faces)
+    report = HoleReport()
+    step(0.0, "finding boundary loops")
+    loops, todo = _holes_to_fill(vertices, faces, options, report)
+    report.rim = RimEdits(n_vertices=len(vertices), n_faces=len(faces))
     if not todo:
         return vertices, faces, report
-
-    step(0.1, f"triangulating {len(todo)} holes")
     index = _MeshIndex(vertices, faces)
+    rim_size = None
+    if options.edit_rims:
+        step(0.05, "editing rims")
+        editable = np.ones(len(faces), bool) if editable_faces is None else np.asarray(editable_faces, bool)
+        if editable.shape != (len(faces),):
+            raise ValueError(f"editable_faces has shape {editable.shape} but expected ({len(faces)},)")
+        edited_v, edited_f, rim_size, edits = edit_rims(vertices, faces, [l for _, l in todo], loops,
+                                                        _target_lengths(index, options), editable)
+        report.rim = edits
+        if edits.edited:
+            vertices, faces = edited_v, edited_f
+            loops, todo = _holes_to_fill(vertices, faces, options, report)
+            if not todo:
+                return vertices, faces, report
+            index = _MeshIndex(vertices, faces)
+    return _fill(vertices, faces, index, todo, options, step, report, rim_size if USE_RIM_SIZE else None)
+
+
+def _fill(vertices, faces, index: "_MeshIndex", todo, options: HoleOptions, step, report: HoleReport, rim_size):
+    n = len(vertices)
+    step(0.1, f"triangulating {len(todo)} holes")
     in_any_loop = np.zeros(n, bool)
     for _, loop in todo:
         in_any_loop[loop] = True
@@ -247,7 +293,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
         if members:
             batches.append((members, _patch_batch(vertices, faces, index, [todo[h][1] for h in members],
                                                   [frames[h] for h in members] if kind else None, options, step,
-                                                  report)))
+                                                  report, rim_size)))
     # loop copies of every batch first, then every batch's new vertices
     n_loop = sum(len(b.loop_vertices) for _, b in batches)
     points = [b.points[:len(b.loop_vertices)] for _, b in batches] + [b.points[len(b.loop_vertices):]
@@ -309,7 +355,7 @@ class _Batch:
 
 
 def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: HoleOptions, step,
-                 report: HoleReport) -> _Batch:
+                 report: HoleReport, rim_size=None) -> _Batch:
     """Triangulate, refine and shape the patches of ``loops``: in each hole's plane when ``frames``
     are given (:mod:`.height_patch`), else in space (refinement and fairing of 3D positions)."""
     n = len(vertices)
@@ -326,9 +372,9 @@ def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: H
     triangulations = triangulate_holes(inputs, options.max_triangulation_loop)
     for h, (loop, tris) in enumerate(zip(loops, triangulations)):
         points.append(inputs[h][0])
-        target = index.mean_edge[loop]
-        if options.maxedgelen is not None:
-            target = np.minimum(target, options.maxedgelen)
+        target = _target_lengths(index, options)[loop]
+        if rim_size is not None:
+            target = np.minimum(target, rim_size[loop])  # graded along edited rims (.rim)
         sigma.append(target)
         patch_faces.append(tris + offset)
         i, k = np.nonzero(np.triu(chords[h]))
