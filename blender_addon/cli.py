@@ -207,14 +207,15 @@ def _load_targets(args: argparse.Namespace) -> list:
 
 def _run_ply_step(args: argparse.Namespace, step: str, work) -> int:
     """A .ply to a .ply without Blender: ``work(vertices_mm, faces) -> (vertices, faces, source,
-    moved, report)``; the output keeps every vertex property of the input (see io.ply_mesh)."""
+    moved, report[, between])`` (``between``: see io.ply_mesh.carry); the output keeps every
+    vertex property of the input (see io.ply_mesh)."""
     from .blender.mesh_steps import StepRun
     from .export.atomic import write_bytes
     from .io.ply_mesh import carry, ply_mesh_bytes, read_ply_mesh
 
     mesh = read_ply_mesh(args.input)
-    out_v, out_f, source, moved, report = work(mesh.positions, mesh.faces)
-    result = carry(mesh, out_v, out_f, source, moved=moved)
+    out_v, out_f, source, moved, report, *between = work(mesh.positions, mesh.faces)
+    result = carry(mesh, out_v, out_f, source, moved=moved, between=between[0] if between else None)
     saved = write_bytes(args.output.resolve(), ply_mesh_bytes(result, (f"colmap-bridge {args.command}",)))
     run = StepRun(step)
     run.add(args.input.stem, 1.0, report)
@@ -316,10 +317,15 @@ def run_fill_holes(args: argparse.Namespace) -> int:
         import numpy as np
 
         from .geometry import fill_holes
+        from .geometry.topology import remove_unused_vertices
 
         out_v, out_f, report = fill_holes(vertices, faces, options, progress=console)
         source = np.concatenate([np.arange(len(vertices)), np.full(len(out_v) - len(vertices), -1)])
-        return out_v, out_f, source, False, report
+        split = len(vertices) + np.arange(len(report.rim.split_t))
+        # vertices the rim merges left unused are dropped (the others keep their order)
+        out_v, out_f, remap = remove_unused_vertices(out_v, out_f)
+        between = (remap[split], report.rim.split_edges[:, 0], report.rim.split_edges[:, 1], report.rim.split_t)
+        return out_v, out_f, source[remap >= 0], False, report, between
 
     return _run_mesh_step(args, lambda objects: FillHolesJob(objects, options).run(console).apply(), "fill_holes",
                           arrays)

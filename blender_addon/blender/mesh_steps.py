@@ -17,7 +17,7 @@ from ..geometry import CleanupOptions, HoleOptions, HoleReport, fill_holes
 from ..options import SmoothSettings
 from ..progress import Progress, part
 from .jobs import BackgroundJob
-from .mesh_ops import apply_filled, clean_object, mm_arrays, mm_per_unit_of, smooth_object
+from .mesh_ops import apply_filled, clean_object, editable_faces, mm_arrays, mm_per_unit_of, smooth_object
 
 REPORT_PROPERTY = "colmap_bridge_{step}"
 REPORT_TEXT = "colmap_bridge_{step}.json"
@@ -95,19 +95,20 @@ class FillHolesJob(BackgroundJob):
     def __init__(self, objects: list[bpy.types.Object], options: HoleOptions):
         super().__init__()
         self.options = options
-        self.inputs = [(obj.name, *mm_arrays(obj)) for obj in objects]
+        self.inputs = [(obj.name, *mm_arrays(obj), editable_faces(obj)) for obj in objects]
         self.results: list[tuple[str, float, int, np.ndarray, np.ndarray, HoleReport]] = []
 
     def work(self, step) -> None:
         count = len(self.inputs)
-        for i, (name, vertices, faces, scale) in enumerate(self.inputs):
+        for i, (name, vertices, faces, scale, editable) in enumerate(self.inputs):
             per_object = part(step, i / count, (i + 1) / count, f"{name}: ")
-            out_v, out_f, report = fill_holes(vertices, faces, self.options, progress=per_object)
+            out_v, out_f, report = fill_holes(vertices, faces, self.options, progress=per_object,
+                                              editable_faces=editable)
             self.results.append((name, scale, len(faces), out_v, out_f, report))
 
     def apply(self) -> StepRun:
         run = StepRun("fill_holes")
         for name, scale, n_faces, out_v, out_f, report in self.results:
-            apply_filled(bpy.data.objects[name], n_faces, out_v, out_f, scale)
+            apply_filled(bpy.data.objects[name], n_faces, out_v, out_f, scale, report.rim)
             run.add(name, scale, report)
         return run

@@ -30,7 +30,7 @@ from . import topology
 MERGE_RATIO = 0.35  # a fill triangle on a rim edge this short against its neighbours has an angle near 20 deg
 SURFACE_TOLERANCE = 2e-3  # of the local edge length: 2 um at 1 mm triangles, far below a scan's noise
 GRADING = 0.5  # target edge lengths along the rim grow by at most this much per mm of rim from a short edge
-SPLIT_OVER = 1.5  # rim edges longer than this many local target lengths are split
+SPLIT_OVER = 3.0  # rim edges longer than this many graded target lengths are split (measured: more splits, more fill triangles under 20 deg)
 MAX_FLIP_COS = 0.5  # a merge may turn a moved face's normal by at most 60 degrees
 
 

@@ -119,7 +119,7 @@ def _header_text(path: Path, size: int) -> str:
 
 
 def carry(mesh: PlyMesh, positions: np.ndarray, faces: np.ndarray, source: np.ndarray, *,
-          moved: bool) -> PlyMesh:
+          moved: bool, between: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None) -> PlyMesh:
     """The output mesh of a step with the input's vertex layout.
 
     positions (k,3) float64 and faces (f,3) are the step's result; source (k,) the input vertex
@@ -127,20 +127,40 @@ def carry(mesh: PlyMesh, positions: np.ndarray, faces: np.ndarray, source: np.nd
     normal is recomputed; otherwise only new vertices get computed normals. Normals keep the
     input's convention (inward or outward of the winding); values of new vertices other than
     positions and normals are interpolated from the vertices around them (harmonic over the new
-    triangles) and rounded for integer properties.
+    triangles) and rounded for integer properties. ``between`` (output vertices, input vertices
+    a and b, fractions t): vertices on the input's edges (hole filling's rim splits), whose values,
+    normals included, are interpolated along their edge and stay as given.
     """
     source = np.asarray(source, dtype=np.int64)
     out = np.zeros(len(positions), mesh.vertex.dtype)
     old = source >= 0
     out[old] = mesh.vertex[source[old]]
-    new = np.flatnonzero(~old)
     names = mesh.vertex.dtype.names
+    known = old.copy()
+    if between is not None and len(between[0]):
+        at, a, b, t = between
+        for name in names:
+            if name in "xyz":
+                continue
+            kind = mesh.vertex.dtype[name]
+            mixed = (1 - t) * mesh.vertex[name][a].astype(np.float64) + t * mesh.vertex[name][b]
+            if kind.kind in "iu":
+                info = np.iinfo(kind)
+                mixed = np.clip(np.round(mixed), info.min, info.max)
+            out[name][at] = mixed.astype(kind)
+        if set(NORMALS) <= set(names):
+            nrm = np.stack([out[c][at] for c in NORMALS], axis=1).astype(np.float64)
+            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+            for axis, name in enumerate(NORMALS):
+                out[name][at] = nrm[:, axis]
+        known[at] = True
+    new = np.flatnonzero(~known)
     rest = [n for n in names if n not in "xyz" and n not in NORMALS]
     if rest and len(new):
         values = np.zeros((len(positions), len(rest)))
         for c, name in enumerate(rest):
-            values[old, c] = mesh.vertex[name][source[old]]
-        is_new = ~old
+            values[known, c] = out[name][known]
+        is_new = ~known
         around = faces[is_new[faces].any(axis=1)]  # the Laplace rows of new vertices need only these
         filled = harmonic_fill(values, around, new)
         for c, name in enumerate(rest):
@@ -159,7 +179,7 @@ def carry(mesh: PlyMesh, positions: np.ndarray, faces: np.ndarray, source: np.nd
             agree = np.einsum("ij,ij->i", computed[old], given[source[old]])
             if agree.sum() < 0:  # the file's normals point against its winding's
                 computed = -computed
-        redo = np.ones(len(positions), bool) if moved else ~old
+        redo = np.ones(len(positions), bool) if moved else ~known
         for axis, name in enumerate(NORMALS):
             out[name][redo] = computed[redo, axis]
     return PlyMesh(vertex=out, faces=np.asarray(faces, dtype=np.int64), index_name=mesh.index_name,
