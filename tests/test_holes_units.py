@@ -205,3 +205,94 @@ def test_harmonic_fill_blends_rim_values_into_a_patch():
     # a linear ramp on the rim stays (close to) linear inside: red follows x, the rest is constant
     assert np.allclose(filled[new, 1:], [0.5, 0.0, 1.0])
     assert np.abs(filled[new, 0] - out_v[new, 0] / 11.0).max() < 0.05
+
+
+def rim_scan(long_run: int = 2):
+    """A curved grid with a 6 mm square hole whose rim has a straight edge ``long_run + 1`` mm long
+    (its inner rim vertices merged away by hand) and, across the hole, a rim edge 0.02 mm long (a
+    rim face split by hand at 2 % of its edge): (vertices, faces, the tiny edge's extra vertex)."""
+    v, f = grid_with_square_hole(25, (9, 15))
+    v[:, 2] = 0.02 * (v[:, 0] - 12) ** 2
+    loop = min(find_boundary_loops(f, len(v)), key=len)
+    L = len(loop)
+    step = np.roll(v[loop], -1, axis=0) - v[loop]
+    straight = [i for i in range(L) if all(np.allclose(step[(i + k) % L], step[i]) for k in range(long_run + 1))
+                and np.isclose(np.linalg.norm(step[i]), 1.0)]
+    i = straight[0]
+    for k in range(1, long_run + 1):
+        f = np.where(f == loop[(i + k) % L], loop[i], f)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    loop = min(find_boundary_loops(f, len(v)), key=len)
+    p, q = loop[len(loop) // 2], loop[len(loop) // 2 + 1]
+    k = np.flatnonzero(((f == p) | (f == q)).sum(axis=1) == 2)[0]
+    a, b, c = np.roll(f[k], -list(f[k]).index(p) if f[k][(list(f[k]).index(p) + 1) % 3] == q else -list(f[k]).index(q))
+    s = len(v)
+    v = np.vstack([v, v[a] + 0.02 * (v[b] - v[a])])
+    f = np.vstack([np.delete(f, k, axis=0), [a, s, c], [s, b, c]])
+    return v, f, s
+
+
+def _edited_faces(out_f, report):
+    return out_f[:report.filled[0].first_face] if report.filled else out_f
+
+
+def test_rim_splits_leave_the_scanned_surface_exactly_as_it_was():
+    from colmap_bridge.evaluate.distance import MeshDistance, sample_surface
+
+    v, f, _ = rim_scan()
+    out_v, out_f, report = fill_holes(v, f)
+    rim = report.rim
+    assert len(rim.split_t) >= 1, rim.to_dict()  # the 3 mm rim edge is cut near the 1 mm the rim has
+    assert np.array_equal(out_v[:len(v)], v)  # original vertices unmoved
+    # every split vertex is the point of its edge at its fraction
+    at = len(v) + np.arange(len(rim.split_t))
+    a, b, t = v[rim.split_edges[:, 0]], v[rim.split_edges[:, 1]], rim.split_t[:, None]
+    assert np.all((t > 0) & (t < 1)) and np.abs(out_v[at] - ((1 - t) * a + t * b)).max() < 1e-12
+    # each piece of a split face lies in that face's plane and the pieces tile it
+    edited = _edited_faces(out_f, report)
+    source = rim.face_source()
+    assert len(source) == len(edited)
+    split_faces = np.unique(rim.piece_of)
+    for face in split_faces:
+        pieces = edited[source == face]
+        normal = topology.face_normals(v, f[face:face + 1])[0]
+        assert np.abs((out_v[pieces] - v[f[face, 0]]) @ normal).max() < 1e-12
+        assert topology.face_areas(out_v, pieces).sum() == pytest.approx(topology.face_areas(v, f[face:face + 1])[0],
+                                                                         rel=1e-12)
+        assert np.all(topology.face_normals(out_v, pieces) @ normal > 1 - 1e-12)
+    # faces neither edited nor removed are the input's rows, in order
+    untouched = ~np.isin(source, np.r_[rim.changed_faces, rim.piece_of])
+    assert np.array_equal(edited[untouched], f[source[untouched]])
+    # both ways, the edited scan and the input are the same surface (the merge's sliver aside)
+    without_merge = ~np.isin(np.arange(len(f)), np.r_[rim.changed_faces, rim.removed_faces]) | np.isin(
+        np.arange(len(f)), rim.piece_of)
+    there, _ = sample_surface(v, f[without_merge], 0.1)
+    assert MeshDistance(out_v, edited).query(there).max() < 1e-9
+    back, _ = sample_surface(out_v, edited, 0.1)
+    assert MeshDistance(v, f).query(back).max() <= rim.surface_change_mm + 1e-9
+
+
+def test_a_tiny_rim_edge_is_merged_and_its_needle_goes():
+    v, f, tiny = rim_scan()
+    out_v, out_f, report = fill_holes(v, f)
+    merged = report.rim.merged
+    assert tiny in merged[:, 0] or tiny in merged[:, 1], report.rim.to_dict()
+    assert report.rim.surface_change_mm <= 2e-3 * 1.0  # SURFACE_TOLERANCE of the 1 mm edges
+    assert len(report.rim.removed_faces) == len(merged)  # one face between each merged pair
+    gone = merged[:, 0]
+    assert not np.isin(gone, out_f).any()  # the movers are left unused, every other vertex stays
+    new = out_f[report.filled[0].first_face:]
+    assert len(find_boundary_loops(out_f, len(out_v))) == 1
+    assert topology.triangle_min_angles(out_v, new).min() >= 20
+    # keeping the rim as it is, the 0.02 mm edge forces a needle
+    kept_v, kept_f, kept = fill_holes(v, f, HoleOptions(edit_rims=False))
+    assert not kept.rim.edited and np.array_equal(kept_f[:len(f)], f)
+    assert topology.triangle_min_angles(kept_v, kept_f[len(f):]).min() < 5
+
+
+def test_rim_edits_respect_the_faces_they_may_not_touch():
+    v, f, tiny = rim_scan()
+    out_v, out_f, report = fill_holes(v, f, editable_faces=np.zeros(len(f), bool))
+    assert not report.rim.edited and np.array_equal(out_f[:len(f)], f)
+    with pytest.raises(ValueError, match="editable_faces"):
+        fill_holes(v, f, editable_faces=np.zeros(3, bool))

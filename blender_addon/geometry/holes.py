@@ -23,7 +23,6 @@ from .refine import DENSITY, _rekey, delaunay_flips, improve_patches, refine_pat
 from .triangulate import triangulate_holes
 
 PLANAR_RELAXATION_ROUNDS = 4  # in-plane smoothing and Delaunay swaps after the planar remeshing
-USE_RIM_SIZE = False
 
 
 class OuterBorder(str, Enum):
@@ -256,13 +255,12 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
     if not todo:
         return vertices, faces, report
     index = _MeshIndex(vertices, faces)
-    rim_size = None
     if options.edit_rims:
         step(0.05, "editing rims")
         editable = np.ones(len(faces), bool) if editable_faces is None else np.asarray(editable_faces, bool)
         if editable.shape != (len(faces),):
             raise ValueError(f"editable_faces has shape {editable.shape} but expected ({len(faces)},)")
-        edited_v, edited_f, rim_size, edits = edit_rims(vertices, faces, [l for _, l in todo], loops,
+        edited_v, edited_f, edits = edit_rims(vertices, faces, [l for _, l in todo], loops,
                                                         _target_lengths(index, options), editable)
         report.rim = edits
         if edits.edited:
@@ -271,10 +269,10 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
             if not todo:
                 return vertices, faces, report
             index = _MeshIndex(vertices, faces)
-    return _fill(vertices, faces, index, todo, options, step, report, rim_size if USE_RIM_SIZE else None)
+    return _fill(vertices, faces, index, todo, options, step, report)
 
 
-def _fill(vertices, faces, index: "_MeshIndex", todo, options: HoleOptions, step, report: HoleReport, rim_size):
+def _fill(vertices, faces, index: "_MeshIndex", todo, options: HoleOptions, step, report: HoleReport):
     n = len(vertices)
     step(0.1, f"triangulating {len(todo)} holes")
     in_any_loop = np.zeros(n, bool)
@@ -293,7 +291,7 @@ def _fill(vertices, faces, index: "_MeshIndex", todo, options: HoleOptions, step
         if members:
             batches.append((members, _patch_batch(vertices, faces, index, [todo[h][1] for h in members],
                                                   [frames[h] for h in members] if kind else None, options, step,
-                                                  report, rim_size)))
+                                                  report)))
     # loop copies of every batch first, then every batch's new vertices
     n_loop = sum(len(b.loop_vertices) for _, b in batches)
     points = [b.points[:len(b.loop_vertices)] for _, b in batches] + [b.points[len(b.loop_vertices):]
@@ -355,7 +353,7 @@ class _Batch:
 
 
 def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: HoleOptions, step,
-                 report: HoleReport, rim_size=None) -> _Batch:
+                 report: HoleReport) -> _Batch:
     """Triangulate, refine and shape the patches of ``loops``: in each hole's plane when ``frames``
     are given (:mod:`.height_patch`), else in space (refinement and fairing of 3D positions)."""
     n = len(vertices)
@@ -373,8 +371,6 @@ def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: H
     for h, (loop, tris) in enumerate(zip(loops, triangulations)):
         points.append(inputs[h][0])
         target = _target_lengths(index, options)[loop]
-        if rim_size is not None:
-            target = np.minimum(target, rim_size[loop])  # graded along edited rims (.rim)
         sigma.append(target)
         patch_faces.append(tris + offset)
         i, k = np.nonzero(np.triu(chords[h]))

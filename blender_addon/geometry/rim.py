@@ -10,10 +10,11 @@ fix such rims without changing the scanned surface:
   where every moved face stays within ``SURFACE_TOLERANCE`` x the local edge length of its old
   plane (the measured change is reported), the faces keep their facing and the merge keeps the
   mesh manifold. The kept vertex keeps its position; the mover is left unused.
-* **split**: a rim edge longer than its neighbours allow (target sizes grow along the rim by
-  at most ``GRADING`` per unit of arc from the shortest rim edges) gets vertices on it, and its
-  face becomes a fan from the opposite corner: the pieces lie in the face's plane, so the
-  surface is exactly the same. Split vertices are points of the edge (a, b) at a fraction t.
+* **split**: a rim edge longer than ``SPLIT_OVER`` x the local edge length is cut into equal
+  pieces near that length, and its face becomes a fan from the opposite corner: the pieces lie
+  in the face's plane, so the surface is exactly the same. (Graded pieces, shorter towards
+  short rim edges, were measured to make more needles, not fewer: the fill sizes its triangles
+  by the rim's edge lengths.) Split vertices are points of the edge (a, b) at a fraction t.
 
 Original vertices keep their positions and indices. The edited face list is the input's in
 order without the removed faces, edited faces rewritten in place (a split face's first piece),
@@ -29,8 +30,7 @@ from . import topology
 
 MERGE_RATIO = 0.35  # a fill triangle on a rim edge this short against its neighbours has an angle near 20 deg
 SURFACE_TOLERANCE = 2e-3  # of the local edge length: 2 um at 1 mm triangles, far below a scan's noise
-GRADING = 0.5  # target edge lengths along the rim grow by at most this much per mm of rim from a short edge
-SPLIT_OVER = 3.0  # rim edges longer than this many graded target lengths are split (measured: more splits, more fill triangles under 20 deg)
+SPLIT_OVER = 1.5  # rim edges longer than this many local edge lengths are split
 MAX_FLIP_COS = 0.5  # a merge may turn a moved face's normal by at most 60 degrees
 
 
@@ -155,53 +155,34 @@ def _merges(vertices, faces, loops, target, editable, on_loops):
     return movers, kept, removed, worst
 
 
-def rim_sizes(vertices: np.ndarray, loop: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Target edge length at each vertex of a loop: its own target, but no more than GRADING x the
-    arc length to any rim edge plus that edge's length (sizes grade away from short rim edges)."""
-    p = vertices[loop]
-    length = np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)
-    arc = np.r_[0.0, np.cumsum(length)[:-1]]
-    total = float(length.sum())
-    gap = np.abs(arc[:, None] - arc[None, :])
-    gap = np.minimum(gap, total - gap)  # vertex i to vertex j along the loop
-    to_edge = np.minimum(gap, np.roll(gap, -1, axis=1))  # vertex i to edge j = (j, j + 1)
-    return np.minimum(target[loop], (length[None, :] + GRADING * to_edge).min(axis=1))
-
-
 def _splits(vertices, faces, loops, target, editable):
-    """Split points of long rim edges: list of (face, corner of the edge's start in hole order,
-    fractions), plus the sizes at every rim vertex."""
+    """Split points of long rim edges: list of (face, corner where the edge starts in the face,
+    fractions along the face's edge)."""
     n = len(vertices)
     a, b = topology.half_edges(faces)
     directed = topology.directed_keys(a, b, n)
     order = np.argsort(directed)
     boundary_count = np.zeros(len(faces), np.int64)
-    keys, counts = topology.edge_face_counts(faces, n)
+    _, counts = topology.edge_face_counts(faces, n)
     np.add.at(boundary_count, np.flatnonzero(counts == 1) // 3, 1)
-    out, sizes = [], {}
+    out = []
     for loop in loops:
-        s = rim_sizes(vertices, loop, target)
-        sizes.update(zip(loop.tolist(), s.tolist()))
         nxt = np.roll(loop, -1)
         length = np.linalg.norm(vertices[nxt] - vertices[loop], axis=1)
-        ends = 0.5 * (s + np.roll(s, -1))
-        pieces = np.rint(length / ends).astype(np.int64)
-        for j in np.flatnonzero((length > SPLIT_OVER * ends) & (pieces >= 2)):
+        h = 0.5 * (target[loop] + target[nxt])
+        for j in np.flatnonzero(length > SPLIT_OVER * h):
             # the mesh runs hole edge l[j] -> l[j+1] as l[j+1] -> l[j]
             key = topology.directed_keys(np.array([nxt[j]]), np.array([loop[j]]), n)[0]
             pos = np.searchsorted(directed, key, sorter=order)
             if pos >= len(order) or directed[order[pos]] != key:
                 continue
-            h = int(order[pos])
-            face = h // 3
+            half = int(order[pos])
+            face = half // 3
             if not editable[face] or boundary_count[face] != 1:
                 continue  # a rim ear (two rim edges) is left whole
-            k = int(pieces[j])
-            # piece lengths grade geometrically from the size at l[j+1] (the edge's start in the face) to l[j]
-            q = (s[j] / s[(j + 1) % len(loop)]) ** (1.0 / (k - 1))
-            w = q ** np.arange(k)
-            out.append((face, h % 3, np.cumsum(w)[:-1] / w.sum(), s[(j + 1) % len(loop)], s[j]))
-    return out, sizes
+            k = max(int(np.rint(length[j] / h[j])), 2)  # equal pieces near the local edge length
+            out.append((face, half % 3, np.arange(1, k) / k))
+    return out
 
 
 def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarray], all_loops: list[np.ndarray],
@@ -209,17 +190,15 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
     """Merge and split along the rims of ``hole_loops`` (module doc).
 
     target : (n,) local target edge length per vertex; editable : (m,) bool, faces that may be
-    edited (default all). Returns (vertices (n + s, 3), faces, rim_size (n + s,) target length
-    at each rim vertex of the edited loops (inf elsewhere), RimEdits).
+    edited (default all). Returns (vertices (n + s, 3), faces, RimEdits).
     """
     from .boundary import find_boundary_loops
 
     n, m = len(vertices), len(faces)
     editable = np.ones(m, bool) if editable is None else np.asarray(editable, bool)
     edits = RimEdits(n_vertices=n, n_faces=m)
-    rim_size = np.full(n, np.inf)
     if not hole_loops:
-        return vertices, faces, rim_size, edits
+        return vertices, faces, edits
     on_loops = np.bincount(np.concatenate(all_loops), minlength=n)
     work = faces.copy()
     movers, kept, removed, worst = _merges(vertices, work, hole_loops, target, editable, on_loops)
@@ -237,11 +216,10 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
     if border:
         border_vertex[np.concatenate(border)] = True
     loops = [l for l in find_boundary_loops(work, n) if hole_vertex[l].any() and not border_vertex[l].any()]
-    splits, sizes = _splits(vertices, work, loops, target, edit_ok)
-    rim_size[list(sizes)] = list(sizes.values())
-    new_points, split_edges, split_t, size_new, pieces, piece_of = [], [], [], [], [], []
+    splits = _splits(vertices, work, loops, target, edit_ok)
+    new_points, split_edges, split_t, pieces, piece_of = [], [], [], [], []
     next_vertex = n
-    for face, corner, fractions, s_start, s_end in splits:
+    for face, corner, fractions in splits:
         f = work[face].copy()
         # the face's own edge runs f[corner] -> f[corner + 1] (the hole runs it the other way)
         start, end, apex = f[corner], f[(corner + 1) % 3], f[(corner + 2) % 3]
@@ -250,7 +228,6 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
         new_points.append((1.0 - fractions)[:, None] * vertices[start] + fractions[:, None] * vertices[end])
         split_edges += [(start, end)] * len(fractions)
         split_t.append(fractions)
-        size_new.append(s_start + (s_end - s_start) * fractions)
         chain = np.r_[start, ids, end]
         fan = np.stack([chain[:-1], chain[1:], np.full(len(chain) - 1, apex)], axis=1)
         # keep the face's corner order: (start, end, apex) is a rotation of f
@@ -261,11 +238,10 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
         changed = np.union1d(changed, kept_index[[s[0] for s in splits]])
         vertices = np.vstack([vertices] + new_points)
         work = np.vstack([work] + pieces)
-        rim_size = np.concatenate([rim_size] + size_new)
         edits.split_edges = np.asarray(split_edges, np.int64).reshape(-1, 2)
         edits.split_t = np.concatenate(split_t)
     edits.merged = np.stack([movers, kept], axis=1).astype(np.int64) if movers else edits.merged
     edits.changed_faces, edits.removed_faces = changed.astype(np.int64), removed
     edits.piece_of = np.asarray(piece_of, np.int64)
     edits.surface_change_mm = worst
-    return vertices, work, rim_size, edits
+    return vertices, work, edits
