@@ -179,6 +179,29 @@ class TrueSurface:
         return d[rows, best] * np.where(side == 0, 1.0, side)
 
 
+def surface_offsets(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, k: int = 12):
+    """For each point, (distance to the surface of ``faces``, distance along the normal of the
+    closest triangle): the second leaves out how far a point lies beyond the surface's border,
+    so it measures how far a surface was moved off, not how much of a hole it covers."""
+    from scipy.spatial import cKDTree
+
+    from colmap_bridge.evaluate.distance import closest_on_triangles
+
+    points = np.asarray(points, dtype=np.float64)
+    tree = cKDTree(vertices[faces].mean(axis=1))
+    _, idx = tree.query(points, k=min(k, len(faces)))
+    idx = idx.reshape(len(points), -1)
+    tri = faces[idx.ravel()]
+    p = np.repeat(points, idx.shape[1], axis=0)
+    q = closest_on_triangles(p, vertices[tri[:, 0]], vertices[tri[:, 1]], vertices[tri[:, 2]])
+    d = np.linalg.norm(p - q, axis=1).reshape(idx.shape)
+    best = np.argmin(d, axis=1)
+    rows = np.arange(len(points))
+    normal = topology.face_normals(vertices, faces[idx[rows, best]])
+    offset = np.abs(np.einsum("ij,ij->i", points - q.reshape(*idx.shape, 3)[rows, best], normal))
+    return d[rows, best], offset
+
+
 def fill_truth(vertices, faces, punched_faces, report, centres, diameters, truth: TrueSurface | None = None,
                spacing_mm: float = 0.1):
     """Fills against the true surface: per site, the signed distance of the fill's surface samples,

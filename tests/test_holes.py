@@ -58,6 +58,8 @@ def test_new_edges_match_the_boundary_density(filled_scan):
 
 def test_new_geometry_is_appended_per_hole_and_consistently_oriented(filled_scan):
     v0, f0, punched, v, f, report, _ = filled_scan
+    # the regular grid's rims need no edits, so its faces are an unchanged prefix
+    assert not report.rim.edited
     assert np.array_equal(v[:len(v0)], v0) and np.array_equal(f[:len(punched)], punched)
     assert sum(h.new_faces for h in report.holes) == len(f) - len(punched)
     assert sum(h.new_vertices for h in report.holes) == len(v) - len(v0)
@@ -101,21 +103,44 @@ def test_fills_follow_the_true_surface_without_sagging(filled_scan, truth_of_sit
 
 def test_fills_of_a_poisson_scan_follow_the_true_surface():
     """The same sites punched into a Poisson (marching-cubes) mesh of the surface, triangles as uneven
-    as a reconstruction's. Its rim has edges of 0.05 mm beside 1 mm ones, which a fill may not split:
-    the angle figures there stay below the regular scan's (see benchmarks/bench_holes.py)."""
+    as a reconstruction's: rim edges of 0.004-0.2 mm beside 1 mm ones and rim corners down to 1.2
+    deg, which forced needles while the fill kept the rim (96.6 % of new triangles with every angle
+    >= 20 deg, smallest 0.2 deg). The rim edits (geometry.rim) merge the tiny rim edges and the
+    slits and split long rim edges, the scanned surface staying where it was."""
+    from colmap_bridge.evaluate.distance import MeshDistance, sample_surface
+    from blender_addon.geometry.rim import SURFACE_TOLERANCE
+    from samples.holes import surface_offsets
+
     v0, f0, punched, centres, diameters = punched_face_scan("poisson")
     v, f, report = fill_holes(v0, punched)
     rows, totals = fill_truth(v, f, punched, report, centres, diameters)
-    print(totals)
+    print(totals, report.rim.to_dict()["split_vertices"], report.rim.to_dict()["merged_vertices"])
     assert len(report.filled) == len(centres) and len(find_boundary_loops(f, len(v))) == 1
     assert abs(totals["fill_signed"]) <= 0.01, totals  # was -0.029 mm
-    assert totals["ratio"] <= 1.6, totals  # was 4.1
-    # 96.6 % and 0.2 deg measured (issue 20.5 asks 99 % and 10 deg): the misses are needles on rim
-    # edges 0.004-0.2 mm long beside 1 mm ones and rim corners down to 1.2 deg, which a fill that
-    # keeps the rim cannot avoid (see rim_corners and benchmarks/bench_holes.py)
-    assert totals["all_ge_20"] >= 0.96 and totals["min_angle"] > 0.1, totals
-    assert totals["min_angle"] <= totals["rim_corner_min"] + 1e-6, totals
-    assert 0 < totals["forced_under_20"] <= (1 - totals["all_ge_20"]) * totals["new_faces"] + 0.5, totals
+    assert totals["ratio"] <= 1.5, totals  # was 4.1
+    # 98.4 % and 2.0 deg measured (issue 20.5 asks 99 % and 10 deg; 96.6 % and 0.2 deg without rim
+    # edits): what is left are needles on rim edges 0.1-0.35 mm long whose merge would move the
+    # surface more than the tolerance, and fill triangles the refinement leaves long beside them
+    assert totals["all_ge_20"] >= 0.98 and totals["min_angle"] >= 1.5, totals
+    assert totals["rim_corner_min"] >= 10 and totals["forced_under_20"] <= 2, totals  # 1.2 deg and 10 before
+    # the scan's surface: original vertices unmoved, the edited faces within the measured change of it
+    rim = report.rim
+    assert rim.edited and len(rim.merged) >= 10
+    assert np.array_equal(v[:len(v0)], v0)
+    edited = f[:report.filled[0].first_face]
+    assert rim.surface_change_mm <= SURFACE_TOLERANCE * 1.5  # the scan's edges are at most 1.5 mm
+    changed = edited[np.isin(rim.face_source(), rim.changed_faces)]
+    points, _ = sample_surface(v, changed, 0.02)
+    # merged faces may reach over a slit or a rim corner into the hole, but not off the surface
+    _, offset = surface_offsets(points, v0, punched)
+    print(f"changed faces {len(changed)}: largest offset from the scan's surface {offset.max():.5f} mm")
+    # 0.0038 mm measured (the moved corners' own offsets reach 0.0020, rim.surface_change_mm): a
+    # fifth of the 0.02 mm noise the fixture's points carry along their normals
+    assert offset.max() <= 0.2 * 0.02
+    # and the input's surface away from the merges' removed faces is all still there
+    kept = punched[~np.isin(np.arange(len(punched)), rim.removed_faces)]
+    there, _ = sample_surface(v0, kept, 0.05)
+    assert MeshDistance(v, edited).query(there).max() <= rim.surface_change_mm + 1e-9
 
 
 def test_rim_corners_bound_the_angles_a_kept_rim_allows():

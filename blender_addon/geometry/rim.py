@@ -47,7 +47,9 @@ class RimEdits:
     changed_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input faces rewritten
     removed_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input faces dropped
     piece_of: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input face of each appended piece
-    surface_change_mm: float = 0.0  # largest distance of a merged face's corner from its old plane
+    # largest distance of a moved corner from its faces' old planes (points of merged faces that
+    # reach over a slit into the hole were measured up to 2x this from the nearest old face)
+    surface_change_mm: float = 0.0
 
     @property
     def edited(self) -> bool:
