@@ -137,10 +137,14 @@ def test_fills_of_a_poisson_scan_follow_the_true_surface():
     # 0.0038 mm measured (the moved corners' own offsets reach 0.0020, rim.surface_change_mm): a
     # fifth of the 0.02 mm noise the fixture's points carry along their normals
     assert offset.max() <= 0.2 * 0.02
-    # and the input's surface away from the merges' removed faces is all still there
-    kept = punched[~np.isin(np.arange(len(punched)), rim.removed_faces)]
-    there, _ = sample_surface(v0, kept, 0.05)
-    assert MeshDistance(v, edited).query(there).max() <= rim.surface_change_mm + 1e-9
+    # and the input's surface is all still there: exactly on the edited faces, except the slivers a
+    # merge hands to the fill (beside the moved rim vertex), which the fill covers to its accuracy
+    centroid = v0[punched].mean(axis=1)
+    near = (np.linalg.norm(centroid[:, None] - centres[None], axis=2) < 0.5 * diameters + 3.0).any(axis=1)
+    there, _ = sample_surface(v0, punched[near], 0.05)
+    on_edited = MeshDistance(v, edited).query(there)
+    assert np.mean(on_edited < 1e-9) > 0.999
+    assert MeshDistance(v, f).query(there).max() <= 0.05
 
 
 def test_rim_corners_bound_the_angles_a_kept_rim_allows():
