@@ -137,14 +137,16 @@ def test_fills_of_a_poisson_scan_follow_the_true_surface():
     # 0.0038 mm measured (the moved corners' own offsets reach 0.0020, rim.surface_change_mm): a
     # fifth of the 0.02 mm noise the fixture's points carry along their normals
     assert offset.max() <= 0.2 * 0.02
-    # and the input's surface is all still there: exactly on the edited faces, except the slivers a
-    # merge hands to the fill (beside the moved rim vertex), which the fill covers to its accuracy
+    # and the input's surface is all still there: faces no edit touched exactly on the edited faces
+    # (test_holes_units checks split faces exactly), the others within the fill's accuracy
     centroid = v0[punched].mean(axis=1)
     near = (np.linalg.norm(centroid[:, None] - centres[None], axis=2) < 0.5 * diameters + 3.0).any(axis=1)
-    there, _ = sample_surface(v0, punched[near], 0.05)
-    on_edited = MeshDistance(v, edited).query(there)
-    assert np.mean(on_edited < 1e-9) > 0.999
-    assert MeshDistance(v, f).query(there).max() <= 0.05
+    merged = np.zeros(len(punched), bool)
+    merged[np.r_[rim.changed_faces, rim.removed_faces]] = True
+    exact, _ = sample_surface(v0, punched[near & ~merged], 0.05)
+    assert MeshDistance(v, edited).query(exact).max() < 1e-9
+    moved, _ = sample_surface(v0, punched[merged], 0.02)
+    assert MeshDistance(v, f).query(moved).max() <= 0.05
 
 
 def test_rim_corners_bound_the_angles_a_kept_rim_allows():
