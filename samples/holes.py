@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blender_addon.geometry import punch_holes, shapes, topology
+from blender_addon.geometry import find_boundary_loops, punch_holes, shapes, topology
 from colmap_bridge.evaluate.distance import MeshDistance, sample_surface
 from colmap_bridge.meshio import read_mesh
 
@@ -262,6 +262,33 @@ def rim_corners(vertices, new_faces, n_original: int, limit_deg: float = 20.0):
     narrow = np.zeros(len(vertices), bool)
     narrow[rim[corner[rim] < limit_deg]] = True
     return float(corner[rim].min()), int(narrow[new_faces].any(axis=1).sum())
+
+
+def rim_scan(long_run: int = 2):
+    """A curved grid with a 6 mm square hole whose rim has a straight edge ``long_run + 1`` mm long
+    (its inner rim vertices merged away by hand) and, across the hole, a rim edge 0.02 mm long (a
+    rim face split by hand at 2 % of its edge): (vertices, faces, the tiny edge's extra vertex)."""
+    v, f = shapes.grid(25, 25)
+    centroid = v[f].mean(axis=1)
+    f = f[~((np.abs(centroid[:, 0] - 12) < 3) & (np.abs(centroid[:, 1] - 12) < 3))]
+    v[:, 2] = 0.02 * (v[:, 0] - 12) ** 2
+    loop = min(find_boundary_loops(f, len(v)), key=len)
+    L = len(loop)
+    step = np.roll(v[loop], -1, axis=0) - v[loop]
+    straight = [i for i in range(L) if all(np.allclose(step[(i + k) % L], step[i]) for k in range(long_run + 1))
+                and np.isclose(np.linalg.norm(step[i]), 1.0)]
+    i = straight[0]
+    for k in range(1, long_run + 1):
+        f = np.where(f == loop[(i + k) % L], loop[i], f)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    loop = min(find_boundary_loops(f, len(v)), key=len)
+    p, q = loop[len(loop) // 2], loop[len(loop) // 2 + 1]
+    k = np.flatnonzero(((f == p) | (f == q)).sum(axis=1) == 2)[0]
+    a, b, c = np.roll(f[k], -list(f[k]).index(p) if f[k][(list(f[k]).index(p) + 1) % 3] == q else -list(f[k]).index(q))
+    s = len(v)
+    v = np.vstack([v, v[a] + 0.02 * (v[b] - v[a])])
+    f = np.vstack([np.delete(f, k, axis=0), [a, s, c], [s, b, c]])
+    return v, f, s
 
 
 def noisy_sphere(radius: float = 50.0, noise_mm: float = 0.5, subdivisions: int = 4, seed: int = 1):

@@ -122,3 +122,49 @@ def test_clean_keeps_vertex_colours(scene):
     obj.data.color_attributes["Col"].data.foreach_get("color", out)
     bv, _ = arrays_from_mesh(obj.data)
     assert np.allclose(out.reshape(-1, 4)[:, :2], bv[:, :2] / 5.0, atol=1e-6)  # each vertex kept its colour
+
+
+def test_rim_edits_keep_uvs_colours_and_face_data_in_blender(scene):
+    """A rim with a 3 mm edge (split) and a 0.02 mm one (merged): Blender's mesh gets the numpy
+    call's faces (the unused mover dropped), split corners' UVs and split vertices' colours
+    interpolated along their edge, pieces their face's data."""
+    from blender_addon.blender.mesh_arrays import corner_uv_from_mesh
+    from samples.holes import rim_scan
+
+    v, f, tiny = rim_scan()
+    uv_of = lambda p: p[:, :2] / 25.0 + [0.01, 0.02]  # noqa: E731  (linear: exact on split edges)
+    colour_of = lambda p: np.c_[p[:, 0] / 25.0, p[:, 1] / 25.0, 0.5 + 0.0 * p[:, 0]]  # noqa: E731
+    mesh = mesh_from_arrays("scan", v * 0.001, f, corner_uv=uv_of(v[f.ravel()]), vertex_colors=colour_of(v))
+    part = mesh.attributes.new("part", "INT", "FACE")
+    part.data.foreach_set("value", (np.arange(len(f)) % 7).astype(np.int32))
+    obj = bpy.data.objects.new("scan", mesh)
+    scene.collection.objects.link(obj)
+    given_v, given_f = arrays_from_mesh(obj.data)
+    report = fill_holes_object(obj)
+    rim = report.rim
+    assert len(rim.split_t) and len(rim.merged) and len(report.filled) == 1
+    expected_v, expected_f, _ = fill_holes(given_v * 1000.0, given_f)
+    stays = np.ones(len(expected_v), bool)
+    stays[rim.merged[:, 0]] = False  # the movers go (loose vertices the input had stay)
+    remap = np.cumsum(stays) - 1
+    keep_v, keep_f = expected_v[stays], remap[expected_f]
+    bv, bf = arrays_from_mesh(obj.data)
+    assert len(bv) == len(expected_v) - len(rim.merged)
+    assert np.allclose(bv * 1000.0, keep_v, atol=1e-3) and np.array_equal(bf, keep_f)
+    n_edited = report.filled[0].first_face
+    source = rim.face_source()
+    uv = corner_uv_from_mesh(obj.data).reshape(-1, 3, 2)[:n_edited]
+    truth = uv_of(bv[bf[:n_edited].ravel()] * 1000.0).reshape(-1, 3, 2)
+    moved = np.isin(source, rim.changed_faces)
+    assert np.abs(uv[~moved] - truth[~moved]).max() < 1e-6  # untouched polygons
+    assert np.abs(uv[moved] - truth[moved]).max() < 0.02 / 25 + 1e-6  # split: exact; merged: the mover's UV
+    pieces = np.isin(source, rim.piece_of)
+    assert np.abs(uv[pieces] - truth[pieces]).max() < 1e-6
+    values = np.empty(len(bf), np.int32)
+    obj.data.attributes["part"].data.foreach_get("value", values)
+    assert np.array_equal(values[:n_edited], source % 7)
+    colours = np.empty(len(bv) * 4, np.float32)
+    obj.data.color_attributes["Col"].data.foreach_get("color", colours)
+    split = remap[len(v) + np.arange(len(rim.split_t))]
+    assert np.abs(colours.reshape(-1, 4)[split, :3] - colour_of(bv[split] * 1000.0)).max() < 1e-5
+    assert len(find_boundary_loops(bf, len(bv))) == 1

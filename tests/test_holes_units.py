@@ -7,6 +7,7 @@ from blender_addon.geometry import (Cancelled, HoleOptions, fill_holes, find_bou
 from blender_addon.geometry.fairing import fair
 from blender_addon.geometry.sparse import CooMatrix, conjugate_gradient
 from blender_addon.geometry.triangulate import triangulate_holes, triangulate_loop
+from samples.holes import rim_scan
 
 
 def grid_with_square_hole(n=12, hole=(4, 6)):
@@ -205,31 +206,6 @@ def test_harmonic_fill_blends_rim_values_into_a_patch():
     # a linear ramp on the rim stays (close to) linear inside: red follows x, the rest is constant
     assert np.allclose(filled[new, 1:], [0.5, 0.0, 1.0])
     assert np.abs(filled[new, 0] - out_v[new, 0] / 11.0).max() < 0.05
-
-
-def rim_scan(long_run: int = 2):
-    """A curved grid with a 6 mm square hole whose rim has a straight edge ``long_run + 1`` mm long
-    (its inner rim vertices merged away by hand) and, across the hole, a rim edge 0.02 mm long (a
-    rim face split by hand at 2 % of its edge): (vertices, faces, the tiny edge's extra vertex)."""
-    v, f = grid_with_square_hole(25, (9, 15))
-    v[:, 2] = 0.02 * (v[:, 0] - 12) ** 2
-    loop = min(find_boundary_loops(f, len(v)), key=len)
-    L = len(loop)
-    step = np.roll(v[loop], -1, axis=0) - v[loop]
-    straight = [i for i in range(L) if all(np.allclose(step[(i + k) % L], step[i]) for k in range(long_run + 1))
-                and np.isclose(np.linalg.norm(step[i]), 1.0)]
-    i = straight[0]
-    for k in range(1, long_run + 1):
-        f = np.where(f == loop[(i + k) % L], loop[i], f)
-    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-    loop = min(find_boundary_loops(f, len(v)), key=len)
-    p, q = loop[len(loop) // 2], loop[len(loop) // 2 + 1]
-    k = np.flatnonzero(((f == p) | (f == q)).sum(axis=1) == 2)[0]
-    a, b, c = np.roll(f[k], -list(f[k]).index(p) if f[k][(list(f[k]).index(p) + 1) % 3] == q else -list(f[k]).index(q))
-    s = len(v)
-    v = np.vstack([v, v[a] + 0.02 * (v[b] - v[a])])
-    f = np.vstack([np.delete(f, k, axis=0), [a, s, c], [s, b, c]])
-    return v, f, s
 
 
 def _edited_faces(out_f, report):
