@@ -211,3 +211,40 @@ def test_python_m_bad_input_is_one_line_too(tmp_path):
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert done.stderr.strip().splitlines() == [f"colmap_bridge: error: {tmp_path / 'nothing.blend'}: field 'input': missing, "
                                                 "expected an existing .blend file"]
+
+
+def test_fill_holes_on_a_ply_interpolates_split_vertices_and_drops_merged_ones(tmp_path):
+    """A rim with a 3 mm edge (split) and a 0.02 mm one (merged): the split vertices take colour and
+    normal from their edge's ends, the merged-away vertex leaves the file, all else stays."""
+    from plyfile import PlyData
+
+    from samples.holes import rim_scan
+
+    v, f, _ = rim_scan()
+    used = np.unique(f)
+    v, f = v[used], np.searchsorted(used, f)  # no loose vertices in the input file
+    red = (40 + 8 * v[:, 0]).astype(np.uint8)
+    normal = np.c_[0.1 * np.sin(v[:, 0]), 0.1 * np.cos(v[:, 1]), np.ones(len(v))]
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    path, out, report_path = tmp_path / "rim.ply", tmp_path / "out.ply", tmp_path / "report.json"
+    write_ply(path, v, f, vertex_props={"nx": normal[:, 0].astype("f4"), "ny": normal[:, 1].astype("f4"),
+                                        "nz": normal[:, 2].astype("f4"), "red": red})
+    done = run("fill-holes", path, "-o", out, "--report", report_path)
+    assert done.returncode == 0, done.stderr
+    rim = json.loads(report_path.read_text())["objects"]["rim"]["report"]["rim"]
+    assert rim["split_vertices"] >= 1 and rim["merged_vertices"] >= 1
+    got = PlyData.read(str(out))["vertex"]
+    xyz = np.stack([got[c] for c in "xyz"], axis=1)
+    faces = np.stack(PlyData.read(str(out))["face"]["vertex_indices"])
+    assert len(np.unique(faces)) == len(xyz)  # the merged-away vertex is not left loose
+    stays = np.setdiff1d(np.arange(len(v)), [m for m, _ in rim["merged"]])
+    assert np.array_equal(xyz[:len(stays)], v[stays])
+    edges, t = np.array(rim["split_edges"]), np.array(rim["split_t"])[:, None]
+    at = len(stays) + np.arange(len(t))
+    assert np.abs(xyz[at] - ((1 - t) * v[edges[:, 0]] + t * v[edges[:, 1]])).max() < 1e-12
+    assert np.abs(got["red"][at].astype(float) - ((1 - t[:, 0]) * red[edges[:, 0]] + t[:, 0] * red[edges[:, 1]])
+                  ).max() <= 0.5
+    n_split = np.stack([got[c][at] for c in ("nx", "ny", "nz")], axis=1)
+    lerp = (1 - t) * normal[edges[:, 0]] + t * normal[edges[:, 1]]
+    assert np.abs(n_split - lerp / np.linalg.norm(lerp, axis=1, keepdims=True)).max() < 1e-6
+    assert holes_left(xyz, faces) == 0
