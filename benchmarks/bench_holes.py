@@ -5,7 +5,8 @@
 1. The sample's ground-truth head, cropped to its front (an open face scan with one outer
    border), with round holes punched 2-15 mm across: per hole size the mean distance of the
    filled surface to the original surface, the share of new triangles whose smallest angle is at
-   least 20 degrees, and new edge lengths relative to the hole boundary's mean edge.
+   least 20 degrees, and new edge lengths relative to the hole boundary's mean edge; with the rims
+   kept as they are and with the rim edits (geometry/rim.py: merges and splits), what they did.
 2. Taubin smoothing of a noisy icosphere: noise reduction and volume change.
 3. A 200k-triangle face scan with 50 holes: time to find and fill them all.
 The scenarios are samples/holes.py's (the tests use them too).
@@ -24,7 +25,8 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
 from clock import load, timed  # noqa: E402
-from blender_addon.geometry import clean_mesh, fill_holes, find_boundary_loops, shapes, smooth  # noqa: E402
+from blender_addon.geometry import (HoleOptions, clean_mesh, fill_holes, find_boundary_loops, shapes, smooth,  # noqa: E402
+                                    topology)
 from samples.holes import (fill_truth, hole_metrics, large_scan_with_holes, noisy_sphere,  # noqa: E402
                           poisson_face_scan, punched_face_scan, sphere_rms)
 
@@ -40,9 +42,15 @@ def main() -> None:
                 "poisson": "a Poisson mesh of the true surface (uneven triangles, as a reconstruction's)"}[scan]
         print(f"1. {what}, holes punched 2-15 mm")
         v0, f0, punched, centres, diameters = punched_face_scan(scan)
-        t, c = time.perf_counter(), time.process_time()
-        v, f, report = fill_holes(v0, punched)
-        elapsed, cpu = time.perf_counter() - t, time.process_time() - c
+        for edit in (False, True):
+            t, c = time.perf_counter(), time.process_time()
+            v, f, report = fill_holes(v0, punched, HoleOptions(edit_rims=edit))
+            elapsed, cpu = time.perf_counter() - t, time.process_time() - c
+            if not edit:  # the fill that keeps the rim as it is, for comparison
+                _, kept = fill_truth(v, f, punched, report, centres, diameters)
+                print(f"   rims kept as they are: {100 * kept['all_ge_20']:.1f} % of new triangles with every angle "
+                      f">= 20 deg, smallest {kept['min_angle']:.1f} deg, mean signed {kept['fill_signed']:+.4f} mm, "
+                      f"ratio {kept['ratio']:.2f}; smallest rim corner {kept['rim_corner_min']:.1f} deg")
         loops_left = find_boundary_loops(f, len(v))
         print(f"   scan: {len(v0)} vertices, {len(f0)} triangles; {report.summary().splitlines()[0]}")
         print(f"   boundary loops after filling: {len(loops_left)} (outer border); fill time {timed(elapsed, cpu)}; "
@@ -64,7 +72,16 @@ def main() -> None:
               f"= {totals['ratio']:.2f} x the scan's around the holes ({totals['ring_abs']:.4f} mm; target <= 1.5)")
         print(f"   new triangles: {100 * totals['all_ge_20']:.1f} % with every angle >= 20 deg (target >= 99 %), "
               f"smallest angle {totals['min_angle']:.1f} deg (target >= 10)")
-        print(f"   what the kept rims allow: smallest rim corner {totals['rim_corner_min']:.1f} deg; "
+        rim = report.rim
+        edited = f[:report.filled[0].first_face] if report.filled else f
+        pieces = edited[np.isin(rim.face_source(), rim.piece_of)]
+        piece_angles = topology.triangle_min_angles(v, pieces) if len(pieces) else np.zeros(0)
+        print(f"   rim edits: {len(rim.split_t)} split vertices on {len(np.unique(rim.piece_of))} faces "
+              f"(pieces: {len(pieces)}, smallest angle {piece_angles.min() if len(pieces) else float('nan'):.1f} deg; "
+              f"the scan's own smallest {topology.triangle_min_angles(v0, punched).min():.1f} deg), "
+              f"{len(rim.merged)} merges removing {len(rim.removed_faces)} faces, moved corners at most "
+              f"{rim.surface_change_mm:.4f} mm off their faces' planes")
+        print(f"   what the edited rims allow: smallest rim corner {totals['rim_corner_min']:.1f} deg; "
               f"{totals['forced_under_20']} new triangles sit in rim corners under 20 deg "
               f"(at most {100 * (1 - totals['forced_under_20'] / totals['new_faces']):.1f} % can reach 20)")
 

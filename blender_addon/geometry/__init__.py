@@ -11,8 +11,12 @@ modified, results are new arrays):
 ``fill_holes(vertices, faces, options=HoleOptions(), progress=None) -> (vertices, faces, HoleReport)``
     Liepa hole filling; the largest loop (outer border) stays open. Holes whose surroundings are a
     height field over their plane are meshed in that plane and lifted by the thin-plate equation
-    (``height_patch``), the others faired in 3D. New vertices and faces are
-    appended, grouped per hole (HoleRecord.first_vertex / first_face ranges). ``progress(fraction,
+    (``height_patch``), the others faired in 3D. The scan's vertices stay the first n rows,
+    unmoved; its faces come first in order, except where the rims were edited (``rim``: merges
+    drop a face, merged and split faces are rewritten in place, pieces of split faces follow;
+    ``HoleReport.rim`` lists it all), then the holes' new vertices and faces, grouped per hole
+    (HoleRecord.first_vertex / first_face ranges). Without rim edits (``HoleOptions(edit_rims=
+    False)``, or none needed) the input's faces are an unchanged prefix. ``progress(fraction,
     message)`` is called between stages; returning False raises ``Cancelled``.
 ``clean_mesh(vertices, faces, options=CleanupOptions()) -> (vertices, faces, CleanupReport)``
     Merge duplicated vertices, drop degenerate, zero-area and duplicate faces, split
