@@ -134,6 +134,8 @@ def _merges(vertices, faces, loops, target, editable, on_loops):
             n_new = _unit(topology.face_normals(vertices, new, unit=False))
             if (np.einsum("ij,ij->i", n_old, n_new) < MAX_FLIP_COS).any():
                 continue
+            if topology.triangle_min_angles(vertices, new).min() < 0.5 * topology.triangle_min_angles(vertices, old).min():
+                continue  # a merge may not make its worst face much worse (slivers ruin the fairing's weights)
             deviation = float(np.abs(n_old @ (vertices[keep] - vertices[mover])).max())
             if deviation > SURFACE_TOLERANCE * h:
                 continue
