@@ -8,7 +8,7 @@ modified, results are new arrays):
     i < m < k, is oriented like the surrounding faces).
 ``loop_stats(vertices, loop) -> LoopStats``
     edge_count, perimeter, area, diameter, mean_edge_length, max_edge_length.
-``fill_holes(vertices, faces, options=HoleOptions(), progress=None) -> (vertices, faces, HoleReport)``
+``fill_holes(vertices, faces, options=HoleOptions(), progress=None, editable_faces=None) -> (vertices, faces, HoleReport)``
     Liepa hole filling; the largest loop (outer border) stays open. Holes whose surroundings are a
     height field over their plane are meshed in that plane and lifted by the thin-plate equation
     (``height_patch``), the others faired in 3D. The scan's vertices stay the first n rows,
