@@ -167,13 +167,29 @@ def test_dark_capture_keeps_the_coverage_and_the_accuracy(matched, tmp_path):
     bright, dark = _scores(bright_ws, "geometric", only=[name])[name], _scores(dark_ws, "geometric", only=[name])[name]
     coverage = {k: _coverage(ws_, name) for k, ws_ in (("bright", bright_ws), ("dark", dark_ws))}
     assert coverage["dark"] >= 0.9 * coverage["bright"], (coverage, bright, dark)
-    # measured when written (640 px): coverage 96.0 % both; valid within 1 mm 92.3 vs 92.9 %, outliers 2.24 vs
-    # 1.84 %; the median error grows with the noise (0.106 vs 0.067 mm: the subject's contrast is 1/7, the
-    # noise the same), so issue 13.5's "same accuracy" holds for the share within 1 mm and the outliers, not
-    # for the median; these guard against regressions
-    assert dark.valid_within_pct >= 0.97 * bright.valid_within_pct, (bright, dark)
-    assert dark.outliers_pct <= bright.outliers_pct + 1.0, (bright, dark)
-    assert dark.median_abs_mm <= 2.0 * bright.median_abs_mm, (bright, dark)
+    # measured (640 px) with the bilateral weights' scale taken from each image's bright level: coverage 96.1 vs
+    # 96.2 %, valid within 1 mm 93.0 vs 93.1 %, outliers 1.65 vs 1.73 % (with an absolute scale the dark image's
+    # weights went flat: 92.3 % and 2.24 %); the median error grows with the noise (0.106 vs 0.067 mm: the
+    # subject's contrast is 1/7, the noise the same, so a window of the same size carries 1/7 the signal to
+    # noise), so issue 13.5's "same accuracy" holds for the share within 1 mm and the outliers, not for the
+    # median; these guard against regressions
+    assert dark.valid_within_pct >= 0.99 * bright.valid_within_pct, (bright, dark)
+    assert dark.outliers_pct <= bright.outliers_pct + 0.3, (bright, dark)
+    assert dark.median_abs_mm <= 1.8 * bright.median_abs_mm, (bright, dark)
+
+
+def test_the_bilateral_weights_follow_the_exposure():
+    """sigma_color is a fraction of the image's bright level: a darker exposure of the same image gets
+    the same weights (up to rounding), a hot pixel or a small highlight does not move it."""
+    from colmap_bridge.mvs.noise import bright_level
+
+    rng = np.random.default_rng(5)
+    img = rng.random((300, 400)) * 0.8
+    assert bright_level(0.15 * img) == pytest.approx(0.15 * bright_level(img), rel=1e-9)
+    hot = img.copy()
+    hot.flat[rng.choice(hot.size, hot.size // 1000, replace=False)] = 1.0
+    assert bright_level(hot) == pytest.approx(bright_level(img), rel=0.01)
+    assert bright_level(np.zeros((10, 10))) > 0
 
 
 DARK_MEAN_GREY = 15.0

@@ -45,3 +45,12 @@ def _lattice_median(values: np.ndarray, step: float) -> float:
     if ties < 2:
         return m
     return m - 0.5 * step + step * (0.5 * len(values) - below) / ties
+
+
+def bright_level(image: np.ndarray) -> float:
+    """The image's bright level: its 99.5th percentile, in the image's units (never zero).
+
+    Intensity scales (the bilateral weights of PatchMatch) taken as a fraction of it mean the same
+    at any exposure; half a percent of clipped highlights or hot pixels cannot move it.
+    """
+    return max(float(np.percentile(image, 99.5)), 1.0 / 255.0)

@@ -23,7 +23,7 @@ from ..workspace import DenseWorkspace, View, shift_half_pixel
 from ..workspace.config import PATCH_MATCH_CFG
 from . import kernel
 from .bounds import hull_bounds
-from .noise import image_noise
+from .noise import bright_level, image_noise
 
 
 class Backend(StrEnum):
@@ -39,6 +39,9 @@ class PatchMatchOptions:
     window_radius: int = 4
     window_step: int = 2
     sigma_spatial: float | None = None  # None: the window radius
+    # the bilateral weights' intensity scale, as a fraction of the image's bright level (its 99.5th
+    # percentile) rather than of full scale, so a dark exposure weighs its window as a bright one does;
+    # an image that reaches full scale gets COLMAP's meaning
     sigma_color: float = 0.2
     num_iterations: int = 5
     geom_consistency: bool = True
@@ -150,34 +153,42 @@ class CpuPatchMatch:
         self.rec = self.ws.reconstruction
         self._views: dict[str, View] = {}
         self._noise: dict[str, float] = {}
+        self._bright: dict[str, float] = {}
         self._coarse_pm: CpuPatchMatch | None = None
 
     def view(self, name: str) -> View:
         """The view as matched: at the matching size, grey 0..1, shifted by half a pixel (see workspace.images)."""
         if name not in self._views:
             v = self.ws.load(name, self.options.max_image_size)
-            self._noise[name] = self._matched_noise(name, v.width)
+            full = self.ws.load(name).image / 255.0
+            self._noise[name] = self._matched_noise(full, v.width)
+            self._bright[name] = bright_level(full)
             self._views[name] = replace(v, image=shift_half_pixel(v.image / 255.0))
         return self._views[name]
 
-    def _matched_noise(self, name: str, width: int) -> float:
+    @staticmethod
+    def _matched_noise(full: np.ndarray, width: int) -> float:
         """The pixel noise of the image as matched. Measured at full size, where the sensor's noise is
         white and texture is smoother than it (a downscaled image's texture would pass for noise),
         then carried through the downscaling (area averages of (full / width)^2 pixels divide it by
         full / width) and the half-pixel shift (four pixels averaged with equal weights: halved)."""
-        full = self.ws.load(name).image
-        return image_noise(full / 255.0) * min(width / full.shape[1], 1.0) * 0.5
+        return image_noise(full) * min(width / full.shape[1], 1.0) * 0.5
 
     def noise(self, name: str) -> float:
         """Std of the pixel noise in the view's matched image (see :func:`.noise.image_noise`)."""
         self.view(name)
         return self._noise[name]
 
+    def sigma_color(self, name: str) -> float:
+        """The bilateral intensity scale for the view (see PatchMatchOptions.sigma_color)."""
+        self.view(name)
+        return self.options.sigma_color * self._bright[name]
+
     def _setup(self, ref_name: str):
         o = self.options
         ref = self.view(ref_name)
         srcs = [self.view(n) for n in self.config[ref_name]]
-        stats, coef, active = kernel.reference_stats(ref.image, o.window_radius, o.window_step, o.sigma_color,
+        stats, coef, active = kernel.reference_stats(ref.image, o.window_radius, o.window_step, self.sigma_color(ref_name),
                                                      o.spatial_sigma, o.min_texture_snr * self.noise(ref_name))
         Rs, ts, R_invs, t_invs = _relative(ref, srcs)
         shape = ref.image.shape
@@ -254,7 +265,7 @@ class CpuPatchMatch:
             return depth, normal, K_ref
         if o.polish_step > 0 and geometric == o.geom_consistency:  # only the pass whose maps are the result
             kernel.polish(ref.image, srcs_img, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts,
-                          o.polish_radius, o.sigma_color, o.spatial_sigma, o.polish_step)
+                          o.polish_radius, self.sigma_color(ref_name), o.spatial_sigma, o.polish_step)
         if bounds is not None:
             depth = bounds.clip(depth)
         if o.filter:
