@@ -275,7 +275,9 @@ def _geometric_error(col, row, depth, Kinv, K_src, R, t, src_depth, K_ref, R_inv
     return np.sqrt((pu - col) ** 2 + (pv - row) ** 2)
 
 
-@njit(cache=True)
+# inlined: as a call, passing its ~15 arrays (unpacked into ~150 words) cost more than the
+# cheap part of the sweep around the NCCs; inlining cut a half-sweep's CPU time by about a quarter
+@njit(cache=True, inline="always")
 def _hypothesis_cost(ref, srcs, stats, coef, row, col, d, nx, ny, nz, K_ref, Kinv, Ks, Rs, ts, radius, step,
                      geom, src_depths, R_invs, t_invs, geom_weight, geom_max, per_view, H, use, P, m, corners):
     """Aggregated cost of plane (d, n) at (row, col); fills per_view with each source's cost."""

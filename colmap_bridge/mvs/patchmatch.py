@@ -185,7 +185,8 @@ class CpuPatchMatch:
         for i, s in enumerate(srcs):  # sources may differ in size; pad to the reference's
             h, w = min(shape[0], s.image.shape[0]), min(shape[1], s.image.shape[1])
             srcs_img[i, :h, :w] = s.image[:h, :w]
-        Ks = np.stack([s.K for s in srcs])
+        # C order (stacking COLMAP's Fortran-order full-size K gives neither): one compiled kernel for every size
+        Ks = np.ascontiguousarray(np.stack([s.K for s in srcs]))
         return ref, srcs, (stats, coef), active, Rs, ts, R_invs, t_invs, srcs_img, Ks
 
     def _coarse(self, size: int) -> "CpuPatchMatch":
