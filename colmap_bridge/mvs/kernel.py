@@ -16,6 +16,10 @@ INVALID_COST = 2.0
 VIEW_AGREEMENT = 0.25
 # and keeps being evaluated at a pixel while it stays within this of the best
 VIEW_KEEP = 0.6
+# the cost kernels may fuse multiply-adds and divide by a shared reciprocal (the window corners' two
+# coordinates): ~10 % of an NCC, results change in the last bits only. No reassociation, so sums keep
+# their order and the results stay the same whatever the threads
+FAST = {"contract", "arcp", "nsz"}
 
 
 @njit(cache=True, inline="always")
@@ -337,7 +341,7 @@ def _same_plane(d, nx, ny, nz, d2, nx2, ny2, nz2):
     return nx == nx2 and ny == ny2 and nz == nz2 and abs(d - d2) <= 1e-9 * d2
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FAST)
 def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost, view_costs, K_ref, Kinv, Ks, Rs, ts,
           radius, step, depth_min, depth_max, perturb, geom, src_depths, R_invs, t_invs, geom_weight, geom_max):
     """One red or black half-sweep: propagate from neighbours, then refine randomly, in place.
@@ -481,7 +485,7 @@ def initialise(seed, ref_shape_h, ref_shape_w, active, Kinv, depth_min, depth_ma
             normal[0, row, col], normal[1, row, col], normal[2, row, col] = nx, ny, nz
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FAST)
 def evaluate_all(ref, srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts, radius, step, geom,
                  src_depths, R_invs, t_invs, geom_weight, geom_max, cost, view_costs):
     """Cost of the current hypotheses at every active pixel, and each source's own cost."""
@@ -566,7 +570,7 @@ def _ncc_cost_dense(ref, src, row, col, H, radius, wbuf, sw, swr, swrr, corners)
     return 1.0 - max(min(ncc, 1.0), -1.0)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FAST)
 def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts, radius, sigma_color, sigma_spatial,
            rel_step):
     """Sub-step depth: the winning plane at depths d (1 + k rel_step), k = -1, 0, 1, scored with the dense
