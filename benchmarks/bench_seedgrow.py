@@ -21,6 +21,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from benchmarks.clock import cpu_seconds, load  # noqa: E402
 from colmap_bridge import import_rig  # noqa: E402
 from colmap_bridge.workspace.maps import map_path, read_map  # noqa: E402
 from colmap_bridge.evaluate.covisibility import covisible  # noqa: E402
@@ -33,6 +34,7 @@ from colmap_bridge.mvs.seedgrow.views import WorkspaceViews  # noqa: E402
 from samples.generator.ground_truth import ensure_ground_truth  # noqa: E402
 
 SAMPLE = REPO / "samples" / "face_rig"
+TARGET_S = 4.0  # issue 17: one frame of two 1280x1024 pairs
 
 
 def pair_masks(ws: Path, gt_mesh: Path) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -92,22 +94,31 @@ def main() -> None:
         if not (ws / "workspace.json").is_file():
             import_rig(SAMPLE, ws)
         views = WorkspaceViews(ws)
-        match_frame(views, "000")  # compile the kernels outside the timings
-        times, cpu = [], []
+        write_frame(ws, match_frame(views, "000"))  # compile the kernels outside the timings
+        times, cpu, results = [], [], []
         for _ in range(args.runs):
-            t0, c0 = time.perf_counter(), time.process_time()
-            result = seed_grow(ws, force=True)
+            t0, c0 = time.perf_counter(), cpu_seconds()
+            results.append(seed_grow(ws, force=True))
             times.append(time.perf_counter() - t0)
-            cpu.append(time.process_time() - c0)
+            cpu.append(cpu_seconds() - c0)
+        best = int(np.argmin(times))
+        result = results[best]
         pairs = len(result.pairs)
-        print(f"\n== seed-and-grow, {pairs} pairs of 1280x1024, defaults")
-        print(f"  wall per frame {min(times):.2f} s (runs: {', '.join(f'{t:.2f}' for t in times)}) "
-              f"= {min(times) / pairs:.2f} s per pair (pairs grow in parallel, one thread each); "
-              f"CPU time {min(cpu):.2f} s (both cores; load-independent, wall = CPU / 2 on an idle machine)")
-        print(f"  load average while measuring: {os.getloadavg()[0]:.1f} (other processes share the 2 cores)")
+        print(f"\n== seed-and-grow, one frame of {pairs} pairs of 1280x1024, defaults, {load()}")
+        print(f"  wall per frame {times[best]:.2f} s (runs: {', '.join(f'{t:.2f}' for t in times)}), "
+              f"CPU {cpu[best]:.2f} s (all threads; load-independent: on an idle machine wall >= CPU / "
+              f"{os.cpu_count()}); target <= {TARGET_S:.0f} s wall: {times[best] / TARGET_S:.2f}x the target "
+              f"(CPU / cores {cpu[best] / os.cpu_count() / TARGET_S:.2f}x)")
+        print("  where a frame's time goes (wall s, CPU s; growth runs in tiles on every core):")
+        for part, (wall, c) in result.profiles["000"].items():
+            print(f"    {part:<34} {wall:6.2f} {c:6.2f}")
+        parts = result.profiles["000"].values()
+        print(f"    {'sum of the parts':<34} {sum(p[0] for p in parts):6.2f} {sum(p[1] for p in parts):6.2f}"
+              f"   (the rest of the wall: workspace open, frame record)")
         for label, st in result.pairs.items():
-            print(f"  {label}: seeds {st['seeds']} of {st['seed_candidates']}, grown {st['grown']}, kept {st['points']}; "
-                  f"seeds {st['seed_s']:.2f} s, grow {st['grow_s']:.2f} s, checks {st['check_s']:.2f} s")
+            print(f"  {label}: seeds {st['seeds']} of {st['seed_candidates']}, grown {st['grown']}, "
+                  f"reverse band {st.get('reverse_band', 0)} px (grown {st.get('reverse_grown', 0)}), left-right removed "
+                  f"{st.get('left_right_removed', 0)}, kept {st['points']}")
         if not all(map_path(ws, n, "geometric").is_file() for n in pair_masks_names(views)):
             patch_match(ws)
         masks = pair_masks(ws, gt_mesh)

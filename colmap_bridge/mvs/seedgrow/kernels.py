@@ -343,58 +343,78 @@ def search_seeds(A, B, vA, vB, xs, ys, dmin, dmax, n, step, min_std, bg, out):
 
 
 @njit(cache=True, nogil=True)
-def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, levels, adaptive, min_ncc, search, max_step, min_std, bg,
-         iterations, max_chi2_raw, fit, level, cancel_flag):
-    """Best-first growth: the best match in the queue is accepted; each unmatched 8-neighbour is
-    predicted from its disparity and fitted warp, matched there with the warped patch, refined by
-    least squares and queued by its correlation. Each pixel is matched once, by the best
-    neighbour that reaches it first (a failed pixel is retried from up to three neighbours). ``fit[y, x]`` receives (s, sx, sy, gain, chi2_raw, ncc) of
-    accepted pixels (nan elsewhere). Returns the number of accepted pixels."""
+def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, seed_level, levels, adaptive, min_ncc, search, max_step, min_std,
+         bg, iterations, max_chi2_raw, allowed, x0, y0, x1, y1, fit, level, cancel_flag):
+    """Best-first growth inside the window [y0, y1) x [x0, x1): the best match in the queue is
+    accepted; each unmatched 8-neighbour is predicted from its disparity and fitted warp, matched
+    there with the warped patch, refined by least squares and queued by its correlation. Each
+    pixel is matched once, by the best neighbour that reaches it first (a failed pixel is retried
+    from up to three neighbours). Growth enters only window pixels where ``allowed`` that ``fit``
+    does not hold already. Seeds in the window's one-pixel ring (accepted pixels of the next
+    window) only pass their prediction in. ``fit[y, x]`` receives (s, sx, sy, gain, chi2_raw, ncc)
+    and ``level`` the patch size of accepted pixels; nothing outside the window is written, so
+    windows that do not overlap grow in parallel. Returns the number of pixels accepted."""
     h, w = level.shape
-    cand = np.full((h, w, 6), np.nan)
-    cand_l = np.zeros((h, w), dtype=np.int8)
-    state = np.zeros((h, w), dtype=np.uint8)  # 0 untouched, 1 queued, 2 accepted, 3 failed
-    tries = np.zeros((h, w), dtype=np.uint8)
+    lh = y1 - y0 + 2  # the window and its ring, in local coordinates (ly = y - y0 + 1)
+    lw = x1 - x0 + 2
+    cand = np.full((lh, lw, 6), np.nan)
+    cand_l = np.zeros((lh, lw), dtype=np.int8)
+    state = np.zeros((lh, lw), dtype=np.uint8)  # 0 untouched, 1 queued, 2 accepted, 3 failed
+    tries = np.zeros((lh, lw), dtype=np.uint8)
+    for y in range(y0, y1):
+        for x in range(x0, x1):
+            if np.isfinite(fit[y, x, 0]):
+                state[y - y0 + 1, x - x0 + 1] = 2
     max_tries = 3
     heap = [(0.0, 0)]
     heap.pop()
     for k in range(seed_x.shape[0]):
-        x, y = seed_x[k], seed_y[k]
-        if state[y, x] == 0 or seed_fit[k, 5] > cand[y, x, 5]:
-            state[y, x] = 1
-            cand[y, x] = seed_fit[k]
-            heapq.heappush(heap, (-seed_fit[k, 5], y * w + x))
+        lx, ly = seed_x[k] - x0 + 1, seed_y[k] - y0 + 1
+        if lx < 0 or ly < 0 or lx >= lw or ly >= lh:
+            continue
+        if state[ly, lx] == 0 or (state[ly, lx] == 1 and seed_fit[k, 5] > cand[ly, lx, 5]):
+            state[ly, lx] = 1
+            cand[ly, lx] = seed_fit[k]
+            cand_l[ly, lx] = seed_level[k]
+            heapq.heappush(heap, (-seed_fit[k, 5], ly * lw + lx))
     accepted = 0
     res = np.empty(6)
     tmp = np.empty(6)
     while len(heap) > 0:
         neg, idx = heapq.heappop(heap)
-        y = idx // w
-        x = idx - y * w
-        if state[y, x] != 1:
+        ly = idx // lw
+        lx = idx - ly * lw
+        if state[ly, lx] != 1:
             continue
-        state[y, x] = 2
-        fit[y, x] = cand[y, x]
-        level[y, x] = cand_l[y, x]
-        s, gx, gy = cand[y, x, 0], cand[y, x, 1], cand[y, x, 2]
-        accepted += 1
-        if (accepted & 0xFFFF) == 0 and cancel_flag[0]:
-            break
+        state[ly, lx] = 2
+        y = ly + y0 - 1
+        x = lx + x0 - 1
+        if y0 <= y < y1 and x0 <= x < x1:
+            fit[y, x] = cand[ly, lx]
+            level[y, x] = cand_l[ly, lx]
+            accepted += 1
+            if (accepted & 0xFFF) == 0 and cancel_flag[0]:
+                break
+        s, gx, gy = cand[ly, lx, 0], cand[ly, lx, 1], cand[ly, lx, 2]
+        l_here = cand_l[ly, lx]
         for dy in range(-1, 2):
             for dx in range(-1, 2):
                 nx = x + dx
                 ny = y + dy
-                if (dx == 0 and dy == 0) or nx < 0 or ny < 0 or nx >= w or ny >= h:
+                if (dx == 0 and dy == 0) or nx < x0 or ny < y0 or nx >= x1 or ny >= y1:
                     continue
+                mx = nx - x0 + 1
+                my = ny - y0 + 1
                 # a pixel that failed may succeed from another neighbour's prediction, a few times
-                if state[ny, nx] == 1 or state[ny, nx] == 2 or tries[ny, nx] >= max_tries or not vA[ny, nx]:
+                if state[my, mx] == 1 or state[my, mx] == 2 or tries[my, mx] >= max_tries or not vA[ny, nx] \
+                        or not allowed[ny, nx]:
                     continue
-                state[ny, nx] = 3
-                tries[ny, nx] += 1
+                state[my, mx] = 3
+                tries[my, mx] += 1
                 guess = s + gx * dx + gy * dy
                 # the prediction is usually within a tenth of a pixel: fit there first, and search
                 # only where that fit is poor
-                l2 = level[y, x]
+                l2 = l_here
                 good = lsm(A, B, Bgy, vA, vB, nx, ny, guess, gx, gy, levels[l2, 0], levels[l2, 1], iterations, bg, res)
                 if not good or res[5] < adaptive or res[4] > max_chi2_raw:
                     # a poor fit: search near the prediction with every patch size (larger ones for
@@ -416,10 +436,10 @@ def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, levels, adaptive, min_ncc,
                         continue
                 elif abs(res[0] - guess) > max_step:
                     continue
-                state[ny, nx] = 1
-                cand[ny, nx] = res
-                cand_l[ny, nx] = l2
-                heapq.heappush(heap, (-res[5], ny * w + nx))
+                state[my, mx] = 1
+                cand[my, mx] = res
+                cand_l[my, mx] = l2
+                heapq.heappush(heap, (-res[5], my * lw + mx))
     return accepted
 
 
@@ -693,34 +713,28 @@ def rect_normals(K, z, out):
 
 
 @njit(cache=True, parallel=True)
-def left_right_check(z, K, rect_R, c_ref, o_z, o_K, o_R, o_c, o_baseline, max_diff, keep):
-    """Left-right consistency of one pair's reference depth ``z`` with the map matched the other
-    way round (the target as reference: ``o_*``). Each point is carried to the reverse map's pixel
-    that sees it; the two disparities (same depth axis, same baseline length) must agree within
-    ``max_diff`` px. A larger reverse disparity means the target sees nearer surface there (the
-    point is occluded from it), a smaller one another surface: either way the match is wrong.
-    Points the reverse map has no depth for are kept (nothing to refute them)."""
-    h, w = z.shape
-    oh, ow = o_z.shape
-    for y in prange(h):
-        for x in range(w):
-            d = z[y, x]
-            if not np.isfinite(d):
+def invert_visible(disparity, ncc, out, out_ncc):
+    """The disparity map the target view sees, from the reference one (the target pixel (x, r)
+    matches reference row r + out[r, x]). Along each column the reference rows y, y + 1 of one
+    continuous surface (as invert_columns) cover the target rows between y - s(y) and
+    y + 1 - s(y + 1); where several surfaces cover a target row the nearest (largest disparity)
+    is the one the target sees. ``out_ncc`` carries the correlation of the covering match."""
+    h, w = disparity.shape
+    for x in prange(w):
+        for y in range(h - 1):
+            s0 = disparity[y, x]
+            s1 = disparity[y + 1, x]
+            if not (np.isfinite(s0) and np.isfinite(s1)):
                 continue
-            r0 = (x - K[0, 2]) / K[0, 0] * d
-            r1 = (y - K[1, 2]) / K[1, 1] * d
-            X0 = c_ref[0] + rect_R[0, 0] * r0 + rect_R[1, 0] * r1 + rect_R[2, 0] * d
-            X1 = c_ref[1] + rect_R[0, 1] * r0 + rect_R[1, 1] * r1 + rect_R[2, 1] * d
-            X2 = c_ref[2] + rect_R[0, 2] * r0 + rect_R[1, 2] * r1 + rect_R[2, 2] * d
-            p0, p1, p2, u, v = _project(o_R, o_c, o_K, X0, X1, X2)
-            ui = int(np.floor(u + 0.5))
-            vi = int(np.floor(v + 0.5))
-            if p2 <= 0 or ui < 0 or vi < 0 or ui >= ow or vi >= oh:
+            t0 = y - s0
+            t1 = y + 1 - s1
+            if t1 <= t0 or t1 - t0 > 2.0:
                 continue
-            zo = o_z[vi, ui]
-            if not np.isfinite(zo):
-                continue
-            # the point's disparity in the reverse pair against the reverse map's
-            if abs(o_K[1, 1] * o_baseline * (1.0 / p2 - 1.0 / zo)) > max_diff:
-                keep[y, x] = False
-
+            lo = int(np.ceil(t0))
+            hi = int(np.floor(t1))
+            for r in range(max(lo, 0), min(hi, h - 1) + 1):
+                a = (r - t0) / (t1 - t0)
+                v = s0 + a * (s1 - s0)
+                if not (out[r, x] >= v):  # nan (nothing yet) or a farther surface
+                    out[r, x] = v
+                    out_ncc[r, x] = min(ncc[y, x], ncc[y + 1, x])

@@ -40,7 +40,10 @@ class PairState:
     tgt_valid: np.ndarray
     noise: float  # image noise sigma (grey levels) the thresholds are measured in
     depth_range: tuple[float, float] | None  # the reference image's (near, far) mm, where the workspace has one
+    ref_gy: np.ndarray | None = None  # the reference image's column gradient, for matching the other way round
     z: np.ndarray | None = None  # rectified reference depth (mm), nan = none
+    disparity: np.ndarray | None = None  # the grown disparities behind ``z`` (nan = none)
+    ncc: np.ndarray | None = None
     confidence: np.ndarray | None = None
     chi2: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
@@ -60,10 +63,15 @@ def patch_levels(options: SeedGrowOptions) -> np.ndarray:
     return np.array(rows, dtype=np.int64)
 
 
+def _column_gradient(image: np.ndarray) -> np.ndarray:
+    gy = np.zeros_like(image)
+    gy[1:-1] = 0.5 * (image[2:] - image[:-2])
+    return gy
+
+
 def _prepare(views: WorkspaceViews, job: PairJob, options: SeedGrowOptions) -> PairState:
     pair = rectify(views.view(job.frame, job.ref), views.view(job.frame, job.tgt))
-    gy = np.zeros_like(pair.tgt_image)
-    gy[1:-1] = 0.5 * (pair.tgt_image[2:] - pair.tgt_image[:-2])
+    gy = _column_gradient(pair.tgt_image)
     noise = options.pixelnoise
     if noise <= 0:
         # of the captured images: the rectified ones are interpolated, which hides the noise from
@@ -71,6 +79,8 @@ def _prepare(views: WorkspaceViews, job: PairJob, options: SeedGrowOptions) -> P
         noise = 0.5 * sum(noise_sigma(v.image, background=options.background_level) for v in (pair.ref, pair.tgt))
     # patches use the valid samples they cover (kernels._sample_ok), so the masks stay as they are
     state = PairState(job, pair, gy, pair.ref_valid, pair.tgt_valid, noise, views.depth_range(job.frame, job.ref))
+    if options.left_right_max_diff > 0:
+        state.ref_gy = _column_gradient(pair.ref_image)
     state.stats["image_noise_sigma"] = round(float(noise), 3)
     return state
 
@@ -231,39 +241,116 @@ def _seeds(state: PairState, others: list[PairState], options: SeedGrowOptions, 
     return xs, ys, np.ascontiguousarray(fit)
 
 
-def _grow(state: PairState, seeds, options: SeedGrowOptions, levels, cancel_flag):
+def _forward_job(state: PairState, seeds) -> GrowJob:
+    p = state.pair
+    return GrowJob((p.ref_image, p.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid),
+                   np.ones(p.shape, np.bool_), seeds, state.noise)
+
+
+def _finish(state: PairState, fit: np.ndarray, options: SeedGrowOptions) -> None:
+    """The polish fit of every grown pixel and the skew check: the pair's disparity, depth,
+    confidence and chi-squared maps."""
     pair = state.pair
-    fit = np.full(pair.shape + (6,), np.nan)
-    level = np.zeros(pair.shape, np.int8)
-    xs, ys, seed_fit = seeds
-    max_chi2 = options.growchi2sigmalimit * state.noise ** 2 if options.chi2_check else np.inf
-    state.stats["grown"] = int(kernels.grow(
-        pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, xs.astype(np.int64),
-        ys.astype(np.int64), seed_fit, levels, options.adaptive, options.min_ncc_grow, options.grow_search,
-        options.max_disparity_step, options.min_texture * state.noise, options.background_level, options.lsm_iterations, max_chi2,
-        fit, level, cancel_flag))
     if options.polish_diameter > 0:
         kernels.polish_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, fit,
                            options.polish_diameter // 2, 1, options.polish_iterations, options.background_level, 0.5)
     keep = np.isfinite(fit[..., 0]) & (skew_error(fit) <= options.maxskewerror)
     state.stats["after_skew"] = int(keep.sum())
+    state.disparity = np.where(keep, fit[..., 0], np.nan)
+    state.ncc = np.where(keep, fit[..., 5], np.nan)
     state.z = np.where(keep, pair.depth_of_disparity(np.where(keep, fit[..., 0], 1.0)), np.nan)
     state.confidence = np.where(keep, np.clip(fit[..., 5], 0, 1), np.nan)
     state.chi2 = np.where(keep, fit[..., 4] / state.noise ** 2, np.nan)
 
 
-def _left_right(state: PairState, back: PairState, options: SeedGrowOptions) -> None:
-    """kernels.left_right_check of a pair's grown map against its reverse (target as reference)."""
-    p, q = state.pair, back.pair
-    keep = np.ones(p.shape, bool)
-    kernels.left_right_check(state.z, p.K, p.rect_from_world, p.ref.centre, back.z, q.K, q.rect_from_world,
-                             q.ref.centre, q.baseline, options.left_right_max_diff, keep)
-    removed = np.isfinite(state.z) & ~keep
+def _square(mask: np.ndarray, radius: int) -> np.ndarray:
+    """``mask`` dilated by a (2 radius + 1)^2 square."""
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    return cv2.dilate(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0) > 0
+
+
+def _slopes(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences of a disparity map along x and y (one-sided at its edge, 0 alone)."""
+    out = []
+    for axis in (1, 0):
+        ahead = np.full(d.shape, np.nan)
+        behind = np.full(d.shape, np.nan)
+        diff = np.diff(d, axis=axis)
+        if axis == 1:
+            ahead[:, :-1], behind[:, 1:] = diff, diff
+        else:
+            ahead[:-1], behind[1:] = diff, diff
+        both = 0.5 * (ahead + behind)
+        out.append(np.nan_to_num(np.where(np.isfinite(both), both, np.where(np.isfinite(ahead), ahead, behind))))
+    return out[0], out[1]
+
+
+def _reverse_job(state: PairState, options: SeedGrowOptions, levels) -> tuple[GrowJob, np.ndarray]:
+    """The disparity map of the pair matched the other way round (the target as reference, in the
+    same rectified frame: target pixel (x, r) sees reference row r + map[r, x]), for the
+    left-right check.
+
+    Where the surface the reference map holds is continuous, the reverse match is the same patch
+    pair seen from the other side and cannot disagree with it: there the map is the reference
+    map inverted (the nearest surface where several cover a target pixel: the one the target
+    sees). Within the largest patch's reach of a hole or a disparity jump of the inverted map the
+    target's patches cover something else than the reference's, and the target is matched on its
+    own there: best-first growth, as the reference was grown, from the inverted map's pixels
+    around that band into it. Returns the growth job and the inverted map."""
+    pair = state.pair
+    o = options
+    inv = np.full(pair.shape, np.nan)
+    inv_ncc = np.full(pair.shape, np.nan)
+    kernels.invert_visible(state.disparity, state.ncc, inv, inv_ncc)
+    covered = np.isfinite(inv)
+    edge = ~covered
+    for axis in (0, 1):
+        jump = ~(np.abs(np.diff(inv, axis=axis)) <= o.max_disparity_step)
+        if axis == 0:
+            edge[1:] |= jump
+            edge[:-1] |= jump
+        else:
+            edge[:, 1:] |= jump
+            edge[:, :-1] |= jump
+    reach = int((levels[:, 0] * levels[:, 1]).max())
+    band = _square(edge, reach) & _square(covered, reach) & state.tgt_valid
+    ys, xs = np.nonzero(covered & ~band & _square(band, 1))
+    gx, gy = _slopes(inv)
+    seed_fit = np.stack([-inv[ys, xs], -gx[ys, xs], -gy[ys, xs], np.ones(len(xs)), np.zeros(len(xs)),
+                         inv_ncc[ys, xs]], -1)
+    job = GrowJob((pair.tgt_image, pair.ref_image, state.ref_gy, state.tgt_valid, state.ref_valid), band,
+                  (xs, ys, seed_fit), state.noise)
+    return job, inv
+
+
+def _reverse_result(state: PairState, job: GrowJob, inv: np.ndarray, grown: int, options: SeedGrowOptions) -> np.ndarray:
+    band = job.allowed
+    ok = band & np.isfinite(job.fit[..., 0]) & (skew_error(job.fit) <= options.maxskewerror)
+    state.stats["reverse_band"] = int(band.sum())
+    state.stats["reverse_grown"] = int(grown)
+    return np.where(band, np.where(ok, -job.fit[..., 0], np.nan), inv)
+
+
+def _left_right(state: PairState, reverse: np.ndarray, options: SeedGrowOptions) -> None:
+    """Left-right check of a pair's grown map against the reverse map (``_reverse_job``): each
+    point's disparity against the reverse disparity at the target pixel it matched. A larger
+    reverse disparity means the target sees nearer surface there (the point is occluded from it),
+    a smaller one another surface: either way the match is wrong. Points the reverse map has no
+    disparity for are kept (nothing to refute them)."""
+    h, w = state.pair.shape
+    ys, xs = np.nonzero(np.isfinite(state.z))
+    s = state.disparity[ys, xs]
+    rows = np.floor(ys - s + 0.5).astype(np.int64)
+    inside = (rows >= 0) & (rows < h)
+    back = np.full(len(s), np.nan)
+    back[inside] = reverse[rows[inside], xs[inside]]
+    wrong = np.abs(s - back) > options.left_right_max_diff  # nan compares False: kept
+    keep = np.ones((h, w), bool)
+    keep[ys[wrong], xs[wrong]] = False
     state.z = np.where(keep, state.z, np.nan)
     state.chi2 = np.where(keep, state.chi2, np.nan)
     state.confidence = np.where(keep, state.confidence, np.nan)
-    state.stats["reverse_grown"] = back.stats.get("after_skew", 0)
-    state.stats["left_right_removed"] = int(removed.sum())
+    state.stats["left_right_removed"] = int(wrong.sum())
 
 
 def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
@@ -323,6 +410,7 @@ class SeedGrowResult:
     frames_skipped: list[str]
     pairs: dict[str, dict]  # label -> statistics
     seconds: float
+    profiles: dict[str, "FrameProfile"] = field(default_factory=dict)  # frame -> seconds of each part
 
 
 def _record_path(workspace: Path, frame: str) -> Path:
@@ -332,40 +420,125 @@ def _record_path(workspace: Path, frame: str) -> Path:
 STAGES = ("rectify", "seeds", "grow", "checks", "write")
 
 
-def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = SeedGrowOptions(), *,
-                cancel: CancelToken | None = None, on_stage=None) -> list[PairState]:
-    """Seed-and-grow for one frame's pairs, in memory (no files written). ``on_stage(name)`` is
-    called as each of the first four STAGES begins."""
-    cancel = cancel or CancelToken()
-    on_stage = on_stage or (lambda name: None)
-    on_stage("rectify")
-    levels = patch_levels(options)
-    jobs = [j for j in views.jobs() if j.frame == frame]
-    states = [_prepare(views, job, options) for job in jobs]
-    # the same pairs matched the other way round, for the left-right check
-    reverse = [_prepare(views, PairJob(job.frame, job.tgt, job.ref), options) for job in jobs] \
-        if options.left_right_max_diff > 0 else []
-    flag = np.zeros(1, np.bool_)
-    seeds = []
-    on_stage("seeds")
-    for state in states + reverse:
-        t = time.perf_counter()
-        cancel.check()
-        others = [s for s in states if s is not state and s.job.ref != state.job.tgt]
-        seeds.append(_seeds(state, others, options, levels))
-        state.stats["seed_s"] = time.perf_counter() - t
+@dataclass
+class GrowJob:
+    """One best-first growth: reference/target images (rectified), where growth may enter, the
+    seeds (x, y, fit rows) and the outputs ``fit`` (s, sx, sy, gain, chi2_raw, ncc) and ``level``."""
+    images: tuple  # (A, B, Bgy, vA, vB)
+    allowed: np.ndarray
+    seeds: tuple  # (xs, ys, fit rows)
+    noise: float
+    fit: np.ndarray = None
+    level: np.ndarray = None
 
-    def grow(state, seed):
-        t = time.perf_counter()
-        _grow(state, seed, options, levels, flag)
-        state.stats["grow_s"] = time.perf_counter() - t
+    def __post_init__(self):
+        shape = self.allowed.shape
+        self.fit = np.full(shape + (6,), np.nan)
+        self.level = np.zeros(shape, np.int8)
 
-    # growth is sequential per pair (best-first) and releases the GIL: one thread per pair and
-    # direction (a single pair's two directions use two cores)
-    on_stage("grow")
-    grown = states + reverse
-    with ThreadPoolExecutor(max_workers=max(1, min(len(grown), os.cpu_count() or 1))) as pool:
-        futures = [pool.submit(grow, state, seed) for state, seed in zip(grown, seeds)]
+
+def _windows(shape: tuple[int, int], tile: int) -> list[tuple[int, int, int, int]]:
+    """The tiles (x0, y0, x1, y1) of a fixed grid (the whole image when ``tile`` is 0): fixed by
+    the image alone, so the result does not depend on how many cores run them."""
+    h, w = shape
+    t_h, t_w = (h, w) if tile <= 0 else (tile, tile)
+    return [(x, y, min(x + t_w, w), min(y + t_h, h)) for y in range(0, h, t_h) for x in range(0, w, t_w)]
+
+
+def _ring_seeds(job: GrowJob, window, new: np.ndarray):
+    """Pixels accepted in the last round (``new``) in the one-pixel ring around ``window`` with an
+    8-neighbour inside it that growth may still enter: they carry the growth across the tile border."""
+    x0, y0, x1, y1 = window
+    h, w = new.shape
+    ex0, ey0, ex1, ey1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, w), min(y1 + 1, h)
+    ring = new[ey0:ey1, ex0:ex1].copy()
+    ring[y0 - ey0:y1 - ey0, x0 - ex0:x1 - ex0] = False
+    if not ring.any():
+        return None
+    inside = np.zeros(ring.shape, np.uint8)
+    open_ = ~np.isfinite(job.fit[y0:y1, x0:x1, 0]) & job.allowed[y0:y1, x0:x1] & job.images[3][y0:y1, x0:x1]
+    inside[y0 - ey0:y1 - ey0, x0 - ex0:x1 - ex0] = open_
+    near = cv2.dilate(inside, np.ones((3, 3), np.uint8)) > 0
+    ys, xs = np.nonzero(ring & near)
+    if not len(xs):
+        return None
+    ys, xs = ys + ey0, xs + ex0
+    return xs.astype(np.int64), ys.astype(np.int64), job.fit[ys, xs], job.level[ys, xs]
+
+
+def grow_jobs(jobs: list[GrowJob], options: SeedGrowOptions, levels, cancel: CancelToken, flag) -> list[int]:
+    """Best-first growth of every job, tile by tile on every core (grow_tile): first each tile from
+    the seeds inside it, then, round by round, each tile from the pixels its neighbours accepted
+    along its border in the round before, until no growth crosses a border. Each tile writes only
+    its own pixels and reads the others' from the finished round, so the result is the same
+    whatever the number of cores and the order the threads run in."""
+    o = options
+    windows = [_windows(job.allowed.shape, o.grow_tile) for job in jobs]
+
+    def task(job: GrowJob, window, seeds):
+        xs, ys, fit, lvl = seeds
+        max_chi2 = o.growchi2sigmalimit * job.noise ** 2 if o.chi2_check else np.inf
+        A, B, Bgy, vA, vB = job.images
+        return kernels.grow(A, B, Bgy, vA, vB, xs, ys, np.ascontiguousarray(fit), np.ascontiguousarray(lvl, np.int8),
+                            levels, o.adaptive, o.min_ncc_grow, o.grow_search, o.max_disparity_step,
+                            o.min_texture * job.noise, o.background_level, o.lsm_iterations, max_chi2, job.allowed,
+                            *window, job.fit, job.level, flag)
+
+    work = []
+    for job, wins in zip(jobs, windows):
+        xs, ys, fit = job.seeds
+        xs, ys = np.asarray(xs, np.int64), np.asarray(ys, np.int64)
+        for win in wins:
+            x0, y0, x1, y1 = win
+            inside = (xs >= x0) & (xs < x1) & (ys >= y0) & (ys < y1)
+            if inside.any():
+                work.append((job, win, (xs[inside], ys[inside], fit[inside], np.zeros(int(inside.sum()), np.int8))))
+    counts = {id(job): 0 for job in jobs}
+    while work:
+        before = [np.isfinite(job.fit[..., 0]) for job in jobs]
+        # the largest tasks first, for an even load across the cores
+        work.sort(key=lambda t: -len(t[2][0]))
+        done = _in_threads([lambda t=t: task(*t) for t in work], cancel, flag)
+        for (job, _, _), n in zip(work, done):
+            counts[id(job)] += n
+        work = []
+        for job, wins, old in zip(jobs, windows, before):
+            if len(wins) == 1:
+                continue
+            new = np.isfinite(job.fit[..., 0]) & ~old
+            for win in wins:
+                seeds = _ring_seeds(job, win, new)
+                if seeds is not None:
+                    work.append((job, win, seeds))
+    return [counts[id(job)] for job in jobs]
+
+
+class FrameProfile(dict):
+    """Wall and CPU seconds (all threads of the process) of each part of a frame: name -> [wall, cpu]."""
+
+    def part(self, name: str):
+        return _Part(self, name)
+
+
+class _Part:
+    def __init__(self, profile: FrameProfile, name: str):
+        self.profile, self.name = profile, name
+
+    def __enter__(self):
+        self.t, self.c = time.perf_counter(), time.process_time()
+
+    def __exit__(self, *exc):
+        entry = self.profile.setdefault(self.name, [0.0, 0.0])
+        entry[0] += time.perf_counter() - self.t
+        entry[1] += time.process_time() - self.c
+
+
+def _in_threads(tasks, cancel: CancelToken, flag: np.ndarray) -> list:
+    """Run ``tasks`` (callables that release the GIL) on every core; the flag tells the kernels
+    to stop when ``cancel`` fires. Each task writes only its own outputs, so the results do not
+    depend on the order the threads run them in."""
+    with ThreadPoolExecutor(max_workers=max(1, min(len(tasks), os.cpu_count() or 1))) as pool:
+        futures = [pool.submit(task) for task in tasks]
         try:
             for f in futures:
                 while True:
@@ -378,11 +551,58 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
         finally:
             flag[0] = flag[0] or cancel.cancelled
     cancel.check()
+    return [f.result() for f in futures]
+
+
+def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = SeedGrowOptions(), *,
+                cancel: CancelToken | None = None, on_stage=None, profile: FrameProfile | None = None) -> list[PairState]:
+    """Seed-and-grow for one frame's pairs, in memory (no files written). ``on_stage(name)`` is
+    called as each of the first four STAGES begins; ``profile`` receives the seconds of each part."""
+    cancel = cancel or CancelToken()
+    on_stage = on_stage or (lambda name: None)
+    profile = FrameProfile() if profile is None else profile
+    on_stage("rectify")
+    levels = patch_levels(options)
+    jobs = [j for j in views.jobs() if j.frame == frame]
+    with profile.part("load images"):
+        for job in jobs:
+            views.view(job.frame, job.ref), views.view(job.frame, job.tgt)
+    with profile.part("rectify, image noise"):
+        states = [_prepare(views, job, options) for job in jobs]
+    flag = np.zeros(1, np.bool_)
+    seeds = []
+    on_stage("seeds")
+    with profile.part("seeds (search, fit, cross-pair)"):
+        for state in states:
+            t = time.perf_counter()
+            cancel.check()
+            others = [s for s in states if s is not state and s.job.ref != state.job.tgt]
+            seeds.append(_seeds(state, others, options, levels))
+            state.stats["seed_s"] = time.perf_counter() - t
+
+    on_stage("grow")
+    t = time.perf_counter()
+    with profile.part("growth"):
+        jobs = [_forward_job(st, sd) for st, sd in zip(states, seeds)]
+        for state, n in zip(states, grow_jobs(jobs, options, levels, cancel, flag)):
+            state.stats["grown"] = n
+    with profile.part("polish, skew"):
+        for state, job in zip(states, jobs):
+            _finish(state, job.fit, options)
+    for state in states:
+        state.stats["grow_s"] = (time.perf_counter() - t) / len(states)
     on_stage("checks")
     t = time.perf_counter()
-    for state, back in zip(states, reverse):
-        _left_right(state, back, options)
-    _final_checks(states, options, levels)
+    if options.left_right_max_diff > 0:
+        with profile.part("reverse band growth"):
+            prepared = [_reverse_job(st, options, levels) for st in states]
+            counts = grow_jobs([job for job, _ in prepared], options, levels, cancel, flag)
+            reverse = [_reverse_result(st, job, inv, n, options) for st, (job, inv), n in zip(states, prepared, counts)]
+        with profile.part("left-right check"):
+            for state, back in zip(states, reverse):
+                _left_right(state, back, options)
+    with profile.part("cross-pair, chi2, median checks"):
+        _final_checks(states, options, levels)
     for state in states:
         state.stats["check_s"] = (time.perf_counter() - t) / len(states)
     return states
@@ -429,7 +649,7 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
     if unknown:
         raise WorkspaceError(f"no such frame {unknown[0]!r} (frames: {', '.join(all_frames)})", field="frames")
     todo = frames or all_frames
-    done, skipped, stats = [], [], {}
+    done, skipped, stats, profiles = [], [], {}, {}
     record = options.to_dict()
     steps = Steps(progress, "seed-and-grow", len(todo) * len(STAGES), "stage")
 
@@ -444,12 +664,15 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
             skipped.append(frame)
             steps.advance(len(STAGES))
             continue
-        states = match_frame(views, frame, options, cancel=cancel, on_stage=on_stage)
+        profile = FrameProfile()
+        states = match_frame(views, frame, options, cancel=cancel, on_stage=on_stage, profile=profile)
         on_stage("write")
-        write_frame(workspace, states)
+        with profile.part("outputs (maps, PLY)"):
+            write_frame(workspace, states)
+        profiles[frame] = profile
         frame_stats = {s.job.label: s.stats for s in states}
         stats.update(frame_stats)
         # the record goes last: a frame without it is redone
         atomic.write_text(rec_path, json.dumps({"options": record, "pairs": frame_stats}, indent=2))
         done.append(frame)
-    return SeedGrowResult(done, skipped, stats, time.perf_counter() - t0)
+    return SeedGrowResult(done, skipped, stats, time.perf_counter() - t0, profiles)

@@ -62,6 +62,9 @@ class SeedGrowOptions:
     min_ncc_grow: float = 0.6
     grow_search: int = 1  # integer disparities tried either side of the neighbour's
     max_disparity_step: float = 1.0  # largest disparity change between 8-neighbours (px)
+    # growth runs in tiles of this size (px) on every core, carried across tile borders round by
+    # round (0 = one best-first growth over the whole image, on one core per pair)
+    grow_tile: int = 128
     # grey level at or below which a pixel is the dark backdrop and stays out of correlation
     # windows (patches on the silhouette then match the subject alone); 0 = off
     background_level: float = 8.0
@@ -107,7 +110,7 @@ class SeedGrowOptions:
                 f"a diameter from 4 to maxpatchdiameter ({self.maxpatchdiameter})", self.fixedpatchdiameter)
         for name in ("adaptive", "min_ncc_seed", "seed_uniqueness", "min_ncc_grow", "min_ncc_confirm"):
             within(self, name, -1.0, 1.0)
-        at_least(self, 0, "seed_pixel_step", "grow_search", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
+        at_least(self, 0, "seed_pixel_step", "grow_search", "grow_tile", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
                  "polish_iterations", "median_max_diff", "pixelnoise", "left_right_max_diff", "median_min_disparity",
                  "occlusion_margin")
         image_size(self)
