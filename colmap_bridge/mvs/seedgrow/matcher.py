@@ -26,7 +26,7 @@ from ...progress import Progress, Steps
 from . import kernels
 from .noise import noise_sigma, residual_sigma
 from .options import SeedGrowOptions
-from .outputs import KIND, camera_maps, write_camera_maps, write_pair_ply
+from .outputs import KIND, camera_maps, rect_normals, write_camera_maps, write_pair_ply
 from .rectify import RectifiedPair, rectify
 from .views import PairJob, PairViews, WorkspaceViews
 
@@ -481,7 +481,7 @@ def grow_jobs(jobs: list[GrowJob], options: SeedGrowOptions, levels, cancel: Can
         A, B, Bgy, vA, vB = job.images
         return kernels.grow(A, B, Bgy, vA, vB, xs, ys, np.ascontiguousarray(fit), np.ascontiguousarray(lvl, np.int8),
                             levels, o.adaptive, o.min_ncc_grow, o.grow_search, o.max_disparity_step,
-                            o.min_texture * job.noise, o.background_level, o.lsm_iterations, max_chi2, job.allowed,
+                            o.min_texture * job.noise, o.background_level, o.grow_iterations, max_chi2, job.allowed,
                             *window, job.fit, job.level, flag)
 
     work = []
@@ -619,14 +619,22 @@ def match_pair(ref: View, tgt: View, options: SeedGrowOptions = SeedGrowOptions(
 
 
 def write_frame(workspace: Path, states: list[PairState]) -> None:
+    """Both cameras' maps and the PLY of every pair; the cameras in parallel threads (each writes
+    its own files; the compiled kernels run first, on the calling thread)."""
+    tasks = []
     for state in states:
         pair = state.pair
         z_tgt, conf_tgt = _target_maps(state)
         for view, R, z, conf in ((pair.ref, pair.R_ref, state.z, state.confidence), (pair.tgt, pair.R_tgt, z_tgt, conf_tgt)):
-            depth, normal, confidence = camera_maps(view, R, pair.K, z, conf)
-            write_camera_maps(workspace, view, depth, normal, confidence)
-        write_pair_ply(workspace / "stereo" / KIND / f"{state.job.frame}_{state.job.ref}_{state.job.tgt}.ply",
-                       pair, state.z, state.confidence)
+            normal = rect_normals(pair.K, z)
+            tasks.append(lambda view=view, R=R, K=pair.K, z=z, conf=conf, normal=normal:
+                         write_camera_maps(workspace, view, *camera_maps(view, R, K, z, conf, normal)))
+        tasks.append(lambda state=state: write_pair_ply(
+            workspace / "stereo" / KIND / f"{state.job.frame}_{state.job.ref}_{state.job.tgt}.ply", state.pair, state.z,
+            state.confidence))
+    with ThreadPoolExecutor(max_workers=max(1, min(len(tasks), os.cpu_count() or 1))) as pool:
+        for f in [pool.submit(task) for task in tasks]:
+            f.result()
 
 
 def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(), *, frames: list[str] | None = None,

@@ -70,6 +70,10 @@ class SeedGrowOptions:
     background_level: float = 8.0
     min_texture: float = 2.0  # patches flatter than this many noise sigmas (grey-level std) are not matched
     lsm_iterations: int = 3
+    # Gauss-Newton iterations of the growth's fits: they start from a neighbour's prediction,
+    # usually within a tenth of a pixel, and the polish refits the disparity after (measured on
+    # the sample: 2 gives the accuracy of 3 at 3/4 of the growth's time)
+    grow_iterations: int = 2
     # the last fit of every point uses a small dense patch (px; 0 = off): measured on the sample,
     # 11 px gives a third less disparity error than the 16 px matching patch
     polish_diameter: int = 11
@@ -105,7 +109,7 @@ class SeedGrowOptions:
             require(self.seed_pixel_step > 0, "seed_pixel_step",
                     "a lattice step > 0 px when no seed volume (seed_xmin..seed_zmax) is given", self.seed_pixel_step)
         positive(self, "seedspacing", "precisionlimit", "maxskewerror", "seedchi2sigmalimit", "growchi2sigmalimit",
-                 "pixelsigma", "lsm_iterations")
+                 "pixelsigma", "lsm_iterations", "grow_iterations")
         require(4 <= self.fixedpatchdiameter <= self.maxpatchdiameter, "fixedpatchdiameter",
                 f"a diameter from 4 to maxpatchdiameter ({self.maxpatchdiameter})", self.fixedpatchdiameter)
         for name in ("adaptive", "min_ncc_seed", "seed_uniqueness", "min_ncc_grow", "min_ncc_confirm"):

@@ -15,23 +15,36 @@ from .rectify import RectifiedPair
 KIND = "seedgrow"
 
 
-def camera_maps(view: View, rect_R: np.ndarray, K_rect: np.ndarray, z_rect: np.ndarray, confidence: np.ndarray):
-    """Depth (camera z), normal (camera frame, facing the camera) and confidence maps on the
-    view's own pixel grid from a rectified depth map (nan = none). Depth-map pixel (col, row)
-    is the ray K^-1 (col, row, 1), as COLMAP's dense maps index it."""
+def _rays(view: View, rect_R: np.ndarray, K_rect: np.ndarray, K_view: np.ndarray):
+    """The rectified pixel (u, v) each pixel (col, row) of ``view`` sees (``K_view`` its pixel
+    convention) and the rectified z of its ray K_view^-1 (col, row, 1). The rotation between the
+    two pinholes is a homography, so each is a sum of a column and a row term."""
     h, w = view.image.shape
-    cols, rows = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    rays = np.stack([cols, rows, np.ones_like(cols)], -1) @ np.linalg.inv(view.K).T
-    rr = rays @ rect_R.T
-    u = (K_rect[0, 0] * rr[..., 0] / rr[..., 2] + K_rect[0, 2]).astype(np.float32)
-    v = (K_rect[1, 1] * rr[..., 1] / rr[..., 2] + K_rect[1, 2]).astype(np.float32)
-    z = _sample(z_rect, u, v)
-    depth = z / rr[..., 2]
+    M = rect_R @ np.linalg.inv(K_view)
+    cols = np.arange(w, dtype=np.float64)[None, :]
+    rows = np.arange(h, dtype=np.float64)[:, None]
+    rr = [M[k, 0] * cols + (M[k, 1] * rows + M[k, 2]) for k in range(3)]
+    u = (K_rect[0, 0] * rr[0] / rr[2] + K_rect[0, 2]).astype(np.float32)
+    v = (K_rect[1, 1] * rr[1] / rr[2] + K_rect[1, 2]).astype(np.float32)
+    return u, v, rr[2]
+
+
+def camera_maps(view: View, rect_R: np.ndarray, K_rect: np.ndarray, z_rect: np.ndarray, confidence: np.ndarray,
+                normal_rect: np.ndarray | None = None):
+    """Depth (camera z), normal (camera frame, facing the camera) and confidence maps on the
+    view's own pixel grid from a rectified depth map (nan = none; ``normal_rect``: its
+    rect_normals where known). Depth-map pixel (col, row) is the ray K^-1 (col, row, 1), as
+    COLMAP's dense maps index it."""
+    u, v, rz = _rays(view, rect_R, K_rect, view.K)
+    depth = _sample(z_rect, u, v) / rz
     valid = np.isfinite(depth) & (depth > 0)
-    normal_rect = rect_normals(K_rect, z_rect)
-    normal = np.stack([_nearest(normal_rect[..., k], u, v) for k in range(3)], -1) @ rect_R  # rect -> camera
-    conf = _nearest(confidence, u, v)
-    valid &= np.isfinite(normal).all(-1) & np.isfinite(conf)
+    # normal and confidence of the nearest rectified pixel, the four channels in one look-up
+    normal_rect = rect_normals(K_rect, z_rect) if normal_rect is None else normal_rect
+    extra = np.concatenate([normal_rect, confidence[..., None]], -1)
+    extra = _nearest(extra, u, v, np.isfinite(extra).all(-1))
+    normal = extra[..., :3] @ rect_R  # rect -> camera
+    conf = extra[..., 3]
+    valid &= np.isfinite(conf)
     return (np.where(valid, depth, 0).astype(np.float32), np.where(valid[..., None], normal, 0).astype(np.float32),
             np.where(valid, np.clip(conf, 0, 1), 0).astype(np.float32))
 
@@ -40,22 +53,21 @@ def depth_on_pixels(view: View, rect_R: np.ndarray, K_rect: np.ndarray, z_rect: 
     """Camera depth (z, nan = none) of each image pixel (col, row) of ``view`` in array-index
     convention (the surface the pixel holds, K_index^-1 (col, row, 1)), from a rectified map: for
     scoring against per-pixel ground truth such as a disparity image."""
-    h, w = view.image.shape
-    cols, rows = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    rr = np.stack([cols, rows, np.ones_like(cols)], -1) @ np.linalg.inv(view.K_index).T @ rect_R.T
-    u = (K_rect[0, 0] * rr[..., 0] / rr[..., 2] + K_rect[0, 2]).astype(np.float32)
-    v = (K_rect[1, 1] * rr[..., 1] / rr[..., 2] + K_rect[1, 2]).astype(np.float32)
-    return _sample(z_rect, u, v) / rr[..., 2]
+    u, v, rz = _rays(view, rect_R, K_rect, view.K_index)
+    return _sample(z_rect, u, v) / rz
 
 
 def _remap(img: np.ndarray, u: np.ndarray, v: np.ndarray, interpolation: int) -> np.ndarray:
     return cv2.remap(img.astype(np.float32), u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
-def _nearest(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    finite = np.isfinite(img)
-    val = _remap(np.where(finite, img, 0), u, v, cv2.INTER_NEAREST)
-    return np.where(_remap(finite, u, v, cv2.INTER_NEAREST) > 0.5, val, np.nan)
+def _nearest(img: np.ndarray, u: np.ndarray, v: np.ndarray, finite: np.ndarray | None = None) -> np.ndarray:
+    """The nearest pixel's value (all channels), nan where it is not ``finite`` (default: where
+    the value is not) or outside."""
+    finite = np.isfinite(img) if finite is None else finite
+    val = _remap(np.where(finite[..., None] if img.ndim == 3 else finite, img, 0), u, v, cv2.INTER_NEAREST)
+    ok = _remap(finite, u, v, cv2.INTER_NEAREST) > 0.5
+    return np.where(ok[..., None] if img.ndim == 3 else ok, val, np.nan)
 
 
 def _sample(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
