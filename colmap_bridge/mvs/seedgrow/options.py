@@ -63,8 +63,10 @@ class SeedGrowOptions:
     grow_search: int = 1  # integer disparities tried either side of the neighbour's
     max_disparity_step: float = 1.0  # largest disparity change between 8-neighbours (px)
     # growth runs in tiles of this size (px) on every core, carried across tile borders round by
-    # round (0 = one best-first growth over the whole image, on one core per pair)
-    grow_tile: int = 128
+    # round (0 = one best-first growth over the whole image, one core per pair): several of the
+    # largest patch across, so that few pixels meet a border, and tens of tiles in an image for
+    # an even load (measured: the accuracy of one growth on the sample and on cones)
+    grow_tile: int = 192
     # grey level at or below which a pixel is the dark backdrop and stays out of correlation
     # windows (patches on the silhouette then match the subject alone); 0 = off
     background_level: float = 8.0
