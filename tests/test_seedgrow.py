@@ -232,7 +232,7 @@ def test_growth_in_tiles_is_the_same_on_any_number_of_cores_and_crosses_tile_bor
     for w, t in zip(whole, small):
         both = np.isfinite(w.z) & np.isfinite(t.z)
         grown_w, grown_t = np.isfinite(w.z).sum(), np.isfinite(t.z).sum()
-        # measured: within 1 % of the points, median depth difference 0 mm
+        # a tile the hand-over across borders missed would lack its points by the thousand
         assert abs(grown_t - grown_w) <= 0.02 * grown_w, (grown_w, grown_t)
         assert both.sum() >= 0.97 * grown_w, (both.sum(), grown_w)
         assert np.median(np.abs(w.z - t.z)[both]) <= 1e-3
