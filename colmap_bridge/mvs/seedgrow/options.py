@@ -62,11 +62,20 @@ class SeedGrowOptions:
     min_ncc_grow: float = 0.6
     grow_search: int = 1  # integer disparities tried either side of the neighbour's
     max_disparity_step: float = 1.0  # largest disparity change between 8-neighbours (px)
+    # growth runs in tiles of this size (px) on every core, carried across tile borders round by
+    # round (0 = one best-first growth over the whole image, one core per pair): several of the
+    # largest patch across, so that few pixels meet a border, and tens of tiles in an image for
+    # an even load (measured: the accuracy of one growth on the sample and on cones)
+    grow_tile: int = 192
     # grey level at or below which a pixel is the dark backdrop and stays out of correlation
     # windows (patches on the silhouette then match the subject alone); 0 = off
     background_level: float = 8.0
     min_texture: float = 2.0  # patches flatter than this many noise sigmas (grey-level std) are not matched
     lsm_iterations: int = 3
+    # Gauss-Newton iterations of the growth's fits: they start from a neighbour's prediction,
+    # usually within a tenth of a pixel, and the polish refits the disparity after (measured on
+    # the sample: 2 gives the accuracy of 3 at 3/4 of the growth's time)
+    grow_iterations: int = 2
     # the last fit of every point uses a small dense patch (px; 0 = off): measured on the sample,
     # 11 px gives a third less disparity error than the 16 px matching patch
     polish_diameter: int = 11
@@ -102,12 +111,12 @@ class SeedGrowOptions:
             require(self.seed_pixel_step > 0, "seed_pixel_step",
                     "a lattice step > 0 px when no seed volume (seed_xmin..seed_zmax) is given", self.seed_pixel_step)
         positive(self, "seedspacing", "precisionlimit", "maxskewerror", "seedchi2sigmalimit", "growchi2sigmalimit",
-                 "pixelsigma", "lsm_iterations")
+                 "pixelsigma", "lsm_iterations", "grow_iterations")
         require(4 <= self.fixedpatchdiameter <= self.maxpatchdiameter, "fixedpatchdiameter",
                 f"a diameter from 4 to maxpatchdiameter ({self.maxpatchdiameter})", self.fixedpatchdiameter)
         for name in ("adaptive", "min_ncc_seed", "seed_uniqueness", "min_ncc_grow", "min_ncc_confirm"):
             within(self, name, -1.0, 1.0)
-        at_least(self, 0, "seed_pixel_step", "grow_search", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
+        at_least(self, 0, "seed_pixel_step", "grow_search", "grow_tile", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
                  "polish_iterations", "median_max_diff", "pixelnoise", "left_right_max_diff", "median_min_disparity",
                  "occlusion_margin")
         image_size(self)
