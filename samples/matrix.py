@@ -77,10 +77,18 @@ def variant_settings(name: str, scale: float = 1.0) -> SampleSettings:
                    speckle_px=s.speckle_camera_px())
 
 
-def ensure_variant(name: str, scale: float = 1.0, cache: str | Path = DEFAULT_CACHE) -> Path:
-    """The variant's capture folder (images, calibration, ground_truth/), generated once per settings."""
+def ensure_variant(name: str, scale: float = 1.0, cache: str | Path = DEFAULT_CACHE, *, albedo: str = "vertex") -> Path:
+    """The variant's capture folder (images, calibration, ground_truth/), generated once per settings.
+
+    ``albedo="detailed"`` gives its colour cameras the generator's detailed skin (issue 20's texture
+    benchmark), its features scaled with the pixels (1 / scale: the same size in pixels)."""
     s = variant_settings(name, scale)
-    key = hashlib.sha256(json.dumps(asdict(s), sort_keys=True).encode()).hexdigest()[:12]
+    if albedo != "vertex":
+        s = replace(s, albedo=albedo, albedo_detail=1.0 / scale)
+    doc = asdict(s)
+    if doc["albedo"] == "vertex":  # settings added later, left out at their old behaviour: the cache keys stay
+        doc.pop("albedo"), doc.pop("albedo_detail")
+    key = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:12]
     out = Path(cache) / f"{name}-{key}"
     if not (out / "sample.json").is_file():
         with atomic.atomic_dir(out) as tmp:

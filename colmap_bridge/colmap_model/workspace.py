@@ -9,6 +9,7 @@ from ..rig.capture import Capture
 from ..rig.model import Role
 from ..rig.pairs import convergence_deg
 from ..workspace.config import write_fusion_cfg, write_patch_match_cfg
+from .texture_undistort import rewarp_texture_images
 
 # Source views further apart than this see too different a surface to help PatchMatch.
 MAX_SOURCE_ANGLE_DEG = 80.0
@@ -54,6 +55,8 @@ def undistort_to_workspace(sparse_dir: Path, capture: Capture, out: Path, *, num
 
     pycolmap.undistort_images(str(out), str(sparse_dir), str(capture.root), output_type="COLMAP",
                               num_threads=num_threads, cancellation_token=cancel)
+    # the texture images again, Lanczos instead of bilinear (texture_undistort.py: 1.1-1.5 dB truer)
+    rewarp_texture_images(Path(sparse_dir), Path(out), capture.root, texture_image_names(capture))
     pm, fusion = stereo_config(capture)
     write_patch_match_cfg(out, pm)
     write_fusion_cfg(out, fusion)

@@ -6,6 +6,8 @@
     OUT/ground_truth/frame_000/mesh.ply    subject mesh, world mm; face property stereo_views
     OUT/ground_truth/frame_000/depth_1A.exr  camera z (mm) per raw pixel (centre sampled), 0 = background
     OUT/ground_truth/frame_000/mask_1A.png   255 where the surface is seen by >= 2 stereo cameras
+    OUT/ground_truth/texture.json          with albedo "detailed": the colour cameras' albedo and light
+                                           (samples/generator/albedo.py; texture_truth reads it back)
     OUT/markers/markers.txt, MARKERS_1A.png  marker spheres at mesh vertices, for checking the calibration
     OUT/sample.json                        the settings; the same settings give byte-identical
                                            calibration and ground truth (see ground_truth.py)
@@ -69,6 +71,11 @@ class SampleSettings:
     projector_falloff: float = 0.0  # light x (projector distance / distance) ** falloff
     skin_grey: float = 0.8  # albedo under the projectors
     skin_tone: float = 1.0  # texture albedo scale (< 1: darker skin)
+    # the colour cameras' albedo: "vertex" (a smooth tint per mesh vertex: the committed sample's) or
+    # "detailed" (albedo.skin_albedo: pores, freckles, brows, hair-line, lip edge, finer than the
+    # triangles; its model is written to ground_truth/texture.json), features albedo_detail x their size
+    albedo: str = "vertex"
+    albedo_detail: float = 1.0
 
     def __post_init__(self):
         object.__setattr__(self, "principal_offset_px", tuple(float(x) for x in self.principal_offset_px))
@@ -199,7 +206,8 @@ def projectors_of(s: SampleSettings) -> list[dict]:
     return out
 
 
-def render_frame(out: Path, key: str, cameras, vertices, faces, s: SampleSettings, frame: int) -> None:
+def render_frame(out: Path, key: str, cameras, vertices, faces, s: SampleSettings, frame: int,
+                 rest: np.ndarray | None = None) -> None:
     projectors = projectors_of(s)
     if s.textureless:  # a flat pattern: the projector is a lamp with the same falloff and reach
         patterns = [np.ones((16, 16), np.float32) for _ in projectors]
@@ -209,6 +217,19 @@ def render_frame(out: Path, key: str, cameras, vertices, faces, s: SampleSetting
     albedo = vertex_albedo(vertices, s.seed, s.skin_tone)
     if s.textureless:
         albedo = np.broadcast_to(albedo.mean(axis=0), albedo.shape).copy()
+    detailed = None
+    if s.albedo == "detailed" and not s.textureless:
+        from .albedo import at_points, skin_albedo
+        from .rasterized import Scene, render_linear
+
+        rest = vertices if rest is None else rest
+
+        def surface_albedo(triangles, bary):  # the rest pose's albedo at the same surface point
+            return skin_albedo(at_points(rest, faces, triangles, bary), s.albedo_detail, s.seed, s.skin_tone)
+
+        # Cycles has no per-point procedural albedo here; the colour cameras' shading is emission of
+        # a function of the surface point, which the raster renderer computes directly
+        detailed = Scene(vertices, faces, surface_albedo=surface_albedo, light_dir=LIGHT_DIR)
     if s.renderer == "raster":
         from .rasterized import Scene, render_linear
 
@@ -229,7 +250,7 @@ def render_frame(out: Path, key: str, cameras, vertices, faces, s: SampleSetting
             obj.data.materials.append(albedo_mat if is_texture(cam) else speckle)
             return cycles.render_linear(cam)
     for i, cam in enumerate(cameras):
-        linear = render(cam)
+        linear = render_linear(cam, detailed, colour=True) if detailed is not None and is_texture(cam) else render(cam)
         prefix = "TEXTURE" if is_texture(cam) else "STEREO"
         data = _encode(cam, linear, s.noise_dn, s.seed * 1000 + frame * 10 + i, s.image_format)
         atomic.write_bytes(out / f"frame_{key}" / f"{prefix}_{cam.name}_{key}.{s.image_format}", data)
@@ -292,6 +313,8 @@ def generate(out: str | Path, settings: SampleSettings = SampleSettings(), *, re
         raise ValueError(f"unknown subject {s.subject!r}, expected one of {', '.join(SUBJECTS)}")
     if s.renderer not in ("cycles", "raster"):
         raise ValueError(f"unknown renderer {s.renderer!r}, expected cycles or raster")
+    if s.albedo not in ("vertex", "detailed"):
+        raise ValueError(f"unknown albedo {s.albedo!r}, expected vertex or detailed")
     cameras = rig_cameras(s)
     write_calibration(out, cameras)
     rest, faces = SUBJECTS[s.subject]()
@@ -302,7 +325,12 @@ def generate(out: str | Path, settings: SampleSettings = SampleSettings(), *, re
         vertices = moved(rest, frame, s.seed)
         write_ground_truth(gt_root / f"frame_{key}", cameras, vertices, faces)
         if render:
-            render_frame(out, key, cameras, vertices, faces, s, frame)
+            render_frame(out, key, cameras, vertices, faces, s, frame, rest=rest)
+    if s.albedo == "detailed" and not s.textureless:
+        from .albedo import texture_record
+
+        record = texture_record(detail=s.albedo_detail, seed=s.seed, tone=s.skin_tone, light_dir=LIGHT_DIR)
+        atomic.write_text(gt_root / "texture.json", json.dumps(record, indent=2) + "\n")
     if render and s.markers > 0:
         render_markers(out, cameras, points, s)
     atomic.write_text(out / "sample.json", json.dumps({"generator": "samples.generator", **asdict(s)}, indent=2) + "\n")

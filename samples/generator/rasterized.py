@@ -2,7 +2,7 @@
 
 The Cycles scenes are emission only with no bounces, so every pixel's value is a function of the
 surface point it sees: projector speckle x Lambert (no cast shadows, as the Cycles shader does not
-trace them) for the stereo cameras, vertex albedo x a soft key light for the texture cameras.
+trace them) for the stereo cameras, albedo (per vertex, or a function of the surface point) x a soft key light for the texture cameras.
 This computes the same function directly: each pixel is sampled on an s x s grid in the camera's
 own distorted pixels (a box filter over the pixel), each sample's surface point is the exact
 intersection of its ray with the triangle the z-buffer found, normals are interpolated vertex
@@ -11,12 +11,15 @@ Cycles takes minutes on two cores, so the benchmark matrix can render its varian
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from colmap_bridge.calibration.camera import CalibratedCamera
 from colmap_bridge.evaluate.raster import rasterize
+
+from .albedo import light_term
 
 SUBSAMPLES = 3  # per axis and pixel
 CHUNK = 1 << 20  # samples shaded at once (bounds the memory)
@@ -29,6 +32,9 @@ class Scene:
     vertices: np.ndarray
     faces: np.ndarray
     albedo: np.ndarray | None = None  # (V, 3) vertex colours for texture cameras
+    # or the albedo as a function of surface points (triangles (k,), barycentrics (k,3)) -> (k,3):
+    # detail finer than the triangles (albedo.skin_albedo on the rest pose)
+    surface_albedo: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     light_dir: np.ndarray | None = None
     projectors: list[dict] = field(default_factory=list)
     patterns: list[np.ndarray] = field(default_factory=list)
@@ -130,8 +136,11 @@ def render_linear(camera: CalibratedCamera, scene: Scene, *, colour: bool, subsa
         flat = hits[start:start + CHUNK]
         pw, n, bary, face = _surface(camera, scene, flat, ids, depth, s)
         if colour:
-            rgb = sum(bary[:, k, None] * scene.albedo[scene.faces[face, k]] for k in range(3))
-            value[flat] = rgb * (0.35 + 0.65 * np.maximum(0.0, n @ scene.light_dir))[:, None]
+            if scene.surface_albedo is not None:
+                rgb = scene.surface_albedo(face, bary)
+            else:
+                rgb = sum(bary[:, k, None] * scene.albedo[scene.faces[face, k]] for k in range(3))
+            value[flat] = rgb * light_term(n, scene.light_dir)[:, None]
         else:
             value[flat] = _speckle(scene, pw, n)[:, None]
     h, w = camera.height, camera.width
