@@ -175,3 +175,62 @@ def test_speckle_scale_contrast_and_skin_change_the_stereo_images():
     assert local_contrast(dark) < 0.7 * local_contrast(fine)
     falloff = render(speckle_px=1.0, projector_falloff=2.0)
     assert np.array_equal(falloff > 0, fine > 0) and not np.allclose(falloff, fine)
+
+
+def _texture_at_vertices(out: Path, name: str, frame: str):
+    """(vertex ids, linear RGB sampled from the texture photo there) for posed vertices that camera
+    ``name`` sees frontally and unoccluded (its ground-truth depth map agrees)."""
+    from blender_addon.texturing.image import bilinear, photo_to_linear
+    from colmap_bridge.calibration import read_calibration
+    from samples.generator.rasterized import vertex_normals
+
+    cam = read_calibration(out / "calib" / f"calib_{name}.tka")[0]
+    v, f = read_mesh(out / "ground_truth" / f"frame_{frame}" / "mesh.ply")
+    uv, z = cam.project(v)
+    view = cam.center - v
+    facing = (vertex_normals(v, f) * view).sum(axis=1) / np.linalg.norm(view, axis=1) > 0.6
+    depth = read_exr(out / "ground_truth" / f"frame_{frame}" / f"depth_{name}.exr")
+    inside = cam.in_image(uv, margin=3) & facing
+    col, row = uv[:, 0].astype(int).clip(0, cam.width - 1), uv[:, 1].astype(int).clip(0, cam.height - 1)
+    seen = inside & (np.abs(depth[row, col] - z) < 1.0)
+    photo = photo_to_linear(cv2.imread(str(out / f"frame_{frame}" / f"TEXTURE_{name}_{frame}.png"))[..., ::-1])
+    ids = np.flatnonzero(seen)
+    return ids, bilinear(photo, uv[ids] + 0.5), v, f  # the bridge's pixel centres are at integers
+
+
+def test_detailed_albedo_is_what_the_colour_cameras_see_and_leaves_the_stereo_images_alone(tmp_path):
+    from blender_addon.texturing.image import linear_to_srgb
+    from samples.generator.albedo import skin_albedo, texture_truth
+
+    common = dict(width=320, height=256, renderer="raster", image_format="png", markers=0, frames=2)
+    plain = generate(tmp_path / "plain", SampleSettings(**common))
+    detailed = generate(tmp_path / "detailed", SampleSettings(**common, albedo="detailed", albedo_detail=4.0))
+    for frame in ("000", "001"):
+        for name in ("1A", "1B", "2A", "2B"):
+            rel = f"frame_{frame}/STEREO_{name}_{frame}.png"
+            assert (plain / rel).read_bytes() == (detailed / rel).read_bytes(), rel
+    assert not (plain / "ground_truth" / "texture.json").exists()
+    psnr = lambda a, b: 10 * np.log10(1 / np.mean((linear_to_srgb(a) - linear_to_srgb(b)) ** 2))  # noqa: E731
+    for frame in ("000", "001"):
+        truth = texture_truth(detailed, frame)
+        for name in ("1C", "2C"):
+            ids, seen, v, f = _texture_at_vertices(detailed, name, frame)
+            assert len(ids) > 2000
+            face_of = np.full(len(v), -1)
+            face_of[f[:, 0]] = np.arange(len(f))  # a triangle whose first corner is the vertex
+            good = face_of[ids] >= 0
+            tri, got = face_of[ids][good], seen[good]
+            onehot = np.eye(3)
+            want = truth(tri, np.tile(onehot[0], (len(tri), 1)))
+            # the photo is the truth at the vertex up to its pixel's box filter, noise and 8 bits
+            assert psnr(got, want) > 32.0, (frame, name, psnr(got, want))
+            # detail the triangles cannot carry: inside a triangle the truth is not its corners' blend
+            # (measured 0.0045 at this detail x4, 0.008 over the head at the sample's x1)
+            b = np.random.default_rng(1).dirichlet(np.ones(3), len(tri))
+            corners = sum(b[:, k, None] * truth(tri, np.tile(onehot[k], (len(tri), 1))) for k in range(3))
+            assert np.mean(np.abs(truth(tri, b) - corners)) > 0.003
+        if frame == "001":  # the albedo moves with the skin: on the posed points it would be wrong
+            rest = read_mesh(detailed / "ground_truth" / "frame_000" / "mesh.ply")[0][ids][good]
+            light = want / skin_albedo(rest, 4.0)  # the key light's factor at each point
+            wrong = skin_albedo(v[ids][good], 4.0) * light
+            assert psnr(got, wrong) < psnr(got, want) - 3.0, (psnr(got, wrong), psnr(got, want))

@@ -31,9 +31,11 @@ def undistortion_map(distorted, undistorted) -> tuple[np.ndarray, np.ndarray]:
     return ((xy[:, 0] - 0.5).reshape(h, w).astype(np.float32), (xy[:, 1] - 0.5).reshape(h, w).astype(np.float32))
 
 
-def rewarp_texture_images(distorted_sparse: Path, workspace: Path, image_root: Path, names: list[str]) -> None:
+def rewarp_texture_images(distorted_sparse: Path, workspace: Path, image_root: Path, names: list[str], *,
+                          interpolation: int = cv2.INTER_LANCZOS4) -> None:
     """Overwrite ``workspace/images/<name>`` for each texture image name with a Lanczos resampling
-    of ``image_root/<name>`` through the models of ``distorted_sparse`` and ``workspace/sparse``."""
+    of ``image_root/<name>`` through the models of ``distorted_sparse`` and ``workspace/sparse``
+    (``interpolation``: an OpenCV flag; INTER_LINEAR gives COLMAP's own images back)."""
     import pycolmap
 
     if not names:
@@ -55,7 +57,7 @@ def rewarp_texture_images(distorted_sparse: Path, workspace: Path, image_root: P
         mx, my = undistortion_map(raw_model.cameras[raw_by_name[image.name].camera_id], out_model.cameras[image.camera_id])
         if mx.shape != theirs.shape[:2]:
             continue
-        import os; warped = cv2.remap(raw, mx, my, getattr(cv2, os.environ.get("TEX20_FILTER", "INTER_LANCZOS4")), borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        warped = cv2.remap(raw, mx, my, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         ok, data = cv2.imencode(target.suffix or ".png", warped)
         if ok:
             atomic.write_bytes(target, data.tobytes())
