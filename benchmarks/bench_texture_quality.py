@@ -1,29 +1,36 @@
 """Texture quality against the true albedo (issue 20): how close a bake comes to the surface's real
 colour, where one or several cameras see it, and how sharp it stays.
 
-    .venv/bin/python benchmarks/bench_texture_quality.py [--resolution 4096] [--scale 1.0] [--cameras 1.0]
+    .venv/bin/python benchmarks/bench_texture_quality.py [--scenes sample issue ...] [--scale 1.0]
+        [--resolution N] [--linear]
 
-The subject is the sample's true face mesh seen by the sample's two texture cameras. Until the
-sample's own photos carry a detailed albedo with a ground-truth look-up (samples/generator,
-issue 20 item 2), the photos are rendered here from a stand-in albedo with that detail --
-pores, freckles, eyebrow and hair strands, a hair-line, the lips' edge -- under even light
-(emission = albedo, as the generator's colour cameras see it): each pixel the mean of 3 x 3 ray
-hits on the true mesh, sRGB-encoded with 1 DN of noise. The bake runs on those photos with
-default options, and is scored three ways:
+Each scene is a capture generated with the detailed albedo (samples/generator/albedo.py: pores,
+freckles, eyebrow and hair strands, a hair-line, the lips' edge, under the generator's key light):
+"sample" is the committed sample's subject and rig, the other names the benchmark matrix's variants
+(samples/matrix.py), all rendered by the raster renderer at ``--scale`` times the full image size
+(1280 x 1024; the albedo's features scaled with the pixels). The capture goes the real way: its raw,
+distorted colour images through the bridge's import (COLMAP undistortion, the texture images
+rewarped with Lanczos) into the add-on's bake on the true mesh (xatlas atlas of
+``--resolution`` texels per side, default 4096 x scale), default options. "standin" is the earlier
+scene: the sample's mesh and undistorted texture cameras photographing the albedo directly under
+even light (no distortion, no undistortion). Figures:
 
-- PSNR (sRGB, 8-bit scale) of the baked texture against the true albedo at every atlas texel's
-  surface point, over the surface a texture camera sees within 60 deg of its view direction
-  (target >= 42 dB), and over the surface only one camera sees (target >= 38 dB). "Seen" is
-  judged independently of the add-on: the bridge's z-buffer shows the point's triangle (or one
-  touching it) at its pixel, and the point faces the camera (true outward normal). The same two
-  figures in the cameras' pixels (the bake rendered into each camera against the truth at the
-  pixels' surface points), and each photo's own PSNR against the truth: what a bake can reach.
+- PSNR (sRGB, 8-bit scale) of the baked texture against the truth (ground_truth/texture.json: the
+  colour every camera sees) at every atlas texel's surface point, over the surface a texture camera
+  sees within 60 deg of its view direction (target >= 42 dB), and over the surface only one camera
+  sees (target >= 38 dB). "Seen" is judged independently of the add-on: the bridge's z-buffer shows
+  the point's triangle (or one touching it) at its pixel, and the point faces the camera. The same
+  two figures in the cameras' pixels (the bake rendered into each camera against the truth at the
+  pixels' surface points).
+- what bounds them: each undistorted photo's PSNR against the truth (within 60 deg), and each raw
+  photo's at its own pixel centres (no resampling), split into the pixels' box filter and the
+  noise with 8-bit rounding.
 - sharpness: gradient energy of the baked model re-rendered into each camera over that of the
   camera's photo, inside the subject (target >= 0.9): blur shows here, not only misregistration.
 - the share of the surface no camera sees that the bake leaves unmarked (it must be 0: those
   texels are filled and marked in the source map).
 
-The scene and its scorer live in tests/fixtures/texture_quality.py (the test runs them at reduced sizes).
+The scenes and their scorer live in tests/fixtures/texture_quality.py (the test runs them at reduced sizes).
 """
 from __future__ import annotations
 
@@ -37,7 +44,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from blender_addon.texturing.bake import BakeOptions  # noqa: E402
-from tests.fixtures.texture_quality import TARGETS, standin_scene  # noqa: E402
+from tests.fixtures.texture_quality import TARGETS, capture_scene, raw_photo_bounds, standin_scene  # noqa: E402
 
 
 def load() -> str:
@@ -45,26 +52,36 @@ def load() -> str:
 
 
 def main() -> None:
+    from samples.matrix import VARIANTS, ensure_variant
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--resolution", type=int, default=4096, help="atlas texels per side")
-    ap.add_argument("--cameras", type=float, default=1.0, help="camera image size factor (1: the sample's)")
-    ap.add_argument("--detail", type=float, default=1.0, help="size factor of the albedo's fine features")
+    ap.add_argument("--scenes", nargs="+", default=["sample"], help=f"standin, {', '.join(VARIANTS)}")
+    ap.add_argument("--scale", type=float, default=1.0, help="capture image size factor (1: 1280 x 1024)")
+    ap.add_argument("--resolution", type=int, help="atlas texels per side (default 4096 x scale)")
+    ap.add_argument("--linear", action="store_true", help="also bake with bilinear photo look-ups")
     args = ap.parse_args()
-    print(f"load average {load()}; stand-in albedo (detail x{args.detail}), cameras x{args.cameras}, "
-          f"atlas {args.resolution}^2")
-    t, c = time.perf_counter(), time.process_time()
-    scene = standin_scene(args.cameras, args.detail, args.resolution)
-    print(f"scene (photos, atlas texels, true visibility): {time.perf_counter() - t:.1f} s wall, "
-          f"{time.process_time() - c:.1f} s CPU; load {load()}")
-    for interpolation in ("cubic", "linear"):
+    resolution = args.resolution or int(round(4096 * args.scale))
+    for name in args.scenes:
+        print(f"== {name}: cameras x{args.scale}, atlas {resolution}^2; load average {load()}")
         t, c = time.perf_counter(), time.process_time()
-        result = scene.bake(BakeOptions(interpolation=interpolation))
-        print(f"bake ({interpolation} photo look-ups{', the default' if interpolation == 'cubic' else ''}): "
-              f"{time.perf_counter() - t:.1f} s wall, {time.process_time() - c:.1f} s CPU; load {load()}")
-        report(scene.score(result))
+        bounds = None
+        if name == "standin":
+            scene = standin_scene(args.scale, 1.0 / args.scale, resolution)
+        else:
+            capture = ensure_variant(name, args.scale, albedo="detailed")
+            scene = capture_scene(capture, resolution)
+            bounds = raw_photo_bounds(capture)
+        print(f"scene (capture, import, atlas, true visibility): {time.perf_counter() - t:.1f} s wall, "
+              f"{time.process_time() - c:.1f} s CPU; load {load()}")
+        for interpolation in ("cubic", "linear") if args.linear else ("cubic",):
+            t, c = time.perf_counter(), time.process_time()
+            result = scene.bake(BakeOptions(interpolation=interpolation))
+            print(f"bake ({interpolation} photo look-ups{', the default' if interpolation == 'cubic' else ''}): "
+                  f"{time.perf_counter() - t:.1f} s wall, {time.process_time() - c:.1f} s CPU; load {load()}")
+            report(scene.score(result), bounds)
 
 
-def report(figures: dict) -> None:
+def report(figures: dict, bounds: dict | None = None) -> None:
     print(f"texels {figures['texels']}: seen within 60 deg {figures['seen_within_60']}, by one camera only "
           f"{figures['one_camera']}, by none {figures['unseen']}")
     for key, label in (("psnr_seen_60", "PSNR where a camera sees within 60 deg"),
@@ -80,8 +97,12 @@ def report(figures: dict) -> None:
     for name in figures["sharpness"]:
         print(f"  camera {name}: sharpness (gradient energy, render / photo) {figures['sharpness'][name]:.3f} "
               f"(target >= {TARGETS['sharpness']}), re-render vs photo {figures['psnr_render_vs_photo'][name]:.2f} dB, "
-              f"the photo itself vs the truth {figures['psnr_photo_vs_truth'][name]:.2f} dB (within 60 deg: "
-              "what a bake from it can reach)")
+              f"the (undistorted) photo itself vs the truth {figures['psnr_photo_vs_truth'][name]:.2f} dB (within 60 "
+              "deg: what a bake from it can reach)")
+        if bounds is not None:
+            b = bounds[name]
+            print(f"    raw photo vs the truth at its own pixel centres {b['photo_vs_truth']:.2f} dB (its pixels' box "
+                  f"filter alone {b['box_vs_truth']:.2f} dB, noise and 8 bits alone {b['photo_vs_box']:.2f} dB)")
 
 
 if __name__ == "__main__":

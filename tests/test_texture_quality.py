@@ -1,14 +1,20 @@
-"""Bake quality against the true albedo (issue 20), reduced: half-size cameras, an albedo with
-features twice the sample's size and a 2048^2 atlas (the same texel-to-pixel ratio as the sample's
-4096^2 bake). benchmarks/bench_texture_quality.py has the full-size figures and the targets."""
+"""Bake quality against the true albedo (issue 20), reduced. benchmarks/bench_texture_quality.py has
+the full-size figures and the targets.
+
+- the stand-in: half-size undistorted cameras photographing the detailed albedo directly, features
+  twice the sample's size, a 2048^2 atlas (the sample's 4096^2 texel-to-pixel ratio);
+- the real chain: a capture of the sample's subject and rig generated at quarter size with the
+  detailed albedo (features x4), its raw distorted colour images through the bridge's import into
+  the bake (1024^2 atlas), scored against the capture's own ground truth.
+"""
 from __future__ import annotations
 
 import json
 
 import pytest
 
-from tests.fixtures.texture_quality import standin_scene
 from blender_addon.texturing.bake import SOURCE_FILLED, BakeOptions
+from tests.fixtures.texture_quality import capture_scene, standin_scene
 
 
 @pytest.fixture(scope="module")
@@ -58,3 +64,31 @@ def test_surface_no_camera_sees_is_filled_and_marked(scene, figures):
     for k in range(len(scene.cameras)):
         only = well[k] & (truth.seen.sum(axis=0) == 1)
         assert (source[only] == k + 1).mean() >= 0.98
+
+
+@pytest.fixture(scope="module")
+def capture_figures(tmp_path_factory):
+    from samples.matrix import ensure_variant
+
+    root = tmp_path_factory.mktemp("texture-capture")
+    capture = ensure_variant("sample", 0.25, root / "matrix", albedo="detailed")
+    scene = capture_scene(capture, 1024, root / "cache")
+    got = scene.score(scene.bake())
+    print(json.dumps(got, indent=1))
+    return got
+
+
+def test_bake_of_a_generated_capture_through_the_import_meets_the_targets(capture_figures):
+    got = capture_figures
+    # measured at this size: 41.54 dB within 60 deg, 38.55 dB where one camera sees (the targets
+    # are 42 and 38 at full size); in the cameras' pixels 41.12 / 43.94 dB
+    assert got["psnr_seen_60"] >= 41.0, got
+    assert got["psnr_one_camera"] >= 38.0, got
+    assert got["in_camera_pixels"]["psnr_seen_60"] >= 40.6, got
+    # the undistorted photos themselves: 40.59 / 41.81 dB (Lanczos; COLMAP's bilinear gave 1.3-1.5 dB less)
+    assert min(got["psnr_photo_vs_truth"].values()) >= 40.2, got
+    # within 60 deg the bake is within 1 dB of the better photo (two cameras' blend, one extra resampling)
+    assert got["psnr_seen_60"] >= max(got["psnr_photo_vs_truth"].values()) - 1.0, got
+    # measured 0.958 / 0.933 (bilinear photo look-ups: 0.84 / 0.81)
+    assert min(got["sharpness"].values()) >= 0.9, got["sharpness"]
+    assert got["unseen_not_marked"] <= 0.02
