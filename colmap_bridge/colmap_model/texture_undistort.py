@@ -1,14 +1,19 @@
-"""The texture cameras' undistorted images, resampled with a Lanczos filter instead of COLMAP's bilinear one.
+"""The texture cameras' undistorted images, resampled so that they keep the raw pixels' detail.
 
 COLMAP's undistorter interpolates bilinearly, and its undistorted cameras sit a fraction of a pixel
-off the raw ones (a new principal point, a slightly larger image), so nearly every pixel is a
-blend of neighbours: a tent filter over the skin's detail. Measured on the sample's rig with the
-generator's detailed albedo (benchmarks/bench_texture_quality.py): the undistorted photos lie
-39.0 / 40.5 dB from the truth with bilinear resampling and 40.5 / 41.6 dB with Lanczos, from the
-same raw images. The texture images are only ever baked, so they are rewarped here from the raw
-images through the same distorted -> undistorted camera pair COLMAP used (same size, same
-geometry; the bilinear remap of this module reproduces COLMAP's images to 3 DN). The stereo
-images stay COLMAP's: the matchers' figures were measured on them.
+off the raw ones (the image grows by a few pixels and the principal point moves by half of that),
+so nearly every pixel is a blend of neighbours: a tent filter over the skin's detail, half a pixel
+wide where the shift is half a pixel. The texture images are only ever baked, so here they are
+made again from the raw images: the undistorted texture camera keeps COLMAP's focal lengths and
+size but its principal point is moved (by at most half a pixel) to lie a whole number of pixels
+from the raw one, so that where the lens distortion is small -- the middle of the image, where the
+subject is -- the undistortion is an integer shift that copies pixels; elsewhere a Lanczos filter
+interpolates. The sparse model's texture cameras and their images' 2D points are moved with it.
+Measured on the sample's rig with the generator's detailed albedo, half size (the photos within
+60 deg against the truth; the raw photos are 42.9 dB from it at their own pixel centres):
+COLMAP's images 39.0 / 40.5 dB (1C / 2C), Lanczos on COLMAP's cameras 40.5 / 41.6 dB, Lanczos
+with the whole-pixel principal points 43.2 / 43.0 dB. The stereo images and cameras stay COLMAP's:
+the matchers' figures were measured on them.
 """
 from __future__ import annotations
 
@@ -31,11 +36,22 @@ def undistortion_map(distorted, undistorted) -> tuple[np.ndarray, np.ndarray]:
     return ((xy[:, 0] - 0.5).reshape(h, w).astype(np.float32), (xy[:, 1] - 0.5).reshape(h, w).astype(np.float32))
 
 
+def whole_pixel_principal_point(undistorted, raw) -> tuple[float, float]:
+    """(dx, dy), each within half a pixel: moving the undistorted camera's principal point by it puts
+    it a whole number of pixels from the raw camera's."""
+    out = []
+    for a, b in ((undistorted.principal_point_x, raw.principal_point_x),
+                 (undistorted.principal_point_y, raw.principal_point_y)):
+        out.append(float(b + np.round(a - b) - a))
+    return out[0], out[1]
+
+
 def rewarp_texture_images(distorted_sparse: Path, workspace: Path, image_root: Path, names: list[str], *,
                           interpolation: int = cv2.INTER_LANCZOS4) -> None:
     """Overwrite ``workspace/images/<name>`` for each texture image name with a Lanczos resampling
-    of ``image_root/<name>`` through the models of ``distorted_sparse`` and ``workspace/sparse``
-    (``interpolation``: an OpenCV flag; INTER_LINEAR gives COLMAP's own images back)."""
+    of ``image_root/<name>`` through the models of ``distorted_sparse`` and ``workspace/sparse``,
+    after moving those images' cameras to whole-pixel principal points (a camera that also serves
+    an image not in ``names`` stays as it is); ``interpolation``: an OpenCV flag."""
     import pycolmap
 
     if not names:
@@ -43,21 +59,36 @@ def rewarp_texture_images(distorted_sparse: Path, workspace: Path, image_root: P
     raw_model = pycolmap.Reconstruction(str(distorted_sparse))
     out_model = pycolmap.Reconstruction(str(Path(workspace) / "sparse"))
     raw_by_name = {im.name: im for im in raw_model.images.values()}
+    sources = {}  # image name -> the raw image in the depth and channels of COLMAP's undistorted one
     for image in out_model.images.values():
-        if image.name not in names or image.name not in raw_by_name:
+        if image.name in names and image.name in raw_by_name:
+            theirs = cv2.imread(str(Path(workspace) / "images" / image.name), cv2.IMREAD_UNCHANGED)
+            raw = cv2.imread(str(Path(image_root) / image.name), cv2.IMREAD_UNCHANGED)
+            if raw is not None and theirs is not None and (raw := _like(raw, theirs)) is not None:
+                sources[image.name] = raw  # else a format OpenCV cannot read: COLMAP's image and camera stay
+    moved = {}  # camera id -> (dx, dy) its principal point moves
+    for image in out_model.images.values():
+        cam = out_model.cameras[image.camera_id]
+        if image.name not in sources or image.camera_id in moved or cam.model != pycolmap.CameraModelId.PINHOLE:
+            continue
+        if all(im.name in sources for im in out_model.images.values() if im.camera_id == image.camera_id):
+            moved[image.camera_id] = whole_pixel_principal_point(cam, raw_model.cameras[raw_by_name[image.name].camera_id])
+    for image in out_model.images.values():
+        if image.camera_id in moved:
+            shift = np.array(moved[image.camera_id])
+            for point in image.points2D:
+                point.xy = point.xy + shift
+    for cid, (dx, dy) in moved.items():
+        cam = out_model.cameras[cid]
+        cam.principal_point_x, cam.principal_point_y = cam.principal_point_x + dx, cam.principal_point_y + dy
+    if moved:
+        out_model.write(str(Path(workspace) / "sparse"))
+    for image in out_model.images.values():
+        if image.name not in sources:
             continue
         target = Path(workspace) / "images" / image.name
-        theirs = cv2.imread(str(target), cv2.IMREAD_UNCHANGED)
-        raw = cv2.imread(str(Path(image_root) / image.name), cv2.IMREAD_UNCHANGED)
-        if raw is None or theirs is None:  # a format OpenCV cannot read: keep COLMAP's image
-            continue
-        raw = _like(raw, theirs)
-        if raw is None:
-            continue
         mx, my = undistortion_map(raw_model.cameras[raw_by_name[image.name].camera_id], out_model.cameras[image.camera_id])
-        if mx.shape != theirs.shape[:2]:
-            continue
-        warped = cv2.remap(raw, mx, my, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        warped = cv2.remap(sources[image.name], mx, my, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         ok, data = cv2.imencode(target.suffix or ".png", warped)
         if ok:
             atomic.write_bytes(target, data.tobytes())
