@@ -24,6 +24,8 @@ def main(argv=None) -> int:
     p.add_argument("--no-render", action="store_true", help="calibration and ground truth only")
     p.add_argument("--ground-truth", help="write ground truth here instead of OUT/ground_truth")
     p.add_argument("--renderer", choices=["cycles", "raster"], default=d.renderer)
+    p.add_argument("--albedo", choices=["vertex", "detailed"], default=d.albedo,
+                   help="colour cameras' albedo: smooth per vertex, or detailed skin (ground_truth/texture.json)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=JSON",
                    help="any other setting, e.g. --set distance_mm=1050 --set principal_offset_px=[20,-12]")
     a = p.parse_args(argv)
@@ -39,7 +41,7 @@ def main(argv=None) -> int:
             p.error(f"--set {item}: the value must be JSON (a number, null, [x, y])")
     s = SampleSettings(subject=a.subject, frames=a.frames, seed=a.seed, width=a.width, height=a.height,
                        image_format=a.image_format, samples=a.samples, renderer=a.renderer,
-                       textureless=a.textureless, **extra)
+                       textureless=a.textureless, albedo=a.albedo, **extra)
     t = time.perf_counter()
     out = generate(a.out, s, render=not a.no_render, ground_truth_dir=a.ground_truth)
     print(f"wrote {out} in {time.perf_counter() - t:.1f} s")
