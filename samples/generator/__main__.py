@@ -41,7 +41,7 @@ def main(argv=None) -> int:
             p.error(f"--set {item}: the value must be JSON (a number, null, [x, y])")
     s = SampleSettings(subject=a.subject, frames=a.frames, seed=a.seed, width=a.width, height=a.height,
                        image_format=a.image_format, samples=a.samples, renderer=a.renderer,
-                       textureless=a.textureless, albedo=a.albedo, **extra)
+                       textureless=a.textureless, albedo=extra.pop("albedo", a.albedo), **extra)
     t = time.perf_counter()
     out = generate(a.out, s, render=not a.no_render, ground_truth_dir=a.ground_truth)
     print(f"wrote {out} in {time.perf_counter() - t:.1f} s")
