@@ -121,12 +121,12 @@ def test_fused_accuracy_with_the_hull_no_worse(hulled, plain, truth):
     folder, _ = hulled
     on, off = read_fused(folder / "fused.ply"), read_fused(plain / "fused.ply")
     d_on, d_off = truth.query(on.xyz), truth.query(off.xyz)
-    # the same true surface, within 2 % of the points, and hardly more points off it: the bounds do
-    # not make PatchMatch's wrong depths rarer (measured 0.19 % beyond 2 mm with them, 0.07 % without,
-    # after the faster PatchMatch kernels landed; the sample: 1.99 against 1.80 % wrong depths), an
-    # open question noted on issue 19; this guards against it growing
+    # the same true surface, within 2 % of the points, and no more points off it than PatchMatch's
+    # random search varies by. While the hull's range replaced the image's own (widening it behind
+    # the subject, mvs/bounds.py) this measured 0.19 % beyond 2 mm with bounds against 0.07 %
+    # without; with the hull only narrowing it, 0.10 against 0.07 % (14 and 10 of 13,872 points)
     assert (d_on < 0.5).sum() >= 0.98 * (d_off < 0.5).sum()
-    assert np.mean(d_on > 2.0) <= np.mean(d_off > 2.0) + 3e-3
+    assert np.mean(d_on > 2.0) <= np.mean(d_off > 2.0) + 1e-3
 
 
 def test_every_use_off_gives_the_outputs_of_no_hull(plain, small_capture, tmp_path):

@@ -105,3 +105,31 @@ def test_maps_clipped_to_the_hull_lose_floaters_not_the_surface(small_workspace,
         rest = (true_depth > 0)
         rest[pick[:, 0], pick[:, 1]] = False
         assert np.all(depth[rest] == np.float32(true_depth[rest]))  # every true depth kept
+
+
+def test_hull_bounds_narrow_the_images_range_and_never_widen_it():
+    """A one-sided rig's hull ends far behind the subject (at the working box): its range must not
+    replace a tighter one the image has, which widened PatchMatch's search and made its wrong
+    depths commoner (mvs/bounds.py); where the image has no range the hull gives it one."""
+    from colmap_bridge.mvs.bounds import DepthBounds
+
+    near = np.full((4, 5), 700.0)
+    far = np.full((4, 5), 900.0)  # the hull's back: the working box
+    near[0, 0] = far[0, 0] = 0.0  # a ray that misses the hull
+    near[1, 1] = 690.0
+    b = DepthBounds(near, far)
+    active = np.ones((4, 5), bool)
+    got, lo, hi = b.narrow(active, 680.0, 800.0, fixed=False)
+    assert not got[0, 0] and got.sum() == 19
+    assert (lo, hi) == (690.0, 800.0)  # the hull's near side, the image's far side
+    assert b.narrow(active, None, None, fixed=False)[1:] == (690.0, 900.0)
+    # an own guess the hull misses altogether was wrong: the hull's range; a user's range: nothing
+    assert b.narrow(active, 100.0, 200.0, fixed=False)[1:] == (690.0, 900.0)
+    assert not b.narrow(active, 100.0, 200.0, fixed=True)[0].any()
+    # random starts land inside both the pixel's hull range and the image's range
+    depth = np.where(got, np.linspace(lo, hi, 20).reshape(4, 5), 0.0)
+    b.spread(depth, lo, hi)
+    assert depth[0, 0] == 0.0
+    d = depth[got]
+    assert d.min() >= lo and d.max() <= hi and np.all(d >= near[got]) and np.all(d <= far[got])
+    assert np.ptp(d) > 50  # spread over the range, not piled on a bound

@@ -3,6 +3,17 @@
 A pixel whose ray misses the dilated hull sees no subject: the matcher skips it. Elsewhere the
 search starts inside the ray's (near, far) and whatever ends outside it is dropped. Without a
 bounds file a matcher runs exactly as before.
+
+The hull only ever narrows the image's own range (the user's, or workspace.json's from the sparse
+points or the working volume), never widens it: cameras that all face the subject from one side
+(a face rig) cannot see its back, so there the hull ends at the working box, generously behind
+the subject (on the sample about 100 mm behind its deepest point, where the sparse points' range
+ends 0-15 mm past it). Searching that far made PatchMatch's wrong depths commoner, not rarer
+(sample at 320 px, seeds 0-2: 3.90-4.23 % without bounds, 4.36-4.61 % with the hull's range
+replacing the image's; bench_volume): at the occluding contours the windows straddle the dark
+backdrop, and planes propagated from grazing neighbours that land behind the subject match the
+contour as well as the surface does. Only where the image has no range of its own does the hull
+give it one.
 """
 from __future__ import annotations
 
@@ -23,24 +34,30 @@ class DepthBounds:
     def hit(self) -> np.ndarray:
         return self.far > 0
 
-    def narrow(self, active: np.ndarray, dmin: float, dmax: float, fixed: bool) -> tuple[np.ndarray, float, float]:
-        """Pixels to match and the image's depth range: the hull's range replaces the one guessed from
-        sparse points (which may cut the subject), and narrows a range the user gave (``fixed``)."""
+    def narrow(self, active: np.ndarray, dmin: float | None, dmax: float | None, fixed: bool
+               ) -> tuple[np.ndarray, float, float]:
+        """Pixels to match and the image's depth range: the hull's range cut to the image's own
+        (``dmin``, ``dmax``; None where it has none). An own range the hull misses entirely is a
+        guess gone wrong unless the user gave it (``fixed``): then nothing is matched."""
         active = active & self.hit
         if not active.any():
-            return active, dmin, dmax
+            return active, (dmin or 0.0), (dmax or 0.0)
         lo, hi = float(self.near[active].min()), float(self.far[active].max())
-        if fixed:
-            lo, hi = max(lo, dmin), min(hi, dmax)
-            if hi <= lo:
+        if dmin is not None and dmax is not None:
+            if max(lo, dmin) < min(hi, dmax):
+                lo, hi = max(lo, dmin), min(hi, dmax)
+            elif fixed:
                 return np.zeros_like(active), dmin, dmax
         return active, max(lo, 1e-3), hi
 
     def spread(self, depth: np.ndarray, dmin: float, dmax: float) -> None:
-        """Random depths drawn over (dmin, dmax) moved into each pixel's own range, in place."""
+        """Random depths drawn over (dmin, dmax) moved into each pixel's own range (cut to the
+        image's), in place."""
         set_ = (depth > 0) & self.hit
         u = (depth[set_] - dmin) / max(dmax - dmin, 1e-12)
-        depth[set_] = self.near[set_] + np.clip(u, 0.0, 1.0) * (self.far[set_] - self.near[set_])
+        near = np.clip(self.near[set_], dmin, dmax)
+        far = np.clip(self.far[set_], dmin, dmax)
+        depth[set_] = near + np.clip(u, 0.0, 1.0) * (far - near)
 
     def clip(self, depth: np.ndarray) -> np.ndarray:
         """Depths outside their pixel's range set to 0 (no depth)."""

@@ -207,9 +207,15 @@ class CpuPatchMatch:
         Kinv = np.ascontiguousarray(np.linalg.inv(K_ref))
         h, w = ref.image.shape
         bounds = hull_bounds(self.ws, ref_name, (h, w))  # the visual hull's per-pixel range, if any
-        # the hull's range replaces the sparse points' (a textureless subject may have none)
-        dmin, dmax = (0.0, 0.0) if bounds is not None and o.depth_min is None else _depth_range(self.rec, ref, o, self.ws)
-        if bounds is not None:
+        if bounds is None:
+            dmin, dmax = _depth_range(self.rec, ref, o, self.ws)
+        else:
+            # the hull narrows the image's own range, or gives one where it has none (a textureless
+            # subject may have no sparse points): see mvs/bounds.py for why it never widens it
+            try:
+                dmin, dmax = _depth_range(self.rec, ref, o, self.ws)
+            except WorkspaceError:
+                dmin = dmax = None
             active, dmin, dmax = bounds.narrow(active, dmin, dmax, fixed=o.depth_min is not None)
         src_depths = np.zeros((len(srcs), h, w), dtype=np.float32)
         if geometric:
