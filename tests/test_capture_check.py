@@ -336,3 +336,40 @@ def test_a_ring_of_colour_cameras_is_one_note(capsys):
     assert main(["validate-rig", str(MIDDLEBURY)]) in (0, 1)
     notes = [line for line in capsys.readouterr().out.splitlines() if "converted to grey" in line]
     assert len(notes) == 1 and "cameras dinoSR0001, dinoSR0002" in notes[0] and "and 10 more: 16 colour" in notes[0]
+
+
+def test_carving_memory_is_estimated_and_bounds_the_grid_it_carves(small_capture, small_workspace, tmp_path):
+    """Carving's grid is the hull's box over its voxel: the estimate's bound on it holds on the real
+    hull of the small capture, and the estimate grows with the voxels and the images."""
+    from dataclasses import replace
+
+    from colmap_bridge.pipeline import resources
+    from colmap_bridge.volume import CarveOptions, HullOptions
+    from colmap_bridge.volume.cameras import pixel_footprint_mm
+    from colmap_bridge.volume.workspace import pinhole, workspace_hull
+    from colmap_bridge.workspace import DenseWorkspace
+
+    cap = load_capture(small_capture)
+    size = 320
+    options = ReconstructOptions(max_image_size=size)
+    need = frame_memory(cap, options, ("patchmatch", "carve"))
+    assert "carve" not in frame_memory(cap, options, ("patchmatch",))  # optional: only when named
+    w, h = 320, 256
+    bound = (w / 1.5) * (h / 1.5) * (w / 1.5)
+    assert need["carve"] - 600 * 2**20 == pytest.approx(4 * bound + 20 * 4 * w * h + 44 * w * h)
+    # the real grid: the hull of the capture's silhouettes, at carving's default voxel
+    ws = DenseWorkspace(shutil.copytree(small_workspace.workspace, tmp_path / "ws"))
+    hull, _ = workspace_hull(ws, options=HullOptions(voxel_mm=2.0))
+    lo, hi = hull.bounds()
+    cams = [pinhole(ws.matching_view(n, size)) for n in ws.stereo_images]
+    voxel = 1.5 * pixel_footprint_mm(cams, 0.5 * (lo + hi))
+    assert CarveOptions().voxel_mm is None  # the default the bound assumes
+    grid = np.prod(np.ceil((hi - lo) / voxel) + 2)
+    assert grid <= resources.carve_voxels(cap.rig.stereo_cameras, options)
+    # a voxel given in mm, turned into footprints at the working volume (12 % deeper than the hull's
+    # centre here): half the default voxel there is eight times the voxels
+    footprint = resources._footprint_mm(cap.rig.stereo_cameras, size)
+    assert 0.9 < footprint / (voxel / 1.5) < 1.25
+    half = replace(options, carve=replace(options.carve, voxel_mm=0.75 * footprint))
+    assert resources.carve_voxels(cap.rig.stereo_cameras, half) == pytest.approx(8 * bound)
+    assert frame_memory(cap, half, ("carve",))["carve"] > need["carve"]

@@ -15,13 +15,24 @@ sample), so they scale with any rig: image count, size, sources per image, pairs
   for the pair's other direction, which the cross check reads: about 480 B/px; it keeps every pair's
   depth, chi2 and confidence (float64, 24 B/px) for the cross-pair check.
 - Fusion reads every matcher's depth, normal and confidence maps of the frame (float32, 20 B/px).
+- Carving (volume/carve.py, volume/matcher.py) holds a dense voxel grid over the visual hull's box:
+  the bool grid the hull's octree fills (padded up to its coarsest cells), the uint8 copy carved in
+  place and the bool result: about 4 B per voxel. How many voxels is known only once the hull is,
+  so the estimate takes the most a hull can span: one that fills the largest matched image (each
+  silhouette camera bounds it to its view) and is as deep as that image is long (the other cameras,
+  seeing it from other sides, bound its depth the same way), at the default voxel of 1.5 pixel
+  footprints; a voxel_mm given instead is turned into footprints at the rig's working volume. Per
+  image besides: the matched image as float32 channels (up to 3), its marks and the decoded image
+  (20 B/px), and for the largest the rasteriser's near, far and face maps and the written maps
+  (float64, float64, int64; normal, depth, confidence float32: 44 B/px). On the sample's hull at
+  640 px the grid holds 12.9 M voxels where the bound says 62 M (bench_volume's hull box).
 """
 from __future__ import annotations
 
 import os
 
 from ..errors import OptionsError
-from ..mvs.registry import PATCHMATCH, SEEDGROW
+from ..mvs.registry import CARVE, PATCHMATCH, SEEDGROW
 from ..colmap_model.workspace import source_views
 from ..workspace.images import matching_size
 
@@ -31,6 +42,10 @@ PATCHMATCH_REFERENCE_B = 160
 SEEDGROW_PAIR_WORK_B = 480
 SEEDGROW_PAIR_KEPT_B = 24
 FUSION_MAP_B = 20
+CARVE_VOXEL_B = 4
+CARVE_IMAGE_B = 20
+CARVE_RASTER_B = 44
+CARVE_DEFAULT_VOXEL_PX = 1.5  # volume.carve's default voxel, in pixel footprints
 # Python, numba, OpenCV and COLMAP themselves, and the decoded capture images
 BASE_B = 600 * 2**20
 
@@ -59,8 +74,45 @@ def frame_memory(cap, options, matchers: tuple[str, ...]) -> dict[str, float]:
     if SEEDGROW in matchers and rig.pairs:
         pair_px = [max(px.get(p.reference, 0), px.get(p.source, 0)) for p in rig.pairs]
         need[SEEDGROW] = SEEDGROW_PAIR_WORK_B * max(pair_px) + SEEDGROW_PAIR_KEPT_B * sum(pair_px)
+    if CARVE in matchers and stereo:
+        need[CARVE] = carve_memory(stereo, options)
     need["fusion"] = FUSION_MAP_B * total_px * max(len(matchers), 1)
     return {k: v + BASE_B for k, v in need.items()}
+
+
+def carve_voxels(stereo, options) -> float:
+    """The most voxels the carving grid can hold (see the module's docstring)."""
+    sizes = [matching_size(c.width, c.height, options.max_image_size) for c in stereo]
+    w, h = max(sizes, key=lambda s: s[0] * s[1])
+    voxel_px = CARVE_DEFAULT_VOXEL_PX
+    if options.carve.voxel_mm is not None:
+        voxel_px = options.carve.voxel_mm / _footprint_mm(stereo, options.max_image_size)
+    return (w / voxel_px) * (h / voxel_px) * (max(w, h) / voxel_px)
+
+
+def _footprint_mm(stereo, max_image_size) -> float:
+    """Median size (mm) of a matched pixel at the centre of the rig's working volume."""
+    import numpy as np
+
+    from ..rig.volume import frustum_volume
+
+    volume = frustum_volume(stereo)
+    if volume is None:
+        raise OptionsError("the stereo cameras see no common volume, so carving's voxel size cannot be turned into "
+                           "pixels; check the rig with validate-rig", field="carve.voxel_mm")
+    sizes = []
+    for c in stereo:
+        z = float((c.rotation @ volume.centre + c.translation)[2])
+        w, _ = matching_size(c.width, c.height, max_image_size)
+        if z > 0:
+            sizes.append(z / (c.fx * w / c.width))
+    return float(np.median(sizes))
+
+
+def carve_memory(stereo, options) -> float:
+    """Estimated peak bytes of the carving matcher (without the base)."""
+    px = [w * h for w, h in (matching_size(c.width, c.height, options.max_image_size) for c in stereo)]
+    return (CARVE_VOXEL_B * carve_voxels(stereo, options) + CARVE_IMAGE_B * sum(px) + CARVE_RASTER_B * max(px))
 
 
 def available_memory() -> int | None:
