@@ -1,8 +1,8 @@
 """Silhouettes, visual hull and space carving, measured on the sample, its textureless variant
 and Middlebury's dinoSparseRing (the copy in tests/data/middlebury: 16 views at 640x480).
 
-    .venv/bin/python benchmarks/bench_volume.py [--only sample,pipeline,textureless,dino,dino-pipeline]
-        [--pm-size 640] [--textureless-width 640] [--voxel 0.5] [--dino-size N]
+    .venv/bin/python benchmarks/bench_volume.py [--only sample,pipeline,floaters,textureless,dino,dino-pipeline]
+        [--pm-size 640] [--floaters-size 640] [--textureless-width 640] [--voxel 0.5] [--dino-size N]
 
 Prints one table. Every timing comes with the load average and the process CPU time: the
 machine is shared. Figures:
@@ -21,7 +21,12 @@ machine is shared. Figures:
   of the surface inside the README's bounding box (+5 mm), share of each good-silhouette view's
   foreground covered;
 - dino-pipeline: the same two shares for the fused cloud of PatchMatch without the hull, with it
-  (bounds + filter), of carving alone, and of PatchMatch + carving.
+  (bounds + filter), of carving alone, and of PatchMatch + carving;
+- floaters: the small analytic rig (samples.synthetic, 640x512) with speckled spheres beside the
+  subject (``clutter``) and the subject's own masks: fused precision at 0.5 mm against the subject
+  before and after the hull's fused-point filter, and the recall it costs (target: at most 0.2 %),
+  PatchMatch and fusion at ``--floaters-size``. (The sample itself has no floaters outside its
+  hull: everything there is the subject.)
 """
 from __future__ import annotations
 
@@ -243,6 +248,68 @@ def bench_pipeline(size: int) -> None:
             f"the hull (+{st['hull_tolerance_mm']:.2f} mm) dropped")
 
 
+def _ellipsoid_seen_points(scene, cameras, spacing: float = 0.3) -> np.ndarray:
+    """Points of the analytic subject's surface that two stereo cameras see (a convex surface: a
+    point is seen where it faces the camera and projects inside the image)."""
+    n = int(4 * np.pi * max(scene.axes) ** 2 / spacing**2)
+    d = np.random.default_rng(0).normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pts = np.asarray(scene.centre) + d * np.asarray(scene.axes)
+    normal = scene.normal(pts)
+    seen = np.zeros(len(pts), int)
+    for cam in cameras:
+        facing = np.einsum("ij,ij->i", normal, cam.center - pts) > 0
+        xc = pts @ cam.rotation.T + cam.translation
+        uv = xc @ cam.K.T
+        u, v = uv[:, 0] / uv[:, 2], uv[:, 1] / uv[:, 2]
+        seen += facing & (u >= 0) & (v >= 0) & (u < cam.width) & (v < cam.height)
+    return pts[seen >= 2]
+
+
+def bench_floaters(size: int, clutter: int = 4) -> None:
+    """Fused precision before and after the hull filter where there are real floaters."""
+    import tempfile
+
+    from colmap_bridge.fusion import FusionOptions
+    from colmap_bridge.fusion.fuse import fuse_and_clean
+    from colmap_bridge.mvs.patchmatch import PatchMatchOptions
+    from colmap_bridge.rig.capture import load_capture
+    from colmap_bridge.volume.stage import HullStageOptions, filter_cloud
+    from samples.synthetic import Ellipsoid, synthesize_capture
+    from tests.fixtures.meshes import ellipsoid_mesh
+
+    print(f"\n== floaters: the analytic rig with {clutter} spheres beside the subject, matched at {size} px")
+    scene = Ellipsoid()
+    gt_dist = MeshDistance(*ellipsoid_mesh(scene, 240, 480))
+    with tempfile.TemporaryDirectory() as tmp:
+        cap = synthesize_capture(Path(tmp) / "cap", width=640, height=512, clutter=clutter)
+        gt_pts = _ellipsoid_seen_points(scene, load_capture(cap).rig.stereo_cameras)
+        ws_path = _prepare(cap, Path(tmp))
+        _compile(ws_path)
+        from colmap_bridge.mvs.patchmatch import patch_match
+
+        with Clock() as clk:
+            patch_match(ws_path, PatchMatchOptions(max_image_size=size), force=True)
+        row("floaters: PatchMatch", f"{clk}", "")
+        cloud, _ = fuse_and_clean(ws_path, ("patchmatch",), FusionOptions(max_image_size=size))
+        hull = _hull_stage("floaters", cap, ws_path, size, HullStageOptions(silhouettes="masks", mask_dir=str(cap / "masks")))
+        with Clock() as clk:
+            patch_match(ws_path, PatchMatchOptions(max_image_size=size), force=True)
+        row("floaters: PatchMatch with hull bounds", f"{clk}", "")
+        bounded, _ = fuse_and_clean(ws_path, ("patchmatch",), FusionOptions(max_image_size=size))
+    p0, r0 = _cloud_scores(cloud.xyz, gt_dist, gt_pts)
+    far = float(np.mean(gt_dist.query(cloud.xyz) > 2.0) * 100)
+    row("floaters: fused, without hull", f"precision {p0:.2f} %",
+        f"recall {r0:.2f} % (both at 0.5 mm); {far:.2f} % of {len(cloud)} points > 2 mm off the subject")
+    for label, c in (("filter only", cloud), ("bounds + filter", bounded)):
+        kept, st = filter_cloud(hull, c)
+        p, r = _cloud_scores(kept.xyz, gt_dist, gt_pts)
+        far = float(np.mean(gt_dist.query(kept.xyz) > 2.0) * 100)
+        row(f"floaters: fused, {label}", f"precision {p:.2f} % ({p - p0:+.2f})",
+            f"recall {r:.2f} % ({r - r0:+.2f}; target >= -0.2); {far:.2f} % > 2 mm off; {st['outside_hull']} of "
+            f"{len(c)} points outside the hull (+{st['hull_tolerance_mm']:.2f} mm) dropped")
+
+
 def textureless_sample(width: int) -> Path:
     """The sample's textureless variant (the generator's ``textureless`` option: uniform albedo,
     projectors as plain lamps) at ``width``, rendered once with Blender Cycles into build/."""
@@ -430,7 +497,8 @@ def bench_dino_pipeline(root: Path, size: int | None) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--only", default="sample,pipeline,textureless,dino,dino-pipeline")
+    ap.add_argument("--only", default="sample,pipeline,floaters,textureless,dino,dino-pipeline")
+    ap.add_argument("--floaters-size", type=int, default=640, help="matching size of the floaters rows")
     ap.add_argument("--pm-size", type=int, default=640, help="image size the matchers run at in the pipeline rows")
     ap.add_argument("--textureless-width", type=int, default=640,
                     help="width the textureless variant is rendered at (Blender Cycles; 1280 is the sample's)")
@@ -449,6 +517,8 @@ def main() -> None:
         bench_sample(args.hull_voxel)
     if "pipeline" in parts:
         bench_pipeline(args.pm_size)
+    if "floaters" in parts:
+        bench_floaters(args.floaters_size)
     if "textureless" in parts:
         bench_textureless(args.textureless_width, args.voxel, min(args.pm_size, args.textureless_width))
     if "dino" in parts:

@@ -118,6 +118,91 @@ class Ellipsoid:
         return np.clip(base * (0.7 + 0.3 * smooth) * (0.85 + 0.3 * fine[:, None]), 0, 1)
 
 
+@dataclass(frozen=True)
+class Cluttered:
+    """The subject with small speckled spheres beside it (a stand's knobs, dust, a prop): real,
+    matchable surface that a subject mask leaves out, so a hull from masks rules it out and
+    fused points on it are floaters to drop. Renders like :class:`Ellipsoid`."""
+
+    subject: Ellipsoid
+    spheres: tuple[Ellipsoid, ...]
+
+    @property
+    def members(self) -> tuple[Ellipsoid, ...]:
+        return (self.subject,) + self.spheres
+
+    def intersect(self, origin: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+        return np.min([m.intersect(origin, dirs) for m in self.members], axis=0)
+
+    def _owner(self, points: np.ndarray) -> np.ndarray:
+        """Index of the member each surface point lies on (the one whose implicit form is nearest 1)."""
+        off = [np.abs(np.linalg.norm((points - np.asarray(m.centre)) / np.asarray(m.axes), axis=1) - 1.0)
+               for m in self.members]
+        return np.argmin(off, axis=0)
+
+    def _per_member(self, points: np.ndarray, fn: str, width: int | None) -> np.ndarray:
+        owner = self._owner(points)
+        out = np.zeros((len(points),) if width is None else (len(points), width))
+        for i, m in enumerate(self.members):
+            sel = owner == i
+            if sel.any():
+                out[sel] = getattr(m, fn)(points[sel])
+        return out
+
+    def normal(self, points: np.ndarray) -> np.ndarray:
+        return self._per_member(points, "normal", 3)
+
+    def speckle(self, points: np.ndarray) -> np.ndarray:
+        return self._per_member(points, "speckle", None)
+
+    def albedo(self, points: np.ndarray) -> np.ndarray:
+        return self._per_member(points, "albedo", 3)
+
+
+def clutter_spheres(cameras: list[CalibratedCamera], subject: Ellipsoid, count: int, *, radius_mm: float = 6.0,
+                    gap_px: float = 8.0, seed: int = 0) -> tuple[Ellipsoid, ...]:
+    """``count`` spheres beside the subject where stereo will match them: inside every camera's
+    image, no nearer to a camera than the subject's nearest point nor farther than its centre (in
+    the depth range its sparse points give), and clear of the subject's outline in every image by
+    ``gap_px`` (so that its mask and the spheres' pixels never touch)."""
+    rng = np.random.default_rng(seed + 7)
+    axes, centre = np.asarray(subject.axes), np.asarray(subject.centre)
+    d = rng.normal(size=(4000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    outline = centre + d * axes
+    cand = centre + rng.uniform(-2.5, 2.5, size=(20000, 3)) * axes
+    ok = np.linalg.norm((cand - centre) / axes, axis=1) > 1.2
+    for cam in cameras:
+        R, t, K = cam.rotation, cam.translation, cam.K
+        zc = (cand @ R.T + t)[:, 2]
+        zs = (outline @ R.T + t)[:, 2]
+        zmid = float((centre @ R.T + t)[2])
+        ok &= (zc > zs.min()) & (zc < zmid)
+        uv = (cand @ R.T + t) @ K.T
+        uv = uv[:, :2] / uv[:, 2:3]
+        us = (outline @ R.T + t) @ K.T
+        us = us[:, :2] / us[:, 2:3]
+        r_px = radius_mm * K[0, 0] / np.maximum(zc, 1e-9)
+        m = r_px + gap_px
+        ok &= (uv[:, 0] > m) & (uv[:, 1] > m) & (uv[:, 0] < cam.width - m) & (uv[:, 1] < cam.height - m)
+        # clear of the subject's image: farther from every outline sample than the sphere's radius + gap
+        near = np.full(len(cand), np.inf)
+        for chunk in np.array_split(np.flatnonzero(ok), max(1, ok.sum() // 2000)):
+            if len(chunk):
+                near[chunk] = np.sqrt(((uv[chunk, None] - us[None]) ** 2).sum(-1)).min(axis=1)
+        ok &= near > m + 2.0
+    picked: list[np.ndarray] = []
+    for p in cand[ok]:
+        if all(np.linalg.norm(p - q) > 4 * radius_mm for q in picked):
+            picked.append(p)
+        if len(picked) == count:
+            break
+    if len(picked) < count:
+        raise ValueError(f"room for only {len(picked)} clutter spheres beside the subject, {count} asked")
+    return tuple(Ellipsoid(axes=(radius_mm,) * 3, centre=tuple(map(float, p)), seed=seed + 11 + i)
+                 for i, p in enumerate(picked))
+
+
 def _value_noise(grid: np.ndarray, p: np.ndarray) -> np.ndarray:
     n = grid.shape[0]
     f = np.floor(p)
@@ -168,8 +253,12 @@ def render(camera: CalibratedCamera, scene: Ellipsoid, *, colour: bool, noise: f
 
 
 def synthesize_capture(out: str | Path, *, width: int = 1280, height: int = 1024, frames: int = 1, seed: int = 0,
-                       corner_distortion_px: float = 5.0, pixel_size_mm: float = 0.0048) -> Path:
-    """Write a capture folder (``calib/calib_*.tka``, ``frame_NNN/STEREO_1A_NNN.png`` ...)."""
+                       corner_distortion_px: float = 5.0, pixel_size_mm: float = 0.0048, clutter: int = 0) -> Path:
+    """Write a capture folder (``calib/calib_*.tka``, ``frame_NNN/STEREO_1A_NNN.png`` ...).
+
+    ``clutter``: that many speckled spheres beside the subject (:func:`clutter_spheres`), and
+    the subject's own masks in COLMAP's convention (``masks/frame_NNN/<image>.png``, 255 where
+    the subject is the first surface a pixel's ray meets)."""
     import cv2
 
     out = Path(out)
@@ -178,12 +267,19 @@ def synthesize_capture(out: str | Path, *, width: int = 1280, height: int = 1024
     for cam in cameras:
         write_tka(out / "calib" / f"calib_{cam.name}.tka", cam, pixel_size_mm=pixel_size_mm)
     for f in range(frames):
-        scene = Ellipsoid(centre=(0.0, 0.0, 2.0 * f), seed=seed)
+        subject = Ellipsoid(centre=(0.0, 0.0, 2.0 * f), seed=seed)
+        scene = Cluttered(subject, clutter_spheres(cameras, subject, clutter, seed=seed)) if clutter else subject
         for i, cam in enumerate(cameras):
             colour = cam.name.endswith("C")
-            img, _ = render(cam, scene, colour=colour, seed=seed * 100 + f * 10 + i)
+            img, depth = render(cam, scene, colour=colour, seed=seed * 100 + f * 10 + i)
             prefix = "TEXTURE" if colour else "STEREO"
-            path = out / f"frame_{f:03d}" / f"{prefix}_{cam.name}_{f:03d}.png"
+            name = f"frame_{f:03d}/{prefix}_{cam.name}_{f:03d}.png"
+            path = out / name
             path.parent.mkdir(parents=True, exist_ok=True)
             cv2.imwrite(str(path), img[..., ::-1] if colour else img)
+            if clutter:
+                _, own = render(cam, subject, colour=False, noise=0.0)
+                mask = (own > 0) & (np.abs(own - depth) < 1e-3)
+                (out / "masks" / name).parent.mkdir(parents=True, exist_ok=True)
+                cv2.imwrite(str(out / "masks" / f"{name}.png"), mask.astype(np.uint8) * 255)
     return out
