@@ -292,7 +292,8 @@ def bench_floaters(size: int, clutter: int = 4) -> None:
             patch_match(ws_path, PatchMatchOptions(max_image_size=size), force=True)
         row("floaters: PatchMatch", f"{clk}", "")
         cloud, _ = fuse_and_clean(ws_path, ("patchmatch",), FusionOptions(max_image_size=size))
-        hull = _hull_stage("floaters", cap, ws_path, size, HullStageOptions(silhouettes="masks", mask_dir=str(cap / "masks")))
+        masks = HullStageOptions(silhouettes="masks", mask_dir=str(cap / "masks"))
+        hull = _hull_stage("floaters", cap, ws_path, size, masks)
         with Clock() as clk:
             patch_match(ws_path, PatchMatchOptions(max_image_size=size), force=True)
         row("floaters: PatchMatch with hull bounds", f"{clk}", "")

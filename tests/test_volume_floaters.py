@@ -27,7 +27,8 @@ def cluttered(tmp_path_factory):
     cap = synthesize_capture(tmp_path_factory.mktemp("clutter") / "cap", width=640, height=512, clutter=CLUTTER)
     out = tmp_path_factory.mktemp("clutter_out") / "out"
     base = ReconstructOptions(max_image_size=SIZE, matchers=("patchmatch",), gt=None)
-    options = replace(base, hull=replace(base.hull, silhouettes="masks", mask_dir=str(cap / "masks"), bound_depths=False))
+    hull = replace(base.hull, silhouettes="masks", mask_dir=str(cap / "masks"), bound_depths=False)
+    options = replace(base, hull=hull)
     reconstruct(cap, out, options)
     return cap, out / "frame_000"
 
