@@ -34,15 +34,36 @@ def _sample_ok(valid, x, y):
     return 0 <= x < w and 0 <= y < h and valid[y, x]
 
 
+@njit(cache=True, inline="always")
+def _support(u, v, r2, da, db, wk):
+    """Support weight of a patch sample (adaptive support weights): a sample whose grey level
+    differs from its patch centre's (da in the reference, db in the target) by several contrast
+    scales counts little, so a patch straddling a depth edge is dominated by the side its centre
+    lies on; the rim counts half as much as the middle (r2: the patch radius squared, plus one).
+    The fall-off is a squared Cauchy, 1 / (1 + d^2 / (2 scale^2))^2, not a Gaussian: no exp per
+    sample, and its tails keep enough of a textured patch for a stable correlation (measured on
+    the cones pair: more density at the same bad-2 than a Gaussian). ``wk`` = 1 / (2 scale^2);
+    0 = off (every sample counts 1, the plain patch)."""
+    if wk <= 0.0:
+        return 1.0
+    q = 1.0 + wk * (da * da + db * db)
+    return 1.0 / (q * q * (1.0 + (u * u + v * v) / r2))
+
+
 @njit(cache=True)
-def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg):
+def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg, wk=0.0):
     """NCC of the reference patch at (x, y) with the target patch at (x, y - s), warped by the
     disparity gradient (sx, sy) across the patch (linear interpolation along the column).
     Samples at or below the backdrop level ``bg`` in either image are left out, so patches on
-    the silhouette correlate the subject only; at least half the samples must remain."""
+    the silhouette correlate the subject only; at least half the samples must remain. With
+    ``wk`` > 0 the samples are weighted by their support (_support): a weighted NCC."""
     h = B.shape[0]
     if not _inside(vA, x, y) or A[y, x] <= bg:
         return -2.0
+    ca = A[y, x]
+    cb = _centre_b(B, vB, x, y - s)
+    r2 = float(n * step) ** 2 + 1.0
+    sw = 0.0
     sa = 0.0
     saa = 0.0
     sb = 0.0
@@ -69,18 +90,33 @@ def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg):
             if a <= bg or b <= bg:
                 continue
             m += 1
-            sa += a
-            saa += a * a
-            sb += b
-            sbb += b * b
-            sab += a * b
+            wt = _support(u, v, r2, a - ca, (b - cb) if cb == cb else 0.0, wk)
+            sw += wt
+            sa += wt * a
+            saa += wt * a * a
+            sb += wt * b
+            sbb += wt * b * b
+            sab += wt * a * b
     if 2 * m < (2 * n + 1) ** 2:
         return -2.0
-    va = saa - sa * sa / m
-    vb = sbb - sb * sb / m
-    if va < min_std * min_std * m or vb < min_std * min_std * m:
+    va = saa - sa * sa / sw
+    vb = sbb - sb * sb / sw
+    if va < min_std * min_std * sw or vb < min_std * min_std * sw:
         return -2.0
-    return (sab - sa * sb / m) / np.sqrt(va * vb)
+    return (sab - sa * sb / sw) / np.sqrt(va * vb)
+
+
+@njit(cache=True, inline="always")
+def _centre_b(B, vB, x, yb):
+    """The target's grey level where the reference centre matches (nan outside)."""
+    h = B.shape[0]
+    if yb < 0.0 or yb >= h - 1:
+        return np.nan
+    y0 = int(yb)
+    if not vB[y0, x]:
+        return np.nan
+    t = yb - y0
+    return B[y0, x] * (1.0 - t) + B[y0 + 1, x] * t
 
 
 @njit(cache=True, inline="always")
@@ -93,7 +129,7 @@ def _parabola(cm, c0, cp):
 
 
 @njit(cache=True)
-def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg):
+def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, wk=0.0):
     """Best of the disparities guess + k (|k| <= search, following the slope two more steps if
     the best is at the end), refined by a parabola; patches warped by (sx, sy).
     Returns (disparity, ncc)."""
@@ -102,14 +138,14 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg):
     best = -3.0
     kb = lo
     for k in range(lo, hi + 1):
-        v = ncc_at(A, B, vA, vB, x, y, guess + k, sx, sy, n, step, min_std, bg)
+        v = ncc_at(A, B, vA, vB, x, y, guess + k, sx, sy, n, step, min_std, bg, wk)
         if v > best:
             best = v
             kb = k
     for _ in range(2):
         if kb == lo:
             lo -= 1
-            v = ncc_at(A, B, vA, vB, x, y, guess + lo, sx, sy, n, step, min_std, bg)
+            v = ncc_at(A, B, vA, vB, x, y, guess + lo, sx, sy, n, step, min_std, bg, wk)
             if v > best:
                 best = v
                 kb = lo
@@ -117,7 +153,7 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg):
                 break
         elif kb == hi:
             hi += 1
-            v = ncc_at(A, B, vA, vB, x, y, guess + hi, sx, sy, n, step, min_std, bg)
+            v = ncc_at(A, B, vA, vB, x, y, guess + hi, sx, sy, n, step, min_std, bg, wk)
             if v > best:
                 best = v
                 kb = hi
@@ -127,23 +163,23 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg):
             break
     if best < -1.0:
         return np.nan, -2.0
-    cm = ncc_at(A, B, vA, vB, x, y, guess + kb - 1, sx, sy, n, step, min_std, bg)
-    cp = ncc_at(A, B, vA, vB, x, y, guess + kb + 1, sx, sy, n, step, min_std, bg)
+    cm = ncc_at(A, B, vA, vB, x, y, guess + kb - 1, sx, sy, n, step, min_std, bg, wk)
+    cp = ncc_at(A, B, vA, vB, x, y, guess + kb + 1, sx, sy, n, step, min_std, bg, wk)
     if cm < -1.0 or cp < -1.0:
         return guess + kb, best
     return guess + kb + _parabola(cm, best, cp), best
 
 
 @njit(cache=True)
-def match_adaptive(A, B, vA, vB, x, y, guess, sx, sy, search, levels, adaptive, min_std, bg):
+def match_adaptive(A, B, vA, vB, x, y, guess, sx, sy, search, levels, adaptive, min_std, bg, wk=0.0):
     """match_near with the fixed patch, then larger patches while the correlation stays below
     ``adaptive``. ``levels`` rows are (n, step). Returns (disparity, ncc, level)."""
-    s, c = match_near(A, B, vA, vB, x, y, guess, sx, sy, search, levels[0, 0], levels[0, 1], min_std, bg)
+    s, c = match_near(A, B, vA, vB, x, y, guess, sx, sy, search, levels[0, 0], levels[0, 1], min_std, bg, wk)
     lvl = 0
     for k in range(1, levels.shape[0]):
         if c >= adaptive:
             break
-        s2, c2 = match_near(A, B, vA, vB, x, y, guess, sx, sy, search, levels[k, 0], levels[k, 1], min_std, bg)
+        s2, c2 = match_near(A, B, vA, vB, x, y, guess, sx, sy, search, levels[k, 0], levels[k, 1], min_std, bg, wk)
         if c2 > c:
             s, c, lvl = s2, c2, k
     return s, c, lvl
@@ -187,30 +223,43 @@ def _solve5(M, r):
 
 
 @njit(cache=True)
-def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out):
+def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=0.0):
     """Gauss-Newton fit of the target patch to the reference one.
 
     Unknowns: disparity s, its gradients (sx, sy) across the patch, gain and offset. ``out``
     receives (s, sx, sy, gain, chi2_raw, ncc) with chi2_raw = sum r^2 / (1 + gain^2), the
     residual in units of one image's noise variance, scaled to the full patch when backdrop
     samples (<= bg) were left out. Returns False when the fit leaves the image or diverges.
+    With ``wk`` > 0 the fit is weighted by the samples' support (_support, the target's centre
+    taken at the current disparity) and chi2_raw is the weighted mean square times the patch size.
     """
     h, w = B.shape
     if not _inside(vA, x, y):
         return False
     full = (2 * n + 1) ** 2
+    r2 = float(n * step) ** 2 + 1.0
+    ca = A[y, x]
     s, sx, sy = s0, sx0, sy0
     M = np.zeros((5, 5))
     g = np.zeros(5)
     # gain and offset start from the patches' moments at the starting warp
     gain = 1.0
     off = 0.0
-    for it in range(iterations + 1):
+    for it in range(iterations + 2):
+        last = it == iterations + 1  # residual and correlation at the final warp
+        cb = _centre_b(B, vB, x, y - s) if wk > 0.0 else 0.0
+        if cb != cb:
+            cb = 0.0
+            kb = 0.0
+        else:
+            kb = 1.0
+        sw = 0.0
         sa = 0.0
         saa = 0.0
         sb = 0.0
         sbb = 0.0
         sab = 0.0
+        rr = 0.0
         m = 0
         M[:, :] = 0.0
         g[:] = 0.0
@@ -230,32 +279,39 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out):
                 if a <= bg or b <= bg:
                     continue
                 m += 1
-                sa += a
-                saa += a * a
-                sb += b
-                sbb += b * b
-                sab += a * b
+                wt = _support(u, v, r2, a - ca, kb * (b - cb), wk)
+                sw += wt
+                sa += wt * a
+                saa += wt * a * a
+                sb += wt * b
+                sbb += wt * b * b
+                sab += wt * a * b
                 if it == 0:
                     continue
-                gy = _lerp_col(Bgy, xa, yb)
                 r = a - gain * b - off
+                if last:
+                    rr += wt * r * r
+                    continue
+                gy = _lerp_col(Bgy, xa, yb)
                 # d(gain*b + off)/d(s, sx, sy, gain, off); b moves against the disparity
                 j0 = -gain * gy
                 jac = (j0, j0 * u, j0 * v, b, 1.0)
                 for p in range(5):
-                    g[p] += jac[p] * r
+                    g[p] += wt * jac[p] * r
                     for q in range(p, 5):
-                        M[p, q] += jac[p] * jac[q]
+                        M[p, q] += wt * jac[p] * jac[q]
         if 2 * m < full:
             return False
-        va = saa - sa * sa / m
-        vb = sbb - sb * sb / m
+        va = saa - sa * sa / sw
+        vb = sbb - sb * sb / sw
         if va <= 0.0 or vb <= 0.0:
             return False
         if it == 0:
             gain = np.sqrt(va / vb)
-            off = (sa - gain * sb) / m
+            off = (sa - gain * sb) / sw
             continue
+        if last:
+            break
         for p in range(5):
             for q in range(p):
                 M[p, q] = M[q, p]
@@ -268,54 +324,17 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out):
         off += g[4]
         if abs(s - s0) > 2.0 or abs(sx) > 2.0 or abs(sy) > 2.0 or gain <= 0.0:
             return False
-    # residual and correlation at the final warp
-    sa = 0.0
-    saa = 0.0
-    sb = 0.0
-    sbb = 0.0
-    sab = 0.0
-    rr = 0.0
-    m = 0
-    for j in range(-n, n + 1):
-        v = j * step
-        ya = y + v
-        for i in range(-n, n + 1):
-            u = i * step
-            xa = x + u
-            if not _sample_ok(vA, xa, ya):
-                continue
-            yb = ya - (s + sx * u + sy * v)
-            if yb < 0.0 or yb >= h - 1 or not vB[int(yb), xa]:
-                continue
-            a = A[ya, xa]
-            b = _lerp_col(B, xa, yb)
-            if a <= bg or b <= bg:
-                continue
-            m += 1
-            sa += a
-            saa += a * a
-            sb += b
-            sbb += b * b
-            sab += a * b
-            r = a - gain * b - off
-            rr += r * r
-    if 2 * m < full:
-        return False
-    va = saa - sa * sa / m
-    vb = sbb - sb * sb / m
-    if va <= 0.0 or vb <= 0.0:
-        return False
     out[0] = s
     out[1] = sx
     out[2] = sy
     out[3] = gain
-    out[4] = rr / (1.0 + gain * gain) * full / m
-    out[5] = (sab - sa * sb / m) / np.sqrt(va * vb)
+    out[4] = rr / (1.0 + gain * gain) * full / sw
+    out[5] = (sab - sa * sb / sw) / np.sqrt(va * vb)
     return True
 
 
 @njit(cache=True, parallel=True)
-def search_seeds(A, B, vA, vB, xs, ys, dmin, dmax, n, step, min_std, bg, out):
+def search_seeds(A, B, vA, vB, xs, ys, dmin, dmax, n, step, min_std, bg, out, wk=0.0):
     """Full search along each seed's column between disparities dmin..dmax (per seed).
     ``out`` rows: (disparity, ncc, second-best ncc away from the peak)."""
     for k in prange(xs.shape[0]):
@@ -325,7 +344,7 @@ def search_seeds(A, B, vA, vB, xs, ys, dmin, dmax, n, step, min_std, bg, out):
         hi = int(np.ceil(dmax[k]))
         scores = np.full(hi - lo + 1, -3.0)
         for d in range(lo, hi + 1):
-            v = ncc_at(A, B, vA, vB, xs[k], ys[k], float(d), 0.0, 0.0, n, step, min_std, bg)
+            v = ncc_at(A, B, vA, vB, xs[k], ys[k], float(d), 0.0, 0.0, n, step, min_std, bg, wk)
             scores[d - lo] = v
             if v > best:
                 best = v
@@ -344,7 +363,7 @@ def search_seeds(A, B, vA, vB, xs, ys, dmin, dmax, n, step, min_std, bg, out):
 
 @njit(cache=True, nogil=True)
 def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, levels, adaptive, min_ncc, search, max_step, min_std, bg,
-         iterations, max_chi2_raw, fit, level, cancel_flag):
+         iterations, max_chi2_raw, fit, level, cancel_flag, wk=0.0):
     """Best-first growth: the best match in the queue is accepted; each unmatched 8-neighbour is
     predicted from its disparity and fitted warp, matched there with the warped patch, refined by
     least squares and queued by its correlation. Each pixel is matched once, by the best
@@ -395,7 +414,7 @@ def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, levels, adaptive, min_ncc,
                 # the prediction is usually within a tenth of a pixel: fit there first, and search
                 # only where that fit is poor
                 l2 = level[y, x]
-                good = lsm(A, B, Bgy, vA, vB, nx, ny, guess, gx, gy, levels[l2, 0], levels[l2, 1], iterations, bg, res)
+                good = lsm(A, B, Bgy, vA, vB, nx, ny, guess, gx, gy, levels[l2, 0], levels[l2, 1], iterations, bg, res, wk)
                 if not good or res[5] < adaptive or res[4] > max_chi2_raw:
                     # a poor fit: search near the prediction with every patch size (larger ones for
                     # weak texture, the smaller one for strongly warped, oblique surface) and keep
@@ -403,10 +422,10 @@ def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, levels, adaptive, min_ncc,
                     best = -3.0
                     for lv in range(levels.shape[0]):
                         s2, c2 = match_near(A, B, vA, vB, nx, ny, guess, gx, gy, search, levels[lv, 0], levels[lv, 1],
-                                            min_std, bg)
+                                            min_std, bg, wk)
                         if c2 < min_ncc or abs(s2 - guess) > max_step:
                             continue
-                        if not lsm(A, B, Bgy, vA, vB, nx, ny, s2, gx, gy, levels[lv, 0], levels[lv, 1], iterations, bg, tmp):
+                        if not lsm(A, B, Bgy, vA, vB, nx, ny, s2, gx, gy, levels[lv, 0], levels[lv, 1], iterations, bg, tmp, wk):
                             continue
                         if tmp[5] > best and tmp[4] <= max_chi2_raw and abs(tmp[0] - guess) <= max_step:
                             best = tmp[5]
@@ -424,7 +443,7 @@ def grow(A, B, Bgy, vA, vB, seed_x, seed_y, seed_fit, levels, adaptive, min_ncc,
 
 
 @njit(cache=True, parallel=True)
-def refine_all(A, B, Bgy, vA, vB, disparity, level, levels, iterations, bg, out, ok):
+def refine_all(A, B, Bgy, vA, vB, disparity, level, levels, iterations, bg, out, ok, wk=0.0):
     """Least-squares refinement of every grown pixel, started from the grown disparity and its
     local gradients. ``out[y, x]`` = (s, sx, sy, gain, chi2_raw, ncc)."""
     h, w = disparity.shape
@@ -441,14 +460,14 @@ def refine_all(A, B, Bgy, vA, vB, disparity, level, levels, iterations, bg, out,
             if 0 < y < h - 1 and np.isfinite(disparity[y - 1, x]) and np.isfinite(disparity[y + 1, x]):
                 sy = 0.5 * (disparity[y + 1, x] - disparity[y - 1, x])
             lv = level[y, x]
-            if lsm(A, B, Bgy, vA, vB, x, y, s, sx, sy, levels[lv, 0], levels[lv, 1], iterations, bg, res):
+            if lsm(A, B, Bgy, vA, vB, x, y, s, sx, sy, levels[lv, 0], levels[lv, 1], iterations, bg, res, wk):
                 for k in range(6):
                     out[y, x, k] = res[k]
                 ok[y, x] = True
 
 
 @njit(cache=True, parallel=True)
-def polish_all(A, B, Bgy, vA, vB, fit, n, step, iterations, bg, max_change):
+def polish_all(A, B, Bgy, vA, vB, fit, n, step, iterations, bg, max_change, wk=0.0):
     """Final least-squares fit of every accepted pixel with a small dense patch, started from its
     growth fit: the wide matching patch is robust, but over its span the surface bends beyond an
     affine warp, which a small patch does not see. Only the disparity and its gradients change."""
@@ -459,7 +478,7 @@ def polish_all(A, B, Bgy, vA, vB, fit, n, step, iterations, bg, max_change):
             s = fit[y, x, 0]
             if not np.isfinite(s):
                 continue
-            if lsm(A, B, Bgy, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], n, step, iterations, bg, res) \
+            if lsm(A, B, Bgy, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], n, step, iterations, bg, res, wk) \
                     and abs(res[0] - s) <= max_change:
                 fit[y, x, 0] = res[0]
                 fit[y, x, 1] = res[1]
@@ -536,7 +555,7 @@ def _baseline_of(rect_R, c_ref, c_tgt):
 @njit(cache=True, parallel=True)
 def cross_check(depth, chi2, rect_R, c_ref, c_tgt, K, o_depth, o_chi2, o_R, o_cref, o_ctgt, o_K, o_baseline,
                 oA, oB, oBgy, ovA, ovB, levels, min_ncc, max_chi2_raw, noise_scale, iterations, bg,
-                precision, occlusion, sigma, status, refined, chi2_geo):
+                precision, occlusion, sigma, status, refined, chi2_geo, wk=0.0):
     """Check every point of one pair against the other pair.
 
     The other pair's own depth map is used where it has a depth at the point's projection; where
@@ -591,7 +610,7 @@ def cross_check(depth, chi2, rect_R, c_ref, c_tgt, K, o_depth, o_chi2, o_R, o_cr
                 ui = int(u + 0.5)
                 vi = int(v + 0.5)
                 if not lsm(oA, oB, oBgy, ovA, ovB, ui, vi, o_K[1, 1] * o_baseline / p2, 0.0, 0.0, levels[0, 0],
-                           levels[0, 1], iterations, bg, res) or res[5] < min_ncc or res[4] > max_chi2_raw:
+                           levels[0, 1], iterations, bg, res, wk) or res[5] < min_ncc or res[4] > max_chi2_raw:
                     continue
                 # the fitted disparity plane, read at the exact projection
                 sd = res[0] + res[1] * (u - ui) + res[2] * (v - vi)

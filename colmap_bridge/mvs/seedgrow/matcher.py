@@ -75,6 +75,15 @@ def _prepare(views: WorkspaceViews, job: PairJob, options: SeedGrowOptions) -> P
     return state
 
 
+def support_k(state: PairState, options: SeedGrowOptions) -> float:
+    """The kernels' support-weight constant 1 / (2 scale^2), the grey-level scale in the pair's
+    noise sigmas (0 = unweighted patches)."""
+    if options.support_contrast <= 0:
+        return 0.0
+    scale = options.support_contrast * state.noise
+    return 1.0 / (2.0 * scale * scale)
+
+
 def seed_pixels(state: PairState, options: SeedGrowOptions):
     """Seed candidates: reference pixels and the disparity range to search along each one's ray.
 
@@ -137,7 +146,8 @@ def _search_seeds(state: PairState, options: SeedGrowOptions, levels: np.ndarray
     n, step = levels[0]
     found = np.zeros((len(xs), 3))
     kernels.search_seeds(pair.ref_image, pair.tgt_image, state.ref_valid, state.tgt_valid, xs, ys, dmin, dmax,
-                         n, step, options.min_texture * state.noise, options.background_level, found)
+                         n, step, options.min_texture * state.noise, options.background_level, found,
+                         support_k(state, options))
     good = (found[:, 1] >= options.min_ncc_seed) & (found[:, 2] < options.seed_uniqueness * found[:, 1])
     state.stats.update(seed_candidates=int(len(xs)), seeds_correlated=int(good.sum()))
     return xs[good], ys[good], found[good, 0], found[good, 1]
@@ -151,7 +161,8 @@ def _refine_points(state: PairState, xs, ys, s, levels, options):
     out = np.full(pair.shape + (6,), np.nan)
     ok = np.zeros(pair.shape, bool)
     kernels.refine_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, disparity,
-                       np.zeros(pair.shape, np.int8), levels, options.lsm_iterations, options.background_level, out, ok)
+                       np.zeros(pair.shape, np.int8), levels, options.lsm_iterations, options.background_level, out, ok,
+                       support_k(state, options))
     return out[ys, xs], ok[ys, xs]
 
 
@@ -199,7 +210,8 @@ def _cross(state: PairState, other: PairState, z: np.ndarray, chi2: np.ndarray, 
                         q.rect_from_world, q.ref.centre, q.tgt.centre, q.K, q.baseline, q.ref_image, q.tgt_image,
                         other.tgt_gy, other.ref_valid, other.tgt_valid, levels, options.min_ncc_confirm,
                         options.growchi2sigmalimit / noise, noise, options.lsm_iterations, options.background_level,
-                        options.precisionlimit, options.occlusion_margin, options.pixelsigma, status, refined, chi2_geo)
+                        options.precisionlimit, options.occlusion_margin, options.pixelsigma, status, refined, chi2_geo,
+                        support_k(other, options))
     return status, refined, chi2_geo
 
 
@@ -241,10 +253,11 @@ def _grow(state: PairState, seeds, options: SeedGrowOptions, levels, cancel_flag
         pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, xs.astype(np.int64),
         ys.astype(np.int64), seed_fit, levels, options.adaptive, options.min_ncc_grow, options.grow_search,
         options.max_disparity_step, options.min_texture * state.noise, options.background_level, options.lsm_iterations, max_chi2,
-        fit, level, cancel_flag))
+        fit, level, cancel_flag, support_k(state, options)))
     if options.polish_diameter > 0:
         kernels.polish_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, fit,
-                           options.polish_diameter // 2, 1, options.polish_iterations, options.background_level, 0.5)
+                           options.polish_diameter // 2, 1, options.polish_iterations, options.background_level, 0.5,
+                           support_k(state, options))
     keep = np.isfinite(fit[..., 0]) & (skew_error(fit) <= options.maxskewerror)
     state.stats["after_skew"] = int(keep.sum())
     state.z = np.where(keep, pair.depth_of_disparity(np.where(keep, fit[..., 0], 1.0)), np.nan)

@@ -82,6 +82,11 @@ class SeedGrowOptions:
     # (occluded) or a wrong one (0 = off)
     left_right_max_diff: float = 1.0
     occlusion_margin: float = 3.0  # mm: the other pair's surface this much nearer means it cannot see the point
+    # (ours) adaptive support weights in every patch (correlation and least-squares fit): a sample
+    # counts less the more its grey level differs from the patch centre's, in both views, on a
+    # scale of this many noise sigmas (0 = off, every sample counts alike), so a patch across a
+    # depth edge matches the surface its centre lies on instead of fattening the nearer one
+    support_contrast: float = 8.0
 
     def seed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(lower, upper) corners of the seed volume (world mm), or None: no box (the default)."""
@@ -109,7 +114,7 @@ class SeedGrowOptions:
             within(self, name, -1.0, 1.0)
         at_least(self, 0, "seed_pixel_step", "grow_search", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
                  "polish_iterations", "median_max_diff", "pixelnoise", "left_right_max_diff", "median_min_disparity",
-                 "occlusion_margin")
+                 "occlusion_margin", "support_contrast")
         image_size(self)
         return self
 

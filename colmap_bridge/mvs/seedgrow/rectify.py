@@ -105,6 +105,8 @@ def rectify(ref: View, tgt: View) -> RectifiedPair:
         mx, my = cv2.initUndistortRectifyMap(view.K_index, zero, Rr, K, size, cv2.CV_32FC1)
         images.append(cv2.remap(view.image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0))
         vh, vw = view.image.shape
-        valids.append((mx >= 0) & (my >= 0) & (mx <= vw - 1) & (my <= vh - 1))
+        # a hair of tolerance: a pixel mapped onto itself may land 1e-6 past the last row or column
+        tol = 1e-3
+        valids.append((mx >= -tol) & (my >= -tol) & (mx <= vw - 1 + tol) & (my <= vh - 1 + tol))
     baseline = float((R1 @ ref.R @ (tgt.centre - ref.centre))[1])
     return RectifiedPair(ref, tgt, K, R1, R2, baseline, images[0], images[1], valids[0], valids[1])
