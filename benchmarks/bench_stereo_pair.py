@@ -7,7 +7,8 @@ pixels both views see (non-occluded, derived from the ground truth) and over all
 The pair becomes a calibrated two-camera capture as the data's PROVENANCE says (f = 1000 px,
 horizontal baseline 100 mm, identical principal points); seed-and-grow runs with its defaults
 except for the seed volume, which is the left camera's frustum over the disparity range any
-matcher is given here (SGBM's numDisparities).
+matcher is given here (SGBM's numDisparities); a second seed-and-grow row has the patches'
+support weights off (support_contrast=0), the matching cost before them.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from clock import Clock, load  # noqa: E402
 
+from colmap_bridge.mvs.seedgrow import SeedGrowOptions  # noqa: E402
 from tests.fixtures.stereo_pair import load_cones, nonoccluded, pair_views, score, seedgrow_disparity  # noqa: E402
 
 
@@ -54,6 +56,12 @@ def main() -> None:
     with Clock() as clock:
         d, state = seedgrow_disparity(*pair_views(left, right), d_range)
     rows.append(("seed-and-grow (defaults)", d, clock))
+    # the matching cost without its support weights (every patch sample counts alike), for comparison
+    plain = SeedGrowOptions(support_contrast=0)
+    seedgrow_disparity(*pair_views(left[:64, :96], right[:64, :96]), d_range, plain)
+    with Clock() as clock:
+        d_plain, _ = seedgrow_disparity(*pair_views(left, right), d_range, plain)
+    rows.append(("seed-and-grow, plain patch", d_plain, clock))
     for name, mode in (("SGBM 5x5 HH", cv2.STEREO_SGBM_MODE_HH), ("SGBM 5x5 3-way", cv2.STEREO_SGBM_MODE_SGBM_3WAY)):
         with Clock() as clock:
             disp = sgbm_disparity(left, right, num, mode)

@@ -70,6 +70,12 @@ def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg, wk=0.0):
     sbb = 0.0
     sab = 0.0
     m = 0
+    # the unweighted moments, for the texture floor: the weights favour samples like the centre,
+    # whose spread is smaller than the patch's texture; flat patches are told by the whole patch
+    ta = 0.0
+    taa = 0.0
+    tb = 0.0
+    tbb = 0.0
     for j in range(-n, n + 1):
         v = j * step
         ya = y + v
@@ -90,6 +96,10 @@ def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg, wk=0.0):
             if a <= bg or b <= bg:
                 continue
             m += 1
+            ta += a
+            taa += a * a
+            tb += b
+            tbb += b * b
             wt = _support(u, v, r2, a - ca, (b - cb) if cb == cb else 0.0, wk)
             sw += wt
             sa += wt * a
@@ -99,9 +109,11 @@ def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg, wk=0.0):
             sab += wt * a * b
     if 2 * m < (2 * n + 1) ** 2:
         return -2.0
+    if taa - ta * ta / m < min_std * min_std * m or tbb - tb * tb / m < min_std * min_std * m:
+        return -2.0
     va = saa - sa * sa / sw
     vb = sbb - sb * sb / sw
-    if va < min_std * min_std * sw or vb < min_std * min_std * sw:
+    if va <= 0.0 or vb <= 0.0:
         return -2.0
     return (sab - sa * sb / sw) / np.sqrt(va * vb)
 

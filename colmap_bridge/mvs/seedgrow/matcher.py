@@ -256,8 +256,7 @@ def _grow(state: PairState, seeds, options: SeedGrowOptions, levels, cancel_flag
         fit, level, cancel_flag, support_k(state, options)))
     if options.polish_diameter > 0:
         kernels.polish_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, fit,
-                           options.polish_diameter // 2, 1, options.polish_iterations, options.background_level, 0.5,
-                           support_k(state, options))
+                           options.polish_diameter // 2, 1, options.polish_iterations, options.background_level, 0.5)
     keep = np.isfinite(fit[..., 0]) & (skew_error(fit) <= options.maxskewerror)
     state.stats["after_skew"] = int(keep.sum())
     state.z = np.where(keep, pair.depth_of_disparity(np.where(keep, fit[..., 0], 1.0)), np.nan)
