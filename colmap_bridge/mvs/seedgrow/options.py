@@ -82,11 +82,14 @@ class SeedGrowOptions:
     # (occluded) or a wrong one (0 = off)
     left_right_max_diff: float = 1.0
     occlusion_margin: float = 3.0  # mm: the other pair's surface this much nearer means it cannot see the point
-    # (ours) adaptive support weights in every patch (correlation and least-squares fit): a sample
-    # counts less the more its grey level differs from the patch centre's, in both views, on a
-    # scale of this many noise sigmas (0 = off, every sample counts alike), so a patch across a
-    # depth edge matches the surface its centre lies on instead of fattening the nearer one
-    support_contrast: float = 8.0
+    # (ours) adaptive support weights in the matching cost (correlation and the growth's least-
+    # squares fits; the final polish stays unweighted): a sample counts less the more its grey
+    # level differs from the patch centre's, in both views, on a scale of this many noise sigmas
+    # (0 = off, every sample counts alike), so a patch across a depth edge matches the surface its
+    # centre lies on. Measured: on the cones pair smaller scales cut bad-2 further (8: 0.8 % at
+    # half size) but on the face rig's smooth skin they select too few samples (coverage -2.6
+    # points); 24 leaves the face rig as it was and adds density on the cones pair.
+    support_contrast: float = 24.0
 
     def seed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(lower, upper) corners of the seed volume (world mm), or None: no box (the default)."""
