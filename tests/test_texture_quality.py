@@ -1,14 +1,20 @@
-"""Bake quality against the true albedo (issue 20), reduced: half-size cameras, an albedo with
-features twice the sample's size and a 2048^2 atlas (the same texel-to-pixel ratio as the sample's
-4096^2 bake). benchmarks/bench_texture_quality.py has the full-size figures and the targets."""
+"""Bake quality against the true albedo (issue 20), reduced. benchmarks/bench_texture_quality.py has
+the full-size figures and the targets.
+
+- the stand-in: half-size undistorted cameras photographing the detailed albedo directly, features
+  twice the sample's size, a 2048^2 atlas (the sample's 4096^2 texel-to-pixel ratio);
+- the real chain: a capture of the sample's subject and rig generated at quarter size with the
+  detailed albedo (features x4), its raw distorted colour images through the bridge's import into
+  the bake (1024^2 atlas), scored against the capture's own ground truth.
+"""
 from __future__ import annotations
 
 import json
 
 import pytest
 
-from tests.fixtures.texture_quality import standin_scene
 from blender_addon.texturing.bake import SOURCE_FILLED, BakeOptions
+from tests.fixtures.texture_quality import capture_scene, standin_scene
 
 
 @pytest.fixture(scope="module")
@@ -58,3 +64,35 @@ def test_surface_no_camera_sees_is_filled_and_marked(scene, figures):
     for k in range(len(scene.cameras)):
         only = well[k] & (truth.seen.sum(axis=0) == 1)
         assert (source[only] == k + 1).mean() >= 0.98
+
+
+@pytest.fixture(scope="module")
+def capture_figures(tmp_path_factory):
+    from samples.matrix import ensure_variant
+
+    root = tmp_path_factory.mktemp("texture-capture")
+    capture = ensure_variant("sample", 0.25, root / "matrix", albedo="detailed")
+    scene = capture_scene(capture, 1024, root / "cache")
+    got = scene.score(scene.bake())
+    print(json.dumps(got, indent=1))
+    return got
+
+
+def test_bake_of_a_generated_capture_through_the_import_meets_the_targets(capture_figures):
+    got = capture_figures
+    # measured at this size: 42.02 dB within 60 deg, 39.57 dB where one camera sees (targets 42 and
+    # 38); in the cameras' pixels 42.35 / 44.87 dB. With COLMAP's own texture images (bilinear,
+    # half-pixel principal-point shifts) the half-size capture gave 40.40 dB within 60 deg; with
+    # Lanczos on COLMAP's cameras 41.54 dB at this size
+    assert got["psnr_seen_60"] >= 41.7, got
+    assert got["psnr_one_camera"] >= 39.0, got
+    assert got["in_camera_pixels"]["psnr_seen_60"] >= 41.9, got
+    # the undistorted photos themselves: 43.07 / 42.91 dB (COLMAP's: 1C 39.0, 2C 40.5 at half size)
+    assert min(got["psnr_photo_vs_truth"].values()) >= 42.5, got
+    # the bake stays within 1.3 dB of the better photo (measured 1.05: one more resampling, two blended)
+    assert got["psnr_seen_60"] >= max(got["psnr_photo_vs_truth"].values()) - 1.3, got
+    # measured 0.924 / 0.921 (bilinear photo look-ups: 0.84 / 0.81 with Lanczos-only photos)
+    assert min(got["sharpness"].values()) >= 0.9, got["sharpness"]
+    # surface no camera truly sees that still took a photo's colour: grazing texels just inside the
+    # silhouettes, wider in pixels at this size (measured 3.1 %; 1.1 % at half size)
+    assert got["unseen_not_marked"] <= 0.04
