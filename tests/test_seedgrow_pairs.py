@@ -28,8 +28,8 @@ def horizontal(cones):
 
 
 def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
-    """Measured at half size (defaults, with the patches' support weights): 0.928 of the
-    non-occluded pixels, 1.8 % more than 2 px off (plain patches: 0.914 at 1.8 %; SGBM 5x5: 0.91
+    """Measured at half size (defaults, with the patches' support weights): 0.930 of the
+    non-occluded pixels, 1.8 % more than 2 px off (plain patches: 0.910 at 1.8 %; SGBM 5x5: 0.91
     at 2.3-2.7 %). The bounds sit a little below, to catch a regression."""
     ref, tgt, gt, nocc, d_range = cones
     disparity, state = horizontal
@@ -45,7 +45,7 @@ def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
 def test_support_weights_match_more_of_the_pixels_by_depth_edges(cones, horizontal):
     """Without support weights a patch across a depth edge is dominated by the other surface's
     samples and its pixel is lost (or matched wrong): the weights match more pixels at no more
-    wrong ones (measured: +0.014 density, bad-2 the same)."""
+    wrong ones (measured: +0.020 density, bad-2 the same)."""
     ref, tgt, gt, nocc, d_range = cones
     density, bad = score(horizontal[0], gt, nocc)
     plain, _ = seedgrow_disparity(ref, tgt, d_range, SeedGrowOptions(support_contrast=0))
