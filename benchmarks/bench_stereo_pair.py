@@ -26,7 +26,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 from clock import Clock, load  # noqa: E402
 
 from colmap_bridge.mvs.seedgrow import SeedGrowOptions  # noqa: E402
-from tests.fixtures.stereo_pair import load_cones, nonoccluded, pair_views, score, seedgrow_disparity  # noqa: E402
+from tests.fixtures.stereo_pair import check_scores, load_cones, nonoccluded, pair_views, score, seedgrow_disparity  # noqa: E402
 
 
 def sgbm_disparity(left, right, num_disparities: int, mode: int):
@@ -72,6 +72,16 @@ def main() -> None:
         da, ba = score(disp, gt, known)
         print(f"{name:<26} |               {dn:6.3f} {bn:6.3f} |                   {da:6.3f} {ba:6.3f} | {clock}")
     print("target (issue 13): non-occluded density >= 0.970 with bad-2 <= 0.015")
+    # each post-check of the default seed-and-grow against the ground truth: a check earns its
+    # place when what it removes is wrong far more often than the grown map is
+    ref = pair_views(left, right)[0]
+    for label, region in (("non-occluded", nocc), ("all ground truth", known)):
+        scores = check_scores(ref, state, gt, region)
+        grown, wrong = scores.pop("grown")
+        print(f"seed-and-grow before any check, {label}: density {grown / region.sum():.3f}, bad-2 "
+              f"{wrong / max(grown, 1):.3f}; removed by")
+        for name, (n, w) in scores.items():
+            print(f"    {name:<12} {n:6d} px, {100 * w / max(n, 1):4.0f} % of them off by > 2 px")
     print(f"seed-and-grow stats: {state.stats}")
     print(load())
 

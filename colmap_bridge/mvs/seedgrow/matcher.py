@@ -47,6 +47,10 @@ class PairState:
     confidence: np.ndarray | None = None
     chi2: np.ndarray | None = None
     stats: dict = field(default_factory=dict)
+    # what the post-checks judged, for measuring them against ground truth: the depth of every
+    # grown pixel before any check (float32, nan = none) and, per check, the pixels it removed
+    grown_z: np.ndarray | None = None
+    removed: dict = field(default_factory=dict)
 
 
 def patch_levels(options: SeedGrowOptions) -> np.ndarray:
@@ -266,8 +270,11 @@ def _finish(state: PairState, fit: np.ndarray, options: SeedGrowOptions) -> None
     if options.polish_diameter > 0:
         kernels.polish_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, fit,
                            options.polish_diameter // 2, 1, options.polish_iterations, options.background_level, 0.5)
-    keep = np.isfinite(fit[..., 0]) & (skew_error(fit) <= options.maxskewerror)
+    grown = np.isfinite(fit[..., 0])
+    keep = grown & (skew_error(fit) <= options.maxskewerror)
     state.stats["after_skew"] = int(keep.sum())
+    state.grown_z = np.where(grown, pair.depth_of_disparity(np.where(grown, fit[..., 0], 1.0)), np.nan).astype(np.float32)
+    state.removed["skew"] = grown & ~keep
     state.disparity = np.where(keep, fit[..., 0], np.nan)
     state.ncc = np.where(keep, fit[..., 5], np.nan)
     state.z = np.where(keep, pair.depth_of_disparity(np.where(keep, fit[..., 0], 1.0)), np.nan)
@@ -359,6 +366,7 @@ def _left_right(state: PairState, reverse: np.ndarray, options: SeedGrowOptions)
     wrong = np.abs(s - back) > options.left_right_max_diff  # nan compares False: kept
     keep = np.ones((h, w), bool)
     keep[ys[wrong], xs[wrong]] = False
+    state.removed["left-right"] = ~keep
     state.z = np.where(keep, state.z, np.nan)
     state.chi2 = np.where(keep, state.chi2, np.nan)
     state.confidence = np.where(keep, state.confidence, np.nan)
@@ -372,6 +380,7 @@ def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
     for state in states:
         z = state.z.copy()
         chi2 = state.chi2.copy()
+        before = np.isfinite(z)
         if options.cross_check:
             for other in states:
                 if other is state:
@@ -383,9 +392,13 @@ def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
                 state.stats[f"consistent_with_{other.job.ref}"] = int(consistent.sum())
                 state.stats[f"inconsistent_with_{other.job.ref}"] = int((status == kernels.INCONSISTENT).sum())
                 state.stats[f"disputed_with_{other.job.ref}"] = int((status == kernels.DISPUTED).sum())
+        state.removed["cross-pair"] = before & ~np.isfinite(z)
         if options.chi2_check:
+            before = np.isfinite(z)
             z = np.where(chi2 > options.growchi2sigmalimit, np.nan, z)
+            state.removed["chi-squared"] = before & ~np.isfinite(z)
         if options.median_max_diff > 0:
+            before = np.isfinite(z)
             zz = np.nan_to_num(z).astype(np.float32)
             med = cv2.medianBlur(zz, 5)
             # off by the tolerance in depth and by more than the disparity floor: a far surface's
@@ -394,6 +407,7 @@ def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
                 ds = np.abs(state.pair.disparity_of_depth(zz) - state.pair.disparity_of_depth(med))
             z = np.where((med > 0) & (np.abs(zz - med) > options.median_max_diff)
                          & (ds > options.median_min_disparity), np.nan, z)
+            state.removed["median"] = before & ~np.isfinite(z)
         results.append(z)
     for state, z in zip(states, results):
         state.z = z
