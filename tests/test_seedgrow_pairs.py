@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from colmap_bridge.mvs.seedgrow import SeedGrowOptions
-from tests.fixtures.stereo_pair import (back_to_original, load_cones, nonoccluded, pair_views, score,
+from tests.fixtures.stereo_pair import (back_to_original, check_scores, load_cones, nonoccluded, pair_views, score,
                                         seedgrow_disparity, turned_view)
 
 SCALE = 0.5
@@ -40,6 +40,22 @@ def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
     assert state.stats["left_right_removed"] > 0
     plain, _ = seedgrow_disparity(ref, tgt, d_range, SeedGrowOptions(left_right_max_diff=0))
     assert score(plain, gt, nocc)[1] > bad
+
+
+def test_each_post_check_removes_mostly_what_the_growth_got_wrong(cones, horizontal):
+    """Each of the skew, left-right and median checks removes pixels, and what it removes is off
+    by > 2 px far more often than the grown map's pixels are. Measured at half size over the
+    non-occluded pixels: grown 0.980 density, 2.9 % wrong; skew removes 1002 px (22 % wrong),
+    left-right 577 (24 %), median 201 (22 %): each 7-8 times the grown map's rate (4 asserted).
+    The grown map also bounds what any check can reach: its density before checks."""
+    ref, tgt, gt, nocc, d_range = cones
+    _, state = horizontal
+    scores = check_scores(ref, state, gt, nocc)
+    grown, wrong = scores["grown"]
+    base = wrong / grown
+    for name in ("skew", "left-right", "median"):
+        n, w = scores[name]
+        assert n > 0 and w / n >= 4 * base, (name, n, w, base)
 
 
 def test_support_weights_match_more_of_the_pixels_by_depth_edges(cones, horizontal):
