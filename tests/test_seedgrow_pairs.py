@@ -30,11 +30,11 @@ def horizontal(cones):
 def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
     """Measured at half size (defaults, with the patches' support weights): 0.930 of the
     non-occluded pixels, 1.8 % more than 2 px off (plain patches: 0.910 at 1.8 %; SGBM 5x5: 0.91
-    at 2.3-2.7 %). The bounds sit a little below, to catch a regression."""
+    at 2.3-2.7 %). The bounds sit a little below (0.925, 2.0 %), to catch a regression."""
     ref, tgt, gt, nocc, d_range = cones
     disparity, state = horizontal
     density, bad = score(disparity, gt, nocc)
-    assert density >= 0.918 and bad <= 0.022, (density, bad, state.stats)
+    assert density >= 0.925 and bad <= 0.020, (density, bad, state.stats)
     # the checks in the matcher remove what they are for: the left-right check acts, and turning
     # it off leaves more wrong pixels
     assert state.stats["left_right_removed"] > 0
