@@ -142,7 +142,8 @@ def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, i
                        transform: ExportTransform = ExportTransform(), formats: tuple[str, ...] = FORMATS,
                        textures: tuple[str, ...] = TEXTURE_FILES, metadata: dict[str, dict] | None = None,
                        log: list[str] | None = None, source=None, started: float | None = None,
-                       timings: dict[str, float] | None = None) -> dict[str, Path]:
+                       timings: dict[str, float] | None = None,
+                       encoded: dict[str, bytes] | None = None) -> dict[str, Path]:
     """Write the whole deliverable folder (see :mod:`..export.deliverable`) for a baked mesh.
 
     vertices (n,3) world units (mm) and faces (m,3) of the mesh, its ``atlas`` and baked linear
@@ -153,6 +154,8 @@ def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, i
     ``source``: the bake's source map (R,R) uint8. quality.json gets a "seconds" section: the bake's
     stages (atlas and quality re-render included), ``timings`` (steps before the bake), this export,
     and the whole command since ``started`` (``time.perf_counter()``; default: this call).
+    ``encoded``: texture files already encoded from ``image`` / ``source`` (see
+    :func:`..export.deliverable.write_textured_model`).
     """
     clock = time.perf_counter()
     started = clock if started is None else started
@@ -165,7 +168,7 @@ def export_deliverable(out_dir: str | Path, name: str, vertices, faces, atlas, i
         d.log_lines.extend(log or [])
         written = write_textured_model(d, name, vertices, faces, atlas, image, transform=transform,
                                        formats=tuple(f for f in formats if f in ("obj", "ply")), textures=textures,
-                                       source=source)
+                                       source=source, encoded=encoded)
         gltf_formats = [f for f in formats if f in ("glb", "gltf")]
         if gltf_formats:
             img = load_image(written["texture_png"])

@@ -149,7 +149,7 @@ def _frame_stages(context, run: ProcessPlan, frame: FramePlan, out: Path, share:
         step(at("export"), f"{label}export")
         metadata = {"mesh_steps.json": {"frame": frame.name, "steps": steps}} if steps else {}
         export_object(obj, out, options.export, name=f"frame_{frame.name}" if frame.name else "model", log=log,
-                      metadata=metadata, started=started, timings=timings)
+                      metadata=metadata, started=started, timings=timings, baked=job.baked)
         step(at("done"), f"{label}done")
     result.deliverables[frame.name] = out
     result.lines.append(f"frame {frame.name}: " + baked.lines()[0])

@@ -141,6 +141,7 @@ class BakeJob(BackgroundJob):
             self.atlas = smart_uv_atlas(self.vertices, self.faces, self.options.atlas)
         self.atlas_seconds = time.perf_counter() - clock  # Smart UV Project runs here, before the job
         self.result = None
+        self.baked: BakedTexture | None = None  # set by apply()
 
     def work(self, step) -> None:
         self.result = texture_mesh(self.capture.workspace, self.vertices, self.faces, self.options,
@@ -152,10 +153,14 @@ class BakeJob(BackgroundJob):
         obj = bpy.data.objects[self.object_name]
         result = self.result
         set_corner_uv(obj.data, result.atlas.corner_uv, UV_LAYER)
-        image = _packed_texture(f"{obj.name}_albedo", result.bake.image, self.settings.texture_format)
-        linear = image if self.settings.texture_format == "exr" else \
-            _packed_texture(f"{obj.name}_albedo_linear", result.bake.image, "exr")
-        source = _packed_source(f"{obj.name}_source", result.bake.source)
+        # The bake as the packed half-float EXR holds it: the 8-bit rendition is made from these
+        # values, as Export makes the deliverable's PNG from the EXR it reads back.
+        stored = result.bake.image.astype(np.float16).astype(np.float32)
+        fmt = self.settings.texture_format
+        image, image_bytes = _packed_texture(f"{obj.name}_albedo", stored, fmt)
+        linear, linear_bytes = (image, image_bytes) if fmt == "exr" else \
+            _packed_texture(f"{obj.name}_albedo_linear", stored, "exr")
+        source, source_bytes = _packed_source(f"{obj.name}_source", result.bake.source)
         obj.data.materials.clear()
         obj.data.materials.append(unlit_material(f"{obj.name}_baked", image))
         quality = {**result.quality, "source_map": {"legend": result.bake.source_legend(),
@@ -166,6 +171,12 @@ class BakeJob(BackgroundJob):
                   "images": {"texture": image.name, "linear": linear.name, "source": source.name},
                   "quality": quality}
         obj[BAKE_PROPERTY] = json.dumps(report, default=float)
+        # what baked_texture(obj) reads back, kept from memory with the encoded files, so an export
+        # right after the bake neither decodes the packed images nor encodes them again
+        atlas = atlas_from_corner_uv(arrays_from_mesh(obj.data)[1], corner_uv_from_mesh(obj.data, UV_LAYER),
+                                     result.atlas.resolution)
+        self.baked = BakedTexture(atlas=atlas, linear=stored, source=np.asarray(result.bake.source, np.uint8),
+                                  encoded={fmt: image_bytes, "exr": linear_bytes, "source": source_bytes})
         return report
 
 
@@ -179,9 +190,10 @@ def bake_summary(name: str, report: dict) -> str:
             + (f", PSNR {psnr}" if psnr else "") + f", {seconds:.1f} s")
 
 
-def _packed(name: str, suffix: str, write, *, linear: bool | None = None, data: bool = False) -> bpy.types.Image:
+def _packed(name: str, suffix: str, write, *, linear: bool | None = None,
+            data: bool = False) -> tuple[bpy.types.Image, bytes]:
     """An image written as a file once by ``write(path)``, loaded, packed and the file removed: the
-    .blend then carries exactly those bytes."""
+    .blend then carries exactly those bytes (returned too, for an export to write as they are)."""
     old = bpy.data.images.get(name)
     if old is not None:
         bpy.data.images.remove(old)
@@ -195,20 +207,21 @@ def _packed(name: str, suffix: str, write, *, linear: bool | None = None, data: 
         image.name = name
         image.pack()
         image.filepath_raw = f"//textures/{name}.{suffix}"  # where "unpack" would put it, beside the .blend
+        encoded = path.read_bytes()
     finally:
         path.unlink(missing_ok=True)
         os.rmdir(folder)
-    return image
+    return image, encoded
 
 
-def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> bpy.types.Image:
+def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> tuple[bpy.types.Image, bytes]:
     """The texture as a packed image: PNG 8-bit sRGB, or EXR half float (the bake as it is)."""
     from ..export.images import write_texture
 
     return _packed(name, fmt, lambda path: write_texture(path, linear))
 
 
-def _packed_source(name: str, source: np.ndarray) -> bpy.types.Image:
+def _packed_source(name: str, source: np.ndarray) -> tuple[bpy.types.Image, bytes]:
     """The source map (R,R) uint8 as a packed 8-bit grey PNG (non-colour data)."""
     from ..export.images import write_png
 
@@ -226,11 +239,13 @@ def _pixels(image: bpy.types.Image) -> np.ndarray:
 @dataclass
 class BakedTexture:
     """What Export needs of a baked object: the atlas of its bake UV layer, the bake in linear
-    float (R,R,3), the source map (R,R) uint8 (None for bakes made before it existed)."""
+    float (R,R,3), the source map (R,R) uint8 (None for bakes made before it existed); encoded:
+    those images' files as the bake packed them ("png"/"exr" texture, "source"), where known."""
 
     atlas: Atlas
     linear: np.ndarray
     source: np.ndarray | None
+    encoded: dict[str, bytes] = field(default_factory=dict)
 
 
 def baked_texture(obj: bpy.types.Object) -> BakedTexture:
@@ -258,18 +273,19 @@ def baked_texture(obj: bpy.types.Object) -> BakedTexture:
 def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSettings = ExportSettings(), *,
                   name: str | None = None, log: list[str] | None = None,
                   metadata: dict[str, dict] | None = None, started: float | None = None,
-                  timings: dict[str, float] | None = None) -> dict[str, Path]:
+                  timings: dict[str, float] | None = None, baked: BakedTexture | None = None) -> dict[str, Path]:
     """Write the deliverable folder of a baked object (atomically, see :mod:`..export.deliverable`):
     models in ``settings.formats``, textures, metadata (calibration, parameters, quality), logs.
     ``started``: ``time.perf_counter()`` when the whole command began (quality.json's total time;
     default: now, the export alone); ``timings``: seconds of the steps before the bake (import,
-    clean, fill holes) for quality.json."""
+    clean, fill holes) for quality.json; ``baked``: the object's bake as :meth:`BakeJob.apply` left it
+    (``job.baked``; default: read back from the object's images)."""
     from ..export.deliverable import metadata_documents
 
     started = time.perf_counter() if started is None else started
 
     report = json.loads(obj[BAKE_PROPERTY]) if BAKE_PROPERTY in obj else None
-    baked = baked_texture(obj)
+    baked = baked_texture(obj) if baked is None else baked
     capture = capture_of(obj)
     vertices, faces = model_arrays(obj, capture)
     cameras = load_cameras(capture.workspace, role="texture", roles=capture.roles, frame=capture.camera_frame)
@@ -283,7 +299,7 @@ def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSe
              f"{', '.join(settings.formats)}; {settings.units}, up -> {settings.up_axis}"]
     return export_deliverable(out_dir, name, vertices, faces, baked.atlas, baked.linear, transform=transform,
                               formats=tuple(settings.formats), textures=settings.textures, metadata=docs, log=lines,
-                              source=baked.source, started=started, timings=timings)
+                              source=baked.source, started=started, timings=timings, encoded=baked.encoded)
 
 
 @dataclass

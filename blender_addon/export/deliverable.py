@@ -93,15 +93,22 @@ def vertex_colours(atlas: Atlas, image: np.ndarray, n_vertices: int) -> np.ndarr
 def write_textured_model(d: Deliverable, name: str, vertices: np.ndarray, faces: np.ndarray, atlas: Atlas,
                          image: np.ndarray, *, transform: ExportTransform = ExportTransform(),
                          formats: tuple[str, ...] = ("obj", "ply"), textures: tuple[str, ...] = ("png", "exr"),
-                         source: np.ndarray | None = None) -> dict[str, Path]:
+                         source: np.ndarray | None = None, encoded: dict[str, bytes] | None = None) -> dict[str, Path]:
     """Textures (linear float (R,R,3) ``image``: the EXR holds it as is, the PNG its 8-bit sRGB
-    rendition), the source map (R,R) uint8 if given, and the OBJ/PLY models of a baked mesh into ``d``."""
+    rendition), the source map (R,R) uint8 if given, and the OBJ/PLY models of a baked mesh into ``d``.
+    ``encoded``: files already encoded from exactly these arrays ("png", "exr", "source" -> bytes,
+    e.g. the images a bake packed), written as they are instead of encoding them again."""
+    encoded = encoded or {}
     written: dict[str, Path] = {}
     for ext in textures:
-        written[f"texture_{ext}"] = write_texture(d.folder("textures") / f"{name}_albedo.{ext}", image)
+        path = d.folder("textures") / f"{name}_albedo.{ext}"
+        written[f"texture_{ext}"] = atomic.write_bytes(path, encoded[ext]) if ext in encoded else \
+            write_texture(path, image)
         d.log(f"texture {written[f'texture_{ext}'].name}: {image.shape[1]}x{image.shape[0]}")
     if source is not None:
-        written["source_map"] = write_png(d.folder("textures") / f"{name}_source.png", np.asarray(source, np.uint8))
+        path = d.folder("textures") / f"{name}_source.png"
+        written["source_map"] = atomic.write_bytes(path, encoded["source"]) if "source" in encoded else \
+            write_png(path, np.asarray(source, np.uint8))
         d.log(f"source map {written['source_map'].name}: the camera each texel came from, 255 where none saw it")
     v = transform.points(vertices)
     normals = transform.directions(vertex_normals(vertices, faces))

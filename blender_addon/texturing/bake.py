@@ -12,7 +12,9 @@ at chart borders stay clean.
 """
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -316,11 +318,21 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     flat = face_normals(vertices, outward)
     flat = (flat / np.maximum(np.linalg.norm(flat, axis=1, keepdims=True), 1e-30)).astype(np.float32)[surface.triangle]
     stage(1, "z-buffers and orientation")
+    # The cameras are sampled independently, in threads: numpy's array work (projections, gathers,
+    # filters) runs without the GIL, so two cores sample two cameras at once. Each camera's stage
+    # ends when its samples are ready, in camera order.
     samples = []
-    for k, (dm, photo) in enumerate(zip(depth_maps, photos)):
-        samples.append(sample_camera(dm, np.asarray(photo), surface, normals, flat, options, reference))
-        stage(k + 2, f"sample {dm.camera.name}")
-    del depth_maps
+    with ThreadPoolExecutor(max_workers=max(1, min(len(cameras), os.cpu_count() or 1))) as pool:
+        pending = [pool.submit(sample_camera, dm, np.asarray(photo), surface, normals, flat, options, reference)
+                   for dm, photo in zip(depth_maps, photos)]
+        try:
+            for k, (dm, job) in enumerate(zip(depth_maps, pending)):
+                samples.append(job.result())
+                stage(k + 2, f"sample {dm.camera.name}")
+        finally:
+            for job in pending:
+                job.cancel()  # after an error or a cancel: those not started yet are dropped
+    del depth_maps, pending
     _apply_sharpness(samples, options)
     stride = fit_stride(n_texels)
     pairs = [(a, b, ia[::stride], ib[::stride]) for a, b, ia, ib in overlaps(samples, n_texels)]

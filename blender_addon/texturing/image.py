@@ -11,9 +11,18 @@ def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:
 
 
 def linear_to_srgb(linear: np.ndarray) -> np.ndarray:
-    """Linear light -> sRGB-encoded values in [0,1] (clipped), float32."""
+    """Linear light -> sRGB-encoded values in [0,1] (clipped), float32.
+
+    Each branch is evaluated only where it applies, in place (a 4096² atlas is 50M values: the
+    power of the dark texels and the temporaries of both branches were most of the cost); the
+    arithmetic per value is the same float32 as evaluating both and selecting."""
     x = np.clip(np.asarray(linear, dtype=np.float32), 0.0, 1.0)
-    return np.where(x <= 0.0031308, x * 12.92, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
+    dark = x <= np.float32(0.0031308)
+    out = np.power(x, np.float32(1 / 2.4), out=np.empty_like(x), where=~dark)
+    np.multiply(out, np.float32(1.055), out=out, where=~dark)
+    np.subtract(out, np.float32(0.055), out=out, where=~dark)
+    np.multiply(x, np.float32(12.92), out=out, where=dark)
+    return out
 
 
 _LUT8 = srgb_to_linear(np.arange(256, dtype=np.float32) / 255.0)
