@@ -21,6 +21,7 @@ import json
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +35,7 @@ from ..progress import Progress, part
 from ..texturing import load_cameras, texture_mesh
 from ..texturing.atlas import Atlas, atlas_from_corner_uv
 from ..texturing.image import srgb_to_linear
+from ..texturing.threads import thread_map
 from ..export.transform import facing_direction
 from .export import export_deliverable
 from .jobs import BackgroundJob
@@ -157,10 +159,12 @@ class BakeJob(BackgroundJob):
         # values, as Export makes the deliverable's PNG from the EXR it reads back.
         stored = result.bake.image.astype(np.float16).astype(np.float32)
         fmt = self.settings.texture_format
-        image, image_bytes = _packed_texture(f"{obj.name}_albedo", stored, fmt)
-        linear, linear_bytes = (image, image_bytes) if fmt == "exr" else \
-            _packed_texture(f"{obj.name}_albedo_linear", stored, "exr")
-        source, source_bytes = _packed_source(f"{obj.name}_source", result.bake.source)
+        files = [_texture_file(f"{obj.name}_albedo", stored, fmt), _source_file(f"{obj.name}_source", result.bake.source)]
+        if fmt != "exr":
+            files.append(_texture_file(f"{obj.name}_albedo_linear", stored, "exr"))
+        packed = _packed(files)
+        (image, image_bytes), (source, source_bytes) = packed[:2]
+        linear, linear_bytes = packed[2] if fmt != "exr" else packed[0]
         obj.data.materials.clear()
         obj.data.materials.append(unlit_material(f"{obj.name}_baked", image))
         quality = {**result.quality, "source_map": {"legend": result.bake.source_legend(),
@@ -190,42 +194,57 @@ def bake_summary(name: str, report: dict) -> str:
             + (f", PSNR {psnr}" if psnr else "") + f", {seconds:.1f} s")
 
 
-def _packed(name: str, suffix: str, write, *, linear: bool | None = None,
-            data: bool = False) -> tuple[bpy.types.Image, bytes]:
-    """An image written as a file once by ``write(path)``, loaded, packed and the file removed: the
+@dataclass(frozen=True)
+class _ImageFile:
+    """An image to pack: its datablock name, file suffix, ``write(path)``, and how Blender reads it."""
+
+    name: str
+    suffix: str
+    write: Callable[[Path], object]
+    linear: bool | None = None
+    data: bool = False  # non-colour data (camera numbers, not colours)
+
+
+def _packed(files: list[_ImageFile]) -> list[tuple[bpy.types.Image, bytes]]:
+    """Images written as files once by their ``write(path)`` (all at once, in threads: the PNG's
+    zlib and the EXR's encoder run without the GIL), loaded, packed and the files removed: the
     .blend then carries exactly those bytes (returned too, for an export to write as they are)."""
-    old = bpy.data.images.get(name)
-    if old is not None:
-        bpy.data.images.remove(old)
+    for f in files:
+        old = bpy.data.images.get(f.name)
+        if old is not None:
+            bpy.data.images.remove(old)
     folder = Path(tempfile.mkdtemp(prefix="colmap_bridge_bake-"))
-    path = folder / f"{name}.{suffix}"
+    paths = [folder / f"{f.name}.{f.suffix}" for f in files]
+    out = []
     try:
-        write(path)
-        image = load_image(path, linear=linear)
-        if data:
-            image.colorspace_settings.name = "Non-Color"  # camera numbers, not colours
-        image.name = name
-        image.pack()
-        image.filepath_raw = f"//textures/{name}.{suffix}"  # where "unpack" would put it, beside the .blend
-        encoded = path.read_bytes()
+        thread_map(lambda f, path: f.write(path), files, paths)
+        for f, path in zip(files, paths):  # Blender's data only from the main thread
+            image = load_image(path, linear=f.linear)
+            if f.data:
+                image.colorspace_settings.name = "Non-Color"
+            image.name = f.name
+            image.pack()
+            image.filepath_raw = f"//textures/{f.name}.{f.suffix}"  # where "unpack" would put it, beside the .blend
+            out.append((image, path.read_bytes()))
     finally:
-        path.unlink(missing_ok=True)
+        for path in paths:
+            path.unlink(missing_ok=True)
         os.rmdir(folder)
-    return image, encoded
+    return out
 
 
-def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> tuple[bpy.types.Image, bytes]:
+def _texture_file(name: str, linear: np.ndarray, fmt: str) -> _ImageFile:
     """The texture as a packed image: PNG 8-bit sRGB, or EXR half float (the bake as it is)."""
     from ..export.images import write_texture
 
-    return _packed(name, fmt, lambda path: write_texture(path, linear))
+    return _ImageFile(name, fmt, lambda path: write_texture(path, linear))
 
 
-def _packed_source(name: str, source: np.ndarray) -> tuple[bpy.types.Image, bytes]:
+def _source_file(name: str, source: np.ndarray) -> _ImageFile:
     """The source map (R,R) uint8 as a packed 8-bit grey PNG (non-colour data)."""
     from ..export.images import write_png
 
-    return _packed(name, "png", lambda path: write_png(path, np.asarray(source, np.uint8)), linear=True, data=True)
+    return _ImageFile(name, "png", lambda path: write_png(path, np.asarray(source, np.uint8)), linear=True, data=True)
 
 
 def _pixels(image: bpy.types.Image) -> np.ndarray:

@@ -12,9 +12,7 @@ at chart borders stay clean.
 """
 from __future__ import annotations
 
-import os
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +26,7 @@ from .image import bicubic, bilinear, erode_distance, laplacian_energy, photo_to
 from .levelling import Gains, MeshLaplacian, fit_gains, scatter_to_vertices, smooth_field
 from .orientation import oriented_faces
 from .surface import face_normals, interpolate, vertex_normals
+from .threads import pool, thread_map
 from .visibility import DepthMap, VisibilityOptions, project_points, render_depth
 
 SOURCE_NONE = 0  # source map: texel outside every chart (gutter, background)
@@ -310,7 +309,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     n_texels = len(surface.pixel)
     centroid = vertices.mean(axis=0)
     reference = float(np.median([np.linalg.norm(c.centre - centroid) for c in cameras]))
-    depth_maps = [render_depth(cam, vertices, faces) for cam in cameras]
+    depth_maps = thread_map(lambda cam: render_depth(cam, vertices, faces), cameras)
     outward, orientation = oriented_faces(vertices, faces, depth_maps)
     # vertex normals of the outward winding, interpolated with the texels' own corner order
     normals = interpolate(vertex_normals(vertices, outward), faces, surface.triangle, surface.bary)
@@ -318,12 +317,11 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
     flat = face_normals(vertices, outward)
     flat = (flat / np.maximum(np.linalg.norm(flat, axis=1, keepdims=True), 1e-30)).astype(np.float32)[surface.triangle]
     stage(1, "z-buffers and orientation")
-    # The cameras are sampled independently, in threads: numpy's array work (projections, gathers,
-    # filters) runs without the GIL, so two cores sample two cameras at once. Each camera's stage
+    # The cameras are sampled independently, in threads (:mod:`.threads`). Each camera's stage
     # ends when its samples are ready, in camera order.
     samples = []
-    with ThreadPoolExecutor(max_workers=max(1, min(len(cameras), os.cpu_count() or 1))) as pool:
-        pending = [pool.submit(sample_camera, dm, np.asarray(photo), surface, normals, flat, options, reference)
+    with pool(len(cameras)) as executor:
+        pending = [executor.submit(sample_camera, dm, np.asarray(photo), surface, normals, flat, options, reference)
                    for dm, photo in zip(depth_maps, photos)]
         try:
             for k, (dm, job) in enumerate(zip(depth_maps, pending)):

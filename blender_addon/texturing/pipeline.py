@@ -14,6 +14,7 @@ from .bake import BakeOptions, BakeResult, bake
 from .cameras import PinholeCamera, load_cameras, read_photo
 from .image import erode_distance, linear_to_srgb
 from .quality import psnr, render_atlas, seam_scores
+from .threads import thread_map
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -43,11 +44,15 @@ def quality_report(cameras: list[PinholeCamera], photos: list[np.ndarray], verti
     into each camera against its photo (inside the subject, ``outline_px`` away from its outline),
     and seam scores."""
     report = {"bake": result.stats, "psnr_db": {}, "seams": seam_scores(atlas, linear_to_srgb(result.image))}
-    for cam, photo in zip(cameras, photos):
+
+    def score(cam: PinholeCamera, photo: np.ndarray) -> float:
         render, covered = render_atlas(cam, vertices, faces, atlas, result.image)
         mask = erode_distance(covered, outline_px) >= outline_px
         scale = 255.0 if photo.dtype == np.uint8 else 1.0
-        report["psnr_db"][cam.name] = round(psnr(linear_to_srgb(render), photo[..., :3] / scale, mask), 3)
+        return round(psnr(linear_to_srgb(render), photo[..., :3] / scale, mask), 3)
+
+    for cam, value in zip(cameras, thread_map(score, cameras, photos)):  # one camera per core
+        report["psnr_db"][cam.name] = value
     return report
 
 

@@ -74,18 +74,25 @@ def front_depth(depth_map: DepthMap, uv: np.ndarray, rows: np.ndarray, cols: np.
     """(k,) depth of the front surface along the rays through image points uv (k,2) lying in pixels
     (rows, cols): the front triangle's plane there (its z-buffer depth where that plane is seen
     edge-on or unknown); inf on background pixels."""
-    tri = depth_map.triangle[rows, cols]
-    out = depth_map.depth[rows, cols].astype(np.float64)
+    # one flat index instead of (row, column) pairs: the same elements, gathered far faster
+    flat = rows * depth_map.depth.shape[1] + cols
+    tri = depth_map.triangle.ravel()[flat]
+    out = depth_map.depth.ravel()[flat].astype(np.float64)
     if depth_map.plane_normal is None:
         return out
     hit = np.flatnonzero(tri >= 0)
     k_inv = np.linalg.inv(depth_map.camera.K)
-    ray = np.c_[uv[hit], np.ones(len(hit))] @ k_inv.T  # z = 1
-    n = depth_map.plane_normal[tri[hit]]
+    homogeneous = np.empty((len(hit), 3), np.float64)
+    homogeneous[:, :2] = uv[hit]
+    homogeneous[:, 2] = 1.0
+    ray = homogeneous @ k_inv.T  # z = 1
+    front = tri[hit]
+    n = depth_map.plane_normal[front]
     denom = np.einsum("ij,ij->i", n, ray)
-    scale = np.linalg.norm(n, axis=1) * np.linalg.norm(ray, axis=1)
+    # each triangle's normal length once, gathered per point (the same numbers as per point)
+    scale = np.linalg.norm(depth_map.plane_normal, axis=1)[front] * np.linalg.norm(ray, axis=1)
     ok = np.abs(denom) > 1e-3 * scale  # planes seen within ~0.06 degrees of edge-on keep the z-buffer depth
-    out[hit[ok]] = depth_map.plane_offset[tri[hit[ok]]] / denom[ok]
+    out[hit[ok]] = depth_map.plane_offset[front[ok]] / denom[ok]
     return out
 
 
