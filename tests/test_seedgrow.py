@@ -124,6 +124,53 @@ def test_depth_maps_match_the_ground_truth_and_beat_patchmatch(sample, truth):
         assert scores_b.median_abs_mm <= 0.08 and scores_b.valid_within_pct >= 92, (tgt, scores_b)
 
 
+def test_second_camera_map_covers_the_surface_the_first_covers(sample, truth):
+    """The second camera's map is the first camera's rasterised into it: every surface point the
+    first camera's map holds (within 1 mm of the truth) that the second camera sees has a depth
+    in the second camera's map, within 1 mm, almost everywhere (misses only where the two maps'
+    pixels do not line up: at the map's edge)."""
+    ws, _, _ = sample
+    views = WorkspaceViews(ws)
+    for job in views.jobs():
+        a, b = views.image_name(job.frame, job.ref), views.image_name(job.frame, job.tgt)
+        (cam_a, gt_a), (cam_b, gt_b) = truth[a], truth[b]
+        sg_a, sg_b = read_map(map_path(ws, a, "seedgrow")), read_map(map_path(ws, b, "seedgrow"))
+        right_a = (sg_a > 0) & (gt_a > 0) & (np.abs(sg_a - gt_a) <= 1.0)
+        covered = covisible(cam_b, gt_b, [(cam_a, np.where(right_a, gt_a, 0))])
+        got = covered & (sg_b > 0) & (np.abs(sg_b - gt_b) <= 1.0)
+        assert got.sum() >= 0.995 * covered.sum(), (b, got.sum() / covered.sum())
+
+
+def test_inverted_map_interpolates_one_surface_only():
+    """invert_surface on synthetic columns: a ramp the target sees stretched (1.5 px more disparity
+    per row, beyond the 1 px growth step) is filled between its samples; a depth jump and a hole
+    are not bridged; where two surfaces cover a target row the nearer wins; and where every step is
+    within the limit it is invert_visible's map bit for bit."""
+    from colmap_bridge.mvs.seedgrow import kernels
+    h = 100
+    d = np.full((h, 3), np.nan)
+    d[5:25, 0] = 5.0 - 1.5 * np.arange(20)           # stretched ramp: target rows 0, 2.5, 5, ... 47.5
+    d[5:20, 1], d[20:35, 1] = 10.0, 30.0              # jump of 20 px: target rows -5..9 (far), -10..4 (near)
+    d[5:15, 2], d[16:30, 2] = 10.0, 10.0              # a hole at reference row 15 (target row 5)
+    out = np.full(d.shape, np.nan)
+    kernels.invert_surface(d, 1.0, out)
+    rows = np.nonzero(np.isfinite(out[:, 0]))[0]
+    t = np.arange(5, 25) - d[5:25, 0]
+    assert np.array_equal(rows, np.arange(0, 48))  # every row between the samples, no gaps
+    assert np.allclose(np.interp(rows, t, d[5:25, 0]), out[rows, 0])
+    # the jump is not interpolated and the near surface wins where both cover a row
+    assert np.all(out[0:5, 1] == 30.0) and np.all(out[5:10, 1] == 10.0) and not np.isfinite(out[10:, 1]).any()
+    assert not np.isfinite(out[5, 2]) and np.isfinite(out[4, 2]) and np.isfinite(out[6, 2])
+    # identical to invert_visible on a map of small steps
+    rng = np.random.default_rng(0)
+    smooth = 20 + np.cumsum(rng.uniform(-0.9, 0.9, (h, 8)), 0)
+    smooth[rng.random(smooth.shape) < 0.1] = np.nan
+    a, b, nc = np.full(smooth.shape, np.nan), np.full(smooth.shape, np.nan), np.full(smooth.shape, np.nan)
+    kernels.invert_surface(smooth, 1.0, a)
+    kernels.invert_visible(smooth, np.ones_like(smooth), b, nc)
+    assert np.array_equal(np.isfinite(a), np.isfinite(b)) and np.array_equal(a[np.isfinite(a)], b[np.isfinite(b)])
+
+
 def _rect_outliers(states, mesh, shared_only: bool) -> int:
     """Points off the true surface by more than 1 mm (or where it has none), in each pair's
     rectified frame; ``shared_only``: only where the other pair's reference camera sees the surface."""

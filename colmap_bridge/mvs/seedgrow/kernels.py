@@ -638,29 +638,6 @@ def cross_check(depth, chi2, rect_R, c_ref, c_tgt, K, o_depth, o_chi2, o_R, o_cr
                              + rect_R[2, 2] * (X[2] - c_ref[2]))
 
 
-@njit(cache=True)
-def invert_columns(disparity, out):
-    """The target view's disparity map from the reference one: along each column the reference
-    row y maps to target row y - s(y); rows between two matched neighbours are interpolated when
-    the two are continuous (the surface is not torn between them)."""
-    h, w = disparity.shape
-    for x in range(w):
-        for y in range(h - 1):
-            s0 = disparity[y, x]
-            s1 = disparity[y + 1, x]
-            if not (np.isfinite(s0) and np.isfinite(s1)):
-                continue
-            t0 = y - s0
-            t1 = y + 1 - s1
-            if t1 <= t0 or t1 - t0 > 2.0:
-                continue
-            lo = int(np.ceil(t0))
-            hi = int(np.floor(t1))
-            for r in range(max(lo, 0), min(hi, h - 1) + 1):
-                a = (r - t0) / (t1 - t0)
-                out[r, x] = s0 + a * (s1 - s0)
-
-
 @njit(cache=True, inline="always")
 def _point(K, z, x, y):
     d = z[y, x]
@@ -716,7 +693,7 @@ def rect_normals(K, z, out):
 def invert_visible(disparity, ncc, out, out_ncc):
     """The disparity map the target view sees, from the reference one (the target pixel (x, r)
     matches reference row r + out[r, x]). Along each column the reference rows y, y + 1 of one
-    continuous surface (as invert_columns) cover the target rows between y - s(y) and
+    continuous surface (no step over 1 px) cover the target rows between y - s(y) and
     y + 1 - s(y + 1); where several surfaces cover a target row the nearest (largest disparity)
     is the one the target sees. ``out_ncc`` carries the correlation of the covering match."""
     h, w = disparity.shape
@@ -738,3 +715,55 @@ def invert_visible(disparity, ncc, out, out_ncc):
                 if not (out[r, x] >= v):  # nan (nothing yet) or a farther surface
                     out[r, x] = v
                     out_ncc[r, x] = min(ncc[y, x], ncc[y + 1, x])
+
+
+@njit(cache=True, inline="always")
+def _continuous(disparity, x, y, max_step):
+    """Whether reference rows y, y + 1 of column x hold one continuous surface: their disparity
+    step is within the growth's step limit, or (a surface the reference sees at a grazing angle,
+    stretched in the target) the step continues the slope y - 1 -> y and y + 1 -> y + 2 to within
+    that limit on each side that has one (at least one): the surface bends by less than a step
+    there, where a depth jump is a step neither neighbour shares."""
+    h = disparity.shape[0]
+    step = disparity[y + 1, x] - disparity[y, x]
+    if abs(step) <= max_step:
+        return True
+    sides = 0
+    if y >= 1 and np.isfinite(disparity[y - 1, x]):
+        if not abs(step - (disparity[y, x] - disparity[y - 1, x])) <= max_step:
+            return False
+        sides += 1
+    if y + 2 < h and np.isfinite(disparity[y + 2, x]):
+        if not abs(step - (disparity[y + 2, x] - disparity[y + 1, x])) <= max_step:
+            return False
+        sides += 1
+    return sides > 0
+
+
+@njit(cache=True, parallel=True)
+def invert_surface(disparity, max_step, out):
+    """The disparity map the target view sees, from the reference one, rasterised: the rectified
+    pair maps column x to column x, so the triangles of three neighbouring reference pixels cover,
+    in each column, the target rows between the forward-mapped rows y - s(y) and y + 1 - s(y + 1)
+    of two vertically neighbouring pixels; those rows get the linear interpolation where the two
+    hold one continuous surface (``_continuous``), never across a hole, a jump or a fold; where
+    several surfaces cover a target row the nearest (largest disparity) is the one it sees.
+    Identical to invert_visible where the step is within ``max_step``."""
+    h, w = disparity.shape
+    for x in prange(w):
+        for y in range(h - 1):
+            s0 = disparity[y, x]
+            s1 = disparity[y + 1, x]
+            if not (np.isfinite(s0) and np.isfinite(s1)):
+                continue
+            t0 = y - s0
+            t1 = y + 1 - s1
+            if t1 <= t0 or not _continuous(disparity, x, y, max_step):
+                continue
+            lo = int(np.ceil(t0))
+            hi = int(np.floor(t1))
+            for r in range(max(lo, 0), min(hi, h - 1) + 1):
+                a = (r - t0) / (t1 - t0)
+                v = s0 + a * (s1 - s0)
+                if not (out[r, x] >= v):  # nan (nothing yet) or a farther surface
+                    out[r, x] = v

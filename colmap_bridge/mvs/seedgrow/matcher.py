@@ -389,13 +389,15 @@ def _final_checks(states: list[PairState], options: SeedGrowOptions, levels):
         state.stats["points"] = int(np.isfinite(z).sum())
 
 
-def _target_maps(state: PairState) -> tuple[np.ndarray, np.ndarray]:
-    """The target camera's rectified depth and confidence, by inverting the reference disparities
-    (the confidence is the one of the reference pixel each target pixel matched)."""
+def _target_maps(state: PairState, options: SeedGrowOptions = SeedGrowOptions()) -> tuple[np.ndarray, np.ndarray]:
+    """The target camera's rectified depth and confidence, by rasterising the reference disparities
+    into the target (``kernels.invert_surface``: interpolated between neighbouring reference pixels
+    of one continuous surface, also where the target sees it stretched; the nearest surface where
+    several cover a pixel); the confidence is the one of the reference pixel each target pixel matched."""
     pair = state.pair
     s = pair.disparity_of_depth(state.z).astype(np.float64)
     out = np.full(pair.shape, np.nan)
-    kernels.invert_columns(s, out)
+    kernels.invert_surface(s, options.max_disparity_step, out)
     h, w = pair.shape
     rows, cols = np.nonzero(np.isfinite(out))
     ref_rows = np.clip(np.round(rows + out[rows, cols]).astype(np.int64), 0, h - 1)
@@ -618,13 +620,13 @@ def match_pair(ref: View, tgt: View, options: SeedGrowOptions = SeedGrowOptions(
     return match_frame(PairViews(ref, tgt, depth_range), PairViews.FRAME, options, cancel=cancel)[0]
 
 
-def write_frame(workspace: Path, states: list[PairState]) -> None:
+def write_frame(workspace: Path, states: list[PairState], options: SeedGrowOptions = SeedGrowOptions()) -> None:
     """Both cameras' maps and the PLY of every pair; the cameras in parallel threads (each writes
     its own files; the compiled kernels run first, on the calling thread)."""
     tasks = []
     for state in states:
         pair = state.pair
-        z_tgt, conf_tgt = _target_maps(state)
+        z_tgt, conf_tgt = _target_maps(state, options)
         for view, R, z, conf in ((pair.ref, pair.R_ref, state.z, state.confidence), (pair.tgt, pair.R_tgt, z_tgt, conf_tgt)):
             normal = rect_normals(pair.K, z)
             tasks.append(lambda view=view, R=R, K=pair.K, z=z, conf=conf, normal=normal:
@@ -676,7 +678,7 @@ def seed_grow(workspace: str | Path, options: SeedGrowOptions = SeedGrowOptions(
         states = match_frame(views, frame, options, cancel=cancel, on_stage=on_stage, profile=profile)
         on_stage("write")
         with profile.part("outputs (maps, PLY)"):
-            write_frame(workspace, states)
+            write_frame(workspace, states, options)
         profiles[frame] = profile
         frame_stats = {s.job.label: s.stats for s in states}
         stats.update(frame_stats)
