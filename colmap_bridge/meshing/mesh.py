@@ -22,6 +22,7 @@ from ..fusion.cloud import FusedCloud, read_fused, write_fused
 from ..meshio import read_ply, write_ply
 from ..validation import at_least, check_fields, positive, require, within
 from ..workspace import View
+from .refine import refine_to_points, vertex_normals
 from .topology import check_topology, clean_faces, compact, make_manifold, remove_small_parts
 
 # PoissonRecon fits its grid to the points' bounding box enlarged by this factor
@@ -45,15 +46,35 @@ class MeshingOptions:
     # measured 0.026 mm mean error and 94.2 % completeness within 1 mm, 3 cells 0.037 mm and 96.7 %,
     # but 3 also let border lips curl away from the surface (0.10 mm on tests/test_meshing.py's cloud)
     trim_distance_mm: float | None = None
+    trim_cells: float = 1.5
     trim_out_of_view: bool = True  # drop faces no stereo camera sees from the front
     min_part_share: float = 0.05  # parts smaller than this share of the largest are removed
     # PoissonRecon's OpenMP threads spin while they wait: on a shared machine two threads measured
     # 2-6x slower than one (5.5 s vs 12-34 s at depth 7), so one is the default
     num_threads: int = 1
+    # refinement (meshing/refine.py): split the trimmed mesh until its median edge is at most this many
+    # point spacings (at most refine_max_subdivisions times), then move each vertex along its normal onto a
+    # quadratic fit of its refine_neighbours nearest fused points within one Poisson cell
+    refine: bool = True
+    refine_edge_spacings: float = 4.0
+    refine_max_subdivisions: int = 2
+    refine_neighbours: int = 24
+    refine_radius_cells: float = 1.0  # the neighbours lie within this many Poisson cells
+    refine_min_points: int = 10  # fewer supporting points than this: the vertex stays (a quadratic has 6 terms)
+    refine_max_normal_angle_deg: float = 60.0  # points facing farther away belong to another surface
+    refine_iterations: int = 1  # a second round moved vertices 0.0001 mm on average (issue variant)
 
     def validate(self) -> "MeshingOptions":
         check_fields(self)
-        positive(self, "cell_spacing_ratio", "point_weight", "trim_distance_mm", "num_threads")
+        positive(self, "cell_spacing_ratio", "point_weight", "trim_distance_mm", "num_threads", "refine_edge_spacings",
+                 "trim_cells", "refine_radius_cells")
+        at_least(self, 0, "refine_max_subdivisions", "refine_iterations")
+        at_least(self, 6, "refine_min_points")
+        require(self.refine_neighbours >= self.refine_min_points, "refine_neighbours",
+                f"at least refine_min_points ({self.refine_min_points})", self.refine_neighbours)
+        within(self, "refine_max_normal_angle_deg", 0.0, 90.0)
+        require(self.refine_max_subdivisions <= 4, "refine_max_subdivisions", "at most 4 (each split 4x the faces)",
+                self.refine_max_subdivisions)
         at_least(self, 1, "min_depth")
         at_least(self, 0, "points_per_cell_voxel")
         within(self, "min_part_share", 0.0, 1.0)
@@ -94,16 +115,6 @@ def seen_from_front(vertices: np.ndarray, faces: np.ndarray, cameras: list[View]
         inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 1] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] < cam.height)
         seen |= inside & (np.einsum("ij,ij->i", normal, cam.centre - centre) > 0)
     return seen
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    tri = vertices[faces]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted
-    vn = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], fn)
-    length = np.linalg.norm(vn, axis=1, keepdims=True)
-    return np.divide(vn, length, out=np.zeros_like(vn), where=length > 0)
 
 
 @dataclass
@@ -176,11 +187,15 @@ def mesh_cloud(fused_ply: str | Path, out_ply: str | Path, cameras: list[View],
         sparse = cloud.select(voxel_representatives(cloud.xyz, options.points_per_cell_voxel * cell))
     vertices, faces = run_poisson(sparse, out_ply.parent, depth, options)
     raw_faces = len(faces)
-    trim_mm = options.trim_distance_mm if options.trim_distance_mm is not None else max(4.0 * spacing, 2.0 * cell)
+    trim_mm = options.trim_distance_mm if options.trim_distance_mm is not None else max(4.0 * spacing, options.trim_cells * cell)
     faces, removed = trim_surface(vertices, faces, cloud.xyz, tree, trim_mm, cameras, options)
     if len(faces) == 0:
         raise WorkspaceError("trimming left no surface (no Poisson face lies near the fused points)", file=fused_ply)
     vertices, faces, _ = compact(vertices, faces)
+    refined = {}
+    if options.refine:
+        vertices, faces, refined = refine_to_points(vertices, faces, cloud.xyz, cloud.normals, tree, cell_mm=cell,
+                                                    spacing_mm=spacing, options=options)
     normals = vertex_normals(vertices, faces)
     _, nearest = tree.query(vertices, k=1)
     if np.mean(np.einsum("ij,ij->i", normals, cloud.normals[nearest])) < 0:  # winding against the cameras
@@ -192,7 +207,7 @@ def mesh_cloud(fused_ply: str | Path, out_ply: str | Path, cameras: list[View],
     return {"points": len(cloud), "poisson_points": len(sparse), "point_spacing_mm": spacing, "poisson_depth": depth,
             "poisson_cell_mm": cell,
             "trim_distance_mm": trim_mm, "raw_faces": raw_faces, "removed_faces": removed,
-            "topology": topo.to_dict()}
+            "refine": refined, "topology": topo.to_dict()}
 
 
 def write_mesh(path: str | Path, mesh: Mesh) -> Path:

@@ -113,3 +113,18 @@ def check_topology(vertices: np.ndarray, faces: np.ndarray) -> TopologyReport:
     return TopologyReport(vertices=len(vertices), faces=len(faces), parts=parts, boundary_edges=int((counts == 1).sum()),
                           nonmanifold_edges=int((counts > 2).sum()), nonmanifold_vertices=int(bad_vertices.sum()),
                           euler_characteristic=int(len(np.unique(faces)) - len(edges) + len(faces)) if len(faces) else 0)
+
+
+def subdivide_midpoints(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle split into four at its edge midpoints (shared edges share the midpoint).
+
+    Uniform, so no T-junction appears and a manifold mesh stays manifold; the winding is kept.
+    """
+    edges, _, face_edges = edge_table(faces)
+    mid = len(vertices) + face_edges  # (F, 3): midpoints of sides 0-1, 1-2, 2-0
+    a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
+    m01, m12, m20 = mid[:, 0], mid[:, 1], mid[:, 2]
+    new_faces = np.concatenate([np.stack([a, m01, m20], 1), np.stack([b, m12, m01], 1), np.stack([c, m20, m12], 1),
+                                np.stack([m01, m12, m20], 1)])
+    new_vertices = np.vstack([vertices, 0.5 * (vertices[edges[:, 0]] + vertices[edges[:, 1]])])
+    return new_vertices, new_faces
