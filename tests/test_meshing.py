@@ -11,7 +11,8 @@ from colmap_bridge.evaluate import sample_surface, score_mesh
 from colmap_bridge.fusion.cloud import FusedCloud, write_fused
 from colmap_bridge.workspace import View
 from colmap_bridge.meshing import MeshingOptions, check_topology, mesh_cloud, poisson_depth
-from colmap_bridge.meshing.topology import make_manifold, nonmanifold
+from colmap_bridge.meshing.refine import surface_offsets
+from colmap_bridge.meshing.topology import make_manifold, nonmanifold, subdivide_midpoints
 from colmap_bridge.meshio import read_ply
 from samples.generator.ground_truth import ensure_ground_truth
 
@@ -133,3 +134,62 @@ def test_topology_checks_and_repairs():
     assert np.nonzero(bad_vertices)[0].tolist() == [0]
     fixed, removed = make_manifold(bowtie, 7)
     assert removed == 2 and check_topology(v, fixed).manifold
+
+
+def _mesh_and_score(truth, folder, options):
+    gv, gf, sv, views = truth
+    stats = mesh_cloud(folder / "fused.ply", folder / "mesh.ply", views, options)
+    ply = read_ply(folder / "mesh.ply")
+    v = np.stack([ply["vertex"][k] for k in "xyz"], axis=1)
+    f = ply["face"]["vertex_indices"].astype(np.int64)
+    return score_mesh(v, f, gv, gf, tolerance_mm=1.0, gt_visible_faces=sv >= 2, sample_spacing_mm=0.6), stats
+
+
+def test_refinement_recovers_what_coarse_poisson_smooths(truth, tmp_path):
+    """At octree depth 6 (3.6 mm cells on the sample) Poisson rounds off the nose, lips and brow: the
+    refinement puts the mesh back onto the points. Measured: 90 % of the mesh within 0.030 mm refined,
+    0.20 mm not; mean 0.076 against 0.120 mm (the rest is the trimmed border strip, which no point holds)."""
+    gv, gf, sv, views = truth
+    write_fused(tmp_path / "fused.ply", cloud_from_truth(gv, gf, sv >= 2, views))
+    refined, stats = _mesh_and_score(truth, tmp_path, MeshingOptions(depth=6))
+    plain, _ = _mesh_and_score(truth, tmp_path, MeshingOptions(depth=6, refine=False))
+    assert refined.accuracy90_mm < 0.06 and refined.accuracy_mm < 0.09 and refined.recall_pct > 97.0, refined
+    assert plain.accuracy90_mm > 2 * refined.accuracy90_mm, (plain, refined)  # what the test would see without it
+    assert stats["refine"]["subdivisions"] >= 1 and stats["refine"]["moved_pct"] > 80, stats
+    assert stats["topology"]["manifold"] and stats["topology"]["parts"] == 1, stats
+
+
+def test_surface_offsets_fit_a_curved_surface_and_ignore_the_other_side():
+    """Vertices 0.3 mm outside a 20 mm sphere of noisy points move onto it without the curvature bias a
+    plane fit has (about r^2 / 4R = 0.01 mm at these neighbourhoods); the sphere's inside, 0.4 mm
+    below and facing the other way (a lip's back, a nostril's wall), does not pull; a vertex far
+    from any point is not supported."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(3)
+    dirs = rng.normal(size=(60000, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    outer = 20.0 * dirs + rng.normal(0, 0.02, (len(dirs), 1)) * dirs
+    inner = 19.6 * dirs[::2]
+    points = np.vstack([outer, inner])
+    normals = np.vstack([dirs, -dirs[::2]])
+    probe = rng.normal(size=(500, 3))
+    probe /= np.linalg.norm(probe, axis=1, keepdims=True)
+    vertices = np.vstack([20.3 * probe, [[0.0, 0.0, 40.0]]])
+    vnormals = np.vstack([probe, [[0.0, 0.0, 1.0]]])
+    offset, supported = surface_offsets(vertices, vnormals, points, normals, cKDTree(points), radius_mm=2.0,
+                                        neighbours=24, min_points=10, max_normal_angle_deg=60.0)
+    assert supported[:-1].all() and not supported[-1]
+    err = np.linalg.norm(vertices[:-1] + offset[:-1, None] * vnormals[:-1], axis=1) - 20.0
+    assert abs(err.mean()) < 0.003 and np.abs(err).mean() < 0.015 and np.abs(err).max() < 0.06, (err.mean(), np.abs(err).max())
+
+
+def test_midpoint_subdivision_keeps_a_closed_manifold():
+    tetra = np.array([[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]])
+    v = np.random.default_rng(0).random((4, 3))
+    v2, f2 = subdivide_midpoints(v, tetra)
+    t = check_topology(v2, f2)
+    assert len(v2) == 10 and len(f2) == 16 and t.manifold and t.euler_characteristic == 2 and t.boundary_edges == 0
+    n0 = np.cross(v[tetra[:, 1]] - v[tetra[:, 0]], v[tetra[:, 2]] - v[tetra[:, 0]])
+    n1 = np.cross(v2[f2[:, 1]] - v2[f2[:, 0]], v2[f2[:, 2]] - v2[f2[:, 0]])
+    assert np.all(np.einsum("ij,ij->i", np.tile(n0, (4, 1)), n1) > 0)  # winding kept (children of face i at i + 4k)

@@ -196,6 +196,10 @@ def mesh_cloud(fused_ply: str | Path, out_ply: str | Path, cameras: list[View],
     if options.refine:
         vertices, faces, refined = refine_to_points(vertices, faces, cloud.xyz, cloud.normals, tree, cell_mm=cell,
                                                     spacing_mm=spacing, options=options)
+        # split edges put midpoints up to half an edge past the trim distance: the same rules once more
+        faces, again = trim_surface(vertices, faces, cloud.xyz, tree, trim_mm, cameras, options)
+        refined["removed_faces"] = again
+        vertices, faces, _ = compact(vertices, faces)
     normals = vertex_normals(vertices, faces)
     _, nearest = tree.query(vertices, k=1)
     if np.mean(np.einsum("ij,ij->i", normals, cloud.normals[nearest])) < 0:  # winding against the cameras
