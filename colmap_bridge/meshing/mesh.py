@@ -46,6 +46,11 @@ class MeshingOptions:
     # measured 0.026 mm mean error and 94.2 % completeness within 1 mm, 3 cells 0.037 mm and 96.7 %,
     # but 3 also let border lips curl away from the surface (0.10 mm on tests/test_meshing.py's cloud)
     trim_distance_mm: float | None = None
+    # with the refinement (below) the kept mesh lies on the points, and what stays far from them is the
+    # Poisson bridge, whose error grows with the distance (issue variant, full size: 0.04 mm within 0.25
+    # mm of a point, 0.3-0.5 mm beyond 1 mm): 1.5 cells measured mesh accuracy 0.061 mm / completeness
+    # 98.2 % there and 0.035 mm / 97.8 % on the sample, 2 cells 0.073 / 98.8 and 0.039 / 98.4, 1 cell
+    # 0.052 / 97.3 and 0.032 / 96.8 (the sample's completeness under 97 %)
     trim_cells: float = 1.5
     trim_out_of_view: bool = True  # drop faces no stereo camera sees from the front
     min_part_share: float = 0.05  # parts smaller than this share of the largest are removed
