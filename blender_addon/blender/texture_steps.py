@@ -21,6 +21,7 @@ import json
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,6 +35,7 @@ from ..progress import Progress, part
 from ..texturing import load_cameras, texture_mesh
 from ..texturing.atlas import Atlas, atlas_from_corner_uv
 from ..texturing.image import srgb_to_linear
+from ..texturing.threads import thread_map
 from ..export.transform import facing_direction
 from .export import export_deliverable
 from .jobs import BackgroundJob
@@ -141,6 +143,7 @@ class BakeJob(BackgroundJob):
             self.atlas = smart_uv_atlas(self.vertices, self.faces, self.options.atlas)
         self.atlas_seconds = time.perf_counter() - clock  # Smart UV Project runs here, before the job
         self.result = None
+        self.baked: BakedTexture | None = None  # set by apply()
 
     def work(self, step) -> None:
         self.result = texture_mesh(self.capture.workspace, self.vertices, self.faces, self.options,
@@ -152,10 +155,16 @@ class BakeJob(BackgroundJob):
         obj = bpy.data.objects[self.object_name]
         result = self.result
         set_corner_uv(obj.data, result.atlas.corner_uv, UV_LAYER)
-        image = _packed_texture(f"{obj.name}_albedo", result.bake.image, self.settings.texture_format)
-        linear = image if self.settings.texture_format == "exr" else \
-            _packed_texture(f"{obj.name}_albedo_linear", result.bake.image, "exr")
-        source = _packed_source(f"{obj.name}_source", result.bake.source)
+        # The bake as the packed half-float EXR holds it: the 8-bit rendition is made from these
+        # values, as Export makes the deliverable's PNG from the EXR it reads back.
+        stored = result.bake.image.astype(np.float16).astype(np.float32)
+        fmt = self.settings.texture_format
+        files = [_texture_file(f"{obj.name}_albedo", stored, fmt), _source_file(f"{obj.name}_source", result.bake.source)]
+        if fmt != "exr":
+            files.append(_texture_file(f"{obj.name}_albedo_linear", stored, "exr"))
+        packed = _packed(files)
+        (image, image_bytes), (source, source_bytes) = packed[:2]
+        linear, linear_bytes = packed[2] if fmt != "exr" else packed[0]
         obj.data.materials.clear()
         obj.data.materials.append(unlit_material(f"{obj.name}_baked", image))
         quality = {**result.quality, "source_map": {"legend": result.bake.source_legend(),
@@ -166,6 +175,12 @@ class BakeJob(BackgroundJob):
                   "images": {"texture": image.name, "linear": linear.name, "source": source.name},
                   "quality": quality}
         obj[BAKE_PROPERTY] = json.dumps(report, default=float)
+        # what baked_texture(obj) reads back, kept from memory with the encoded files, so an export
+        # right after the bake neither decodes the packed images nor encodes them again
+        atlas = atlas_from_corner_uv(arrays_from_mesh(obj.data)[1], corner_uv_from_mesh(obj.data, UV_LAYER),
+                                     result.atlas.resolution)
+        self.baked = BakedTexture(atlas=atlas, linear=stored, source=np.asarray(result.bake.source, np.uint8),
+                                  encoded={fmt: image_bytes, "exr": linear_bytes, "source": source_bytes})
         return report
 
 
@@ -179,40 +194,57 @@ def bake_summary(name: str, report: dict) -> str:
             + (f", PSNR {psnr}" if psnr else "") + f", {seconds:.1f} s")
 
 
-def _packed(name: str, suffix: str, write, *, linear: bool | None = None, data: bool = False) -> bpy.types.Image:
-    """An image written as a file once by ``write(path)``, loaded, packed and the file removed: the
-    .blend then carries exactly those bytes."""
-    old = bpy.data.images.get(name)
-    if old is not None:
-        bpy.data.images.remove(old)
+@dataclass(frozen=True)
+class _ImageFile:
+    """An image to pack: its datablock name, file suffix, ``write(path)``, and how Blender reads it."""
+
+    name: str
+    suffix: str
+    write: Callable[[Path], object]
+    linear: bool | None = None
+    data: bool = False  # non-colour data (camera numbers, not colours)
+
+
+def _packed(files: list[_ImageFile]) -> list[tuple[bpy.types.Image, bytes]]:
+    """Images written as files once by their ``write(path)`` (all at once, in threads: the PNG's
+    zlib and the EXR's encoder run without the GIL), loaded, packed and the files removed: the
+    .blend then carries exactly those bytes (returned too, for an export to write as they are)."""
+    for f in files:
+        old = bpy.data.images.get(f.name)
+        if old is not None:
+            bpy.data.images.remove(old)
     folder = Path(tempfile.mkdtemp(prefix="colmap_bridge_bake-"))
-    path = folder / f"{name}.{suffix}"
+    paths = [folder / f"{f.name}.{f.suffix}" for f in files]
+    out = []
     try:
-        write(path)
-        image = load_image(path, linear=linear)
-        if data:
-            image.colorspace_settings.name = "Non-Color"  # camera numbers, not colours
-        image.name = name
-        image.pack()
-        image.filepath_raw = f"//textures/{name}.{suffix}"  # where "unpack" would put it, beside the .blend
+        thread_map(lambda f, path: f.write(path), files, paths)
+        for f, path in zip(files, paths):  # Blender's data only from the main thread
+            image = load_image(path, linear=f.linear)
+            if f.data:
+                image.colorspace_settings.name = "Non-Color"
+            image.name = f.name
+            image.pack()
+            image.filepath_raw = f"//textures/{f.name}.{f.suffix}"  # where "unpack" would put it, beside the .blend
+            out.append((image, path.read_bytes()))
     finally:
-        path.unlink(missing_ok=True)
+        for path in paths:
+            path.unlink(missing_ok=True)
         os.rmdir(folder)
-    return image
+    return out
 
 
-def _packed_texture(name: str, linear: np.ndarray, fmt: str) -> bpy.types.Image:
+def _texture_file(name: str, linear: np.ndarray, fmt: str) -> _ImageFile:
     """The texture as a packed image: PNG 8-bit sRGB, or EXR half float (the bake as it is)."""
     from ..export.images import write_texture
 
-    return _packed(name, fmt, lambda path: write_texture(path, linear))
+    return _ImageFile(name, fmt, lambda path: write_texture(path, linear))
 
 
-def _packed_source(name: str, source: np.ndarray) -> bpy.types.Image:
+def _source_file(name: str, source: np.ndarray) -> _ImageFile:
     """The source map (R,R) uint8 as a packed 8-bit grey PNG (non-colour data)."""
     from ..export.images import write_png
 
-    return _packed(name, "png", lambda path: write_png(path, np.asarray(source, np.uint8)), linear=True, data=True)
+    return _ImageFile(name, "png", lambda path: write_png(path, np.asarray(source, np.uint8)), linear=True, data=True)
 
 
 def _pixels(image: bpy.types.Image) -> np.ndarray:
@@ -226,11 +258,13 @@ def _pixels(image: bpy.types.Image) -> np.ndarray:
 @dataclass
 class BakedTexture:
     """What Export needs of a baked object: the atlas of its bake UV layer, the bake in linear
-    float (R,R,3), the source map (R,R) uint8 (None for bakes made before it existed)."""
+    float (R,R,3), the source map (R,R) uint8 (None for bakes made before it existed); encoded:
+    those images' files as the bake packed them ("png"/"exr" texture, "source"), where known."""
 
     atlas: Atlas
     linear: np.ndarray
     source: np.ndarray | None
+    encoded: dict[str, bytes] = field(default_factory=dict)
 
 
 def baked_texture(obj: bpy.types.Object) -> BakedTexture:
@@ -258,18 +292,19 @@ def baked_texture(obj: bpy.types.Object) -> BakedTexture:
 def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSettings = ExportSettings(), *,
                   name: str | None = None, log: list[str] | None = None,
                   metadata: dict[str, dict] | None = None, started: float | None = None,
-                  timings: dict[str, float] | None = None) -> dict[str, Path]:
+                  timings: dict[str, float] | None = None, baked: BakedTexture | None = None) -> dict[str, Path]:
     """Write the deliverable folder of a baked object (atomically, see :mod:`..export.deliverable`):
     models in ``settings.formats``, textures, metadata (calibration, parameters, quality), logs.
     ``started``: ``time.perf_counter()`` when the whole command began (quality.json's total time;
     default: now, the export alone); ``timings``: seconds of the steps before the bake (import,
-    clean, fill holes) for quality.json."""
+    clean, fill holes) for quality.json; ``baked``: the object's bake as :meth:`BakeJob.apply` left it
+    (``job.baked``; default: read back from the object's images)."""
     from ..export.deliverable import metadata_documents
 
     started = time.perf_counter() if started is None else started
 
     report = json.loads(obj[BAKE_PROPERTY]) if BAKE_PROPERTY in obj else None
-    baked = baked_texture(obj)
+    baked = baked_texture(obj) if baked is None else baked
     capture = capture_of(obj)
     vertices, faces = model_arrays(obj, capture)
     cameras = load_cameras(capture.workspace, role="texture", roles=capture.roles, frame=capture.camera_frame)
@@ -283,7 +318,7 @@ def export_object(obj: bpy.types.Object, out_dir: str | Path, settings: ExportSe
              f"{', '.join(settings.formats)}; {settings.units}, up -> {settings.up_axis}"]
     return export_deliverable(out_dir, name, vertices, faces, baked.atlas, baked.linear, transform=transform,
                               formats=tuple(settings.formats), textures=settings.textures, metadata=docs, log=lines,
-                              source=baked.source, started=started, timings=timings)
+                              source=baked.source, started=started, timings=timings, encoded=baked.encoded)
 
 
 @dataclass
