@@ -23,7 +23,7 @@ FAST = {"contract", "arcp", "nsz"}
 
 
 @njit(cache=True, inline="always")
-def _spread_step(h):
+def spread_step(h):
     """A step coprime to h near h / golden ratio: row = (i * step) % h visits every row once, and any
     contiguous run of i (prange gives each thread one) lands on rows spread evenly over the image,
     so the subject's rows (where all the work is) are shared evenly by any number of threads."""
@@ -353,7 +353,7 @@ def sweep(parity, it, seed, ref, srcs, stats, coef, active, depth, normal, cost,
     work = np.zeros((h, 4), dtype=np.int64)  # per row, summed at the end (no cross-thread reduction)
     dirs = np.array([[-1, 0], [1, 0], [0, -1], [0, 1]])
     P = source_projections(Ks, Rs, ts, Kinv)
-    spread = _spread_step(h)
+    spread = spread_step(h)
     for i in prange(h):
         row = (i * spread) % h
         H = np.empty((3, 3))
@@ -492,7 +492,7 @@ def evaluate_all(ref, srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks,
     h, w = ref.shape
     n_src = srcs.shape[0]
     P = source_projections(Ks, Rs, ts, Kinv)
-    spread = _spread_step(h)
+    spread = spread_step(h)
     for i in prange(h):
         row = (i * spread) % h
         H = np.empty((3, 3))
@@ -581,7 +581,7 @@ def polish(ref, srcs, active, depth, normal, view_costs, K_ref, Kinv, Ks, Rs, ts
     ic = 1.0 / (2 * sigma_color * sigma_color)
     isp = 1.0 / (2 * sigma_spatial * sigma_spatial)
     P = source_projections(Ks, Rs, ts, Kinv)
-    spread = _spread_step(h)
+    spread = spread_step(h)
     for i in prange(h):
         row = (i * spread) % h
         if row < radius or row >= h - radius:
@@ -647,7 +647,7 @@ def consistent(srcs, stats, coef, active, depth, normal, K_ref, Kinv, Ks, Rs, ts
     h, w = depth.shape
     n_src = srcs.shape[0]
     P = source_projections(Ks, Rs, ts, Kinv)
-    spread = _spread_step(h)
+    spread = spread_step(h)
     for i in prange(h):
         row = (i * spread) % h
         H = np.empty((3, 3))

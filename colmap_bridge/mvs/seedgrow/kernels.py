@@ -12,6 +12,8 @@ import heapq
 import numpy as np
 from numba import njit, prange
 
+from ..kernel import spread_step
+
 NOT_SEEN = 1  # cross-pair status: the other pair cannot see the point (outside, occluded, no match)
 CONSISTENT = 2
 INCONSISTENT = 0  # the pairs disagree and the other pair's fit is the better one: the point goes
@@ -480,7 +482,9 @@ def refine_all(A, B, Bgy, vA, vB, disparity, level, levels, iterations, bg, out,
     """Least-squares refinement of every grown pixel, started from the grown disparity and its
     local gradients. ``out[y, x]`` = (s, sx, sy, gain, chi2_raw, ncc)."""
     h, w = disparity.shape
-    for y in prange(h):
+    spread = spread_step(h)  # the subject's rows shared evenly by the threads
+    for i_ in prange(h):
+        y = (i_ * spread) % h
         res = np.empty(6)
         for x in range(w):
             s = disparity[y, x]
@@ -505,7 +509,9 @@ def polish_all(A, B, Bgy, vA, vB, fit, n, step, iterations, bg, max_change, wk=0
     growth fit: the wide matching patch is robust, but over its span the surface bends beyond an
     affine warp, which a small patch does not see. Only the disparity and its gradients change."""
     h, w = fit.shape[:2]
-    for y in prange(h):
+    spread = spread_step(h)  # the subject's rows shared evenly by the threads
+    for i_ in prange(h):
+        y = (i_ * spread) % h
         res = np.empty(6)
         for x in range(w):
             s = fit[y, x, 0]
@@ -613,7 +619,9 @@ def cross_check(depth, chi2, rect_R, c_ref, c_tgt, K, o_depth, o_chi2, o_R, o_cr
     cs[1] = c_tgt
     cs[2] = o_cref
     cs[3] = o_ctgt
-    for y in prange(h):
+    spread = spread_step(h)  # the subject's rows shared evenly by the threads
+    for i_ in prange(h):
+        y = (i_ * spread) % h
         obs = np.empty((4, 2))
         X = np.empty(3)
         res = np.empty(6)
@@ -696,7 +704,9 @@ def rect_normals(K, z, out):
     """Unit normals (rectified frame, facing the camera) of a rectified depth map; nan where no
     neighbour gives a derivative along one of the axes."""
     h, w = z.shape
-    for y in prange(h):
+    spread = spread_step(h)  # the subject's rows shared evenly by the threads
+    for i_ in prange(h):
+        y = (i_ * spread) % h
         for x in range(w):
             out[y, x, 0] = np.nan
             out[y, x, 1] = np.nan
