@@ -731,6 +731,24 @@ def rect_normals(K, z, out):
             out[y, x, 2] = nz / length
 
 
+@njit(cache=True, inline="always")
+def _cover(out, out_ncc, with_ncc, x, t0, t1, s0, s1, c):
+    """Column x of the target rows between t0 and t1 (the forward-mapped rows of two neighbouring
+    reference pixels with disparities s0, s1) gets the linearly interpolated disparity where it
+    holds nothing yet or a farther surface (the nearest surface is the one the target sees); with
+    ``with_ncc`` the covering match's correlation ``c`` goes to ``out_ncc`` too."""
+    h = out.shape[0]
+    lo = int(np.ceil(t0))
+    hi = int(np.floor(t1))
+    for r in range(max(lo, 0), min(hi, h - 1) + 1):
+        a = (r - t0) / (t1 - t0)
+        v = s0 + a * (s1 - s0)
+        if not (out[r, x] >= v):  # nan (nothing yet) or a farther surface
+            out[r, x] = v
+            if with_ncc:
+                out_ncc[r, x] = c
+
+
 @njit(cache=True, parallel=True)
 def invert_visible(disparity, ncc, out, out_ncc):
     """The disparity map the target view sees, from the reference one (the target pixel (x, r)
@@ -749,14 +767,7 @@ def invert_visible(disparity, ncc, out, out_ncc):
             t1 = y + 1 - s1
             if t1 <= t0 or t1 - t0 > 2.0:
                 continue
-            lo = int(np.ceil(t0))
-            hi = int(np.floor(t1))
-            for r in range(max(lo, 0), min(hi, h - 1) + 1):
-                a = (r - t0) / (t1 - t0)
-                v = s0 + a * (s1 - s0)
-                if not (out[r, x] >= v):  # nan (nothing yet) or a farther surface
-                    out[r, x] = v
-                    out_ncc[r, x] = min(ncc[y, x], ncc[y + 1, x])
+            _cover(out, out_ncc, True, x, t0, t1, s0, s1, min(ncc[y, x], ncc[y + 1, x]))
 
 
 @njit(cache=True, inline="always")
@@ -802,10 +813,4 @@ def invert_surface(disparity, max_step, out):
             t1 = y + 1 - s1
             if t1 <= t0 or not _continuous(disparity, x, y, max_step):
                 continue
-            lo = int(np.ceil(t0))
-            hi = int(np.floor(t1))
-            for r in range(max(lo, 0), min(hi, h - 1) + 1):
-                a = (r - t0) / (t1 - t0)
-                v = s0 + a * (s1 - s0)
-                if not (out[r, x] >= v):  # nan (nothing yet) or a farther surface
-                    out[r, x] = v
+            _cover(out, out, False, x, t0, t1, s0, s1, 0.0)
