@@ -12,7 +12,7 @@ import heapq
 import numpy as np
 from numba import njit, prange
 
-from ..kernel import spread_step
+from ..kernel import FAST, spread_step
 
 NOT_SEEN = 1  # cross-pair status: the other pair cannot see the point (outside, occluded, no match)
 CONSISTENT = 2
@@ -206,37 +206,33 @@ def _lerp_col(img, x, yf):
     return img[y0, x] * (1.0 - t) + img[y0 + 1, x] * t
 
 
-@njit(cache=True)
-def _solve5(M, r):
-    """Gaussian elimination with partial pivoting for the 5x5 normal equations."""
-    a = M.copy()
-    b = r.copy()
+@njit(cache=True, fastmath=FAST)
+def _solve5(M):
+    """Gaussian elimination with partial pivoting of the 5x5 normal equations augmented by their
+    right-hand side (M[:, 5]), in place; the solution goes to M[:, 5]."""
     for c in range(5):
         p = c
         for i in range(c + 1, 5):
-            if abs(a[i, c]) > abs(a[p, c]):
+            if abs(M[i, c]) > abs(M[p, c]):
                 p = i
-        if abs(a[p, c]) < 1e-12:
+        if abs(M[p, c]) < 1e-12:
             return False
         if p != c:
-            for j in range(5):
-                a[c, j], a[p, j] = a[p, j], a[c, j]
-            b[c], b[p] = b[p], b[c]
+            for j in range(c, 6):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
         for i in range(c + 1, 5):
-            f = a[i, c] / a[c, c]
-            for j in range(c, 5):
-                a[i, j] -= f * a[c, j]
-            b[i] -= f * b[c]
+            f = M[i, c] / M[c, c]
+            for j in range(c, 6):
+                M[i, j] -= f * M[c, j]
     for c in range(4, -1, -1):
-        acc = b[c]
+        acc = M[c, 5]
         for j in range(c + 1, 5):
-            acc -= a[c, j] * b[j]
-        b[c] = acc / a[c, c]
-    r[:] = b
+            acc -= M[c, j] * M[j, 5]
+        M[c, 5] = acc / M[c, c]
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=0.0):
     """Gauss-Newton fit of the target patch to the reference one.
 
@@ -246,6 +242,13 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
     samples (<= bg) were left out. Returns False when the fit leaves the image or diverges.
     With ``wk`` > 0 the fit is weighted by the samples' support (_support, the target's centre
     taken at the current disparity) and chi2_raw is the weighted mean square times the patch size.
+
+    One pass over the patch per iteration, plus one at the final warp: the Jacobian of a sample is
+    (-gain gy, -gain gy u, -gain gy v, b, 1), so the normal equations and the gradient are sums of
+    gy^2, gy b, gy, gy a against 1, u, v (and their products), gained afterwards, and the patch
+    moments. Those sums do not need the gain or offset, so the first pass also gives the starting
+    gain and offset (from its moments), and the sums over u are taken per patch row, whose v is
+    one number.
     """
     h, w = B.shape
     if not _inside(vA, x, y):
@@ -254,13 +257,12 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
     r2 = float(n * step) ** 2 + 1.0
     ca = A[y, x]
     s, sx, sy = s0, sx0, sy0
-    M = np.zeros((5, 5))
-    g = np.zeros(5)
-    # gain and offset start from the patches' moments at the starting warp
+    M = np.empty((5, 6))  # normal equations | gradient
     gain = 1.0
     off = 0.0
-    for it in range(iterations + 2):
-        last = it == iterations + 1  # residual and correlation at the final warp
+    sw = sa = saa = sb = sbb = sab = 0.0
+    for it in range(iterations + 1):
+        last = it == iterations  # moments (residual, correlation) at the final warp only
         cb = _centre_b(B, vB, x, y - s) if wk > 0.0 else 0.0
         if cb != cb:
             cb = 0.0
@@ -273,47 +275,82 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
         sb = 0.0
         sbb = 0.0
         sab = 0.0
-        rr = 0.0
         m = 0
-        M[:, :] = 0.0
-        g[:] = 0.0
+        # sums of w gy^2 (k: 1, u, v, uu, uv, vv), w gy b (e), w gy (t), w gy a (d) (1, u, v)
+        k0 = k1 = k2 = k11 = k12 = k22 = 0.0
+        e0 = e1 = e2 = 0.0
+        t0 = t1 = t2 = 0.0
+        d0 = d1 = d2 = 0.0
         for j in range(-n, n + 1):
-            v = j * step
-            ya = y + v
+            v = float(j * step)
+            ya = y + j * step
+            if ya < 0 or ya >= h:
+                continue
+            base = ya - s - sy * v
+            rk = rku = rkuu = 0.0
+            re = reu = 0.0
+            rt = rtu = 0.0
+            rd = rdu = 0.0
             for i in range(-n, n + 1):
-                u = i * step
-                xa = x + u
-                if not _sample_ok(vA, xa, ya):
+                xa = x + i * step
+                if xa < 0 or xa >= w or not vA[ya, xa]:
                     continue
-                yb = ya - (s + sx * u + sy * v)
-                if yb < 0.0 or yb >= h - 1 or not vB[int(yb), xa]:
+                u = float(i * step)
+                yb = base - sx * u
+                if yb < 0.0 or yb >= h - 1:
                     continue
+                y0 = int(yb)
+                if not vB[y0, xa]:
+                    continue
+                t = yb - y0
                 a = A[ya, xa]
-                b = _lerp_col(B, xa, yb)
+                b = B[y0, xa] * (1.0 - t) + B[y0 + 1, xa] * t
                 if a <= bg or b <= bg:
                     continue
                 m += 1
                 wt = _support(u, v, r2, a - ca, kb * (b - cb), wk)
+                wa = wt * a
+                wb = wt * b
                 sw += wt
-                sa += wt * a
-                saa += wt * a * a
-                sb += wt * b
-                sbb += wt * b * b
-                sab += wt * a * b
-                if it == 0:
-                    continue
-                r = a - gain * b - off
+                sa += wa
+                saa += wa * a
+                sb += wb
+                sbb += wb * b
+                sab += wa * b
                 if last:
-                    rr += wt * r * r
                     continue
-                gy = _lerp_col(Bgy, xa, yb)
-                # d(gain*b + off)/d(s, sx, sy, gain, off); b moves against the disparity
-                j0 = -gain * gy
-                jac = (j0, j0 * u, j0 * v, b, 1.0)
-                for p in range(5):
-                    g[p] += wt * jac[p] * r
-                    for q in range(p, 5):
-                        M[p, q] += wt * jac[p] * jac[q]
+                gy = Bgy[y0, xa] * (1.0 - t) + Bgy[y0 + 1, xa] * t
+                wg = wt * gy
+                wgg = wg * gy
+                wggu = wgg * u
+                rk += wgg
+                rku += wggu
+                rkuu += wggu * u
+                wgb = wg * b
+                re += wgb
+                reu += wgb * u
+                rt += wg
+                rtu += wg * u
+                wga = wg * a
+                rd += wga
+                rdu += wga * u
+            if last:
+                continue
+            k0 += rk
+            k1 += rku
+            k2 += v * rk
+            k11 += rkuu
+            k12 += v * rku
+            k22 += v * v * rk
+            e0 += re
+            e1 += reu
+            e2 += v * re
+            t0 += rt
+            t1 += rtu
+            t2 += v * rt
+            d0 += rd
+            d1 += rdu
+            d2 += v * rd
         if 2 * m < full:
             return False
         va = saa - sa * sa / sw
@@ -321,28 +358,52 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
         if va <= 0.0 or vb <= 0.0:
             return False
         if it == 0:
+            # gain and offset start from the patches' moments at the starting warp
             gain = np.sqrt(va / vb)
             off = (sa - gain * sb) / sw
-            continue
         if last:
             break
+        gg = gain * gain
+        M[0, 0] = gg * k0
+        M[0, 1] = gg * k1
+        M[0, 2] = gg * k2
+        M[1, 1] = gg * k11
+        M[1, 2] = gg * k12
+        M[2, 2] = gg * k22
+        M[0, 3] = -gain * e0
+        M[1, 3] = -gain * e1
+        M[2, 3] = -gain * e2
+        M[0, 4] = -gain * t0
+        M[1, 4] = -gain * t1
+        M[2, 4] = -gain * t2
+        M[3, 3] = sbb
+        M[3, 4] = sb
+        M[4, 4] = sw
         for p in range(5):
             for q in range(p):
                 M[p, q] = M[q, p]
-        if not _solve5(M, g):
+        # the gradient sum w jac r, r = a - gain b - off
+        M[0, 5] = -gain * (d0 - gain * e0 - off * t0)
+        M[1, 5] = -gain * (d1 - gain * e1 - off * t1)
+        M[2, 5] = -gain * (d2 - gain * e2 - off * t2)
+        M[3, 5] = sab - gain * sbb - off * sb
+        M[4, 5] = sa - gain * sb - off * sw
+        if not _solve5(M):
             return False
-        s += g[0]
-        sx += g[1]
-        sy += g[2]
-        gain += g[3]
-        off += g[4]
+        s += M[0, 5]
+        sx += M[1, 5]
+        sy += M[2, 5]
+        gain += M[3, 5]
+        off += M[4, 5]
         if abs(s - s0) > 2.0 or abs(sx) > 2.0 or abs(sy) > 2.0 or gain <= 0.0:
             return False
+    # sum w r^2 at the final warp, from its moments
+    rr = saa - 2.0 * gain * sab - 2.0 * off * sa + gain * gain * sbb + 2.0 * gain * off * sb + off * off * sw
     out[0] = s
     out[1] = sx
     out[2] = sy
     out[3] = gain
-    out[4] = rr / (1.0 + gain * gain) * full / sw
+    out[4] = max(rr, 0.0) / (1.0 + gain * gain) * full / sw
     out[5] = (sab - sa * sb / sw) / np.sqrt(va * vb)
     return True
 
