@@ -52,7 +52,7 @@ def _support(u, v, r2, da, db, wk):
     return 1.0 / (q * q * (1.0 + (u * u + v * v) / r2))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg, wk=0.0):
     """NCC of the reference patch at (x, y) with the target patch at (x, y - s), warped by the
     disparity gradient (sx, sy) across the patch (linear interpolation along the column).
@@ -233,7 +233,7 @@ def _solve5(M):
 
 
 @njit(cache=True, fastmath=FAST)
-def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=0.0):
+def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=0.0, final=True):
     """Gauss-Newton fit of the target patch to the reference one.
 
     Unknowns: disparity s, its gradients (sx, sy) across the patch, gain and offset. ``out``
@@ -242,6 +242,8 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
     samples (<= bg) were left out. Returns False when the fit leaves the image or diverges.
     With ``wk`` > 0 the fit is weighted by the samples' support (_support, the target's centre
     taken at the current disparity) and chi2_raw is the weighted mean square times the patch size.
+    ``final`` False: only the warp is wanted (out[4], out[5] are nan), and the pass at the final
+    warp that measures the residual and the correlation is left out.
 
     One pass over the patch per iteration, plus one at the final warp: the Jacobian of a sample is
     (-gain gy, -gain gy u, -gain gy v, b, 1), so the normal equations and the gradient are sums of
@@ -261,7 +263,7 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
     gain = 1.0
     off = 0.0
     sw = sa = saa = sb = sbb = sab = 0.0
-    for it in range(iterations + 1):
+    for it in range(iterations + (1 if final else 0)):
         last = it == iterations  # moments (residual, correlation) at the final warp only
         cb = _centre_b(B, vB, x, y - s) if wk > 0.0 else 0.0
         if cb != cb:
@@ -397,6 +399,14 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
         off += M[4, 5]
         if abs(s - s0) > 2.0 or abs(sx) > 2.0 or abs(sy) > 2.0 or gain <= 0.0:
             return False
+    if not final:
+        out[0] = s
+        out[1] = sx
+        out[2] = sy
+        out[3] = gain
+        out[4] = np.nan
+        out[5] = np.nan
+        return True
     # sum w r^2 at the final warp, from its moments
     rr = saa - 2.0 * gain * sab - 2.0 * off * sa + gain * gain * sbb + 2.0 * gain * off * sb + off * off * sw
     out[0] = s
@@ -578,7 +588,8 @@ def polish_all(A, B, Bgy, vA, vB, fit, n, step, iterations, bg, max_change, wk=0
             s = fit[y, x, 0]
             if not np.isfinite(s):
                 continue
-            if lsm(A, B, Bgy, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], n, step, iterations, bg, res, wk) \
+            # only the warp changes: the residual and correlation at the final warp are not needed
+            if lsm(A, B, Bgy, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], n, step, iterations, bg, res, wk, False) \
                     and abs(res[0] - s) <= max_change:
                 fit[y, x, 0] = res[0]
                 fit[y, x, 1] = res[1]
