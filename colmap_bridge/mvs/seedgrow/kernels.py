@@ -147,12 +147,16 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
     """Best of the disparities guess + k (|k| <= search, following the slope two more steps if
     the best is at the end), refined by a parabola; patches warped by (sx, sy).
     Returns (disparity, ncc)."""
+    # every correlation is taken once: the parabola's neighbours are usually among those searched
+    pad = search + 3
+    scores = np.full(2 * pad + 1, np.nan)
     lo = -search
     hi = search
     best = -3.0
     kb = lo
     for k in range(lo, hi + 1):
         v = ncc_at(A, B, vA, vB, x, y, guess + k, sx, sy, n, step, min_std, bg, wk)
+        scores[k + pad] = v
         if v > best:
             best = v
             kb = k
@@ -160,6 +164,7 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
         if kb == lo:
             lo -= 1
             v = ncc_at(A, B, vA, vB, x, y, guess + lo, sx, sy, n, step, min_std, bg, wk)
+            scores[lo + pad] = v
             if v > best:
                 best = v
                 kb = lo
@@ -168,6 +173,7 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
         elif kb == hi:
             hi += 1
             v = ncc_at(A, B, vA, vB, x, y, guess + hi, sx, sy, n, step, min_std, bg, wk)
+            scores[hi + pad] = v
             if v > best:
                 best = v
                 kb = hi
@@ -177,8 +183,12 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
             break
     if best < -1.0:
         return np.nan, -2.0
-    cm = ncc_at(A, B, vA, vB, x, y, guess + kb - 1, sx, sy, n, step, min_std, bg, wk)
-    cp = ncc_at(A, B, vA, vB, x, y, guess + kb + 1, sx, sy, n, step, min_std, bg, wk)
+    cm = scores[kb - 1 + pad]
+    if cm != cm:
+        cm = ncc_at(A, B, vA, vB, x, y, guess + kb - 1, sx, sy, n, step, min_std, bg, wk)
+    cp = scores[kb + 1 + pad]
+    if cp != cp:
+        cp = ncc_at(A, B, vA, vB, x, y, guess + kb + 1, sx, sy, n, step, min_std, bg, wk)
     if cm < -1.0 or cp < -1.0:
         return guess + kb, best
     return guess + kb + _parabola(cm, best, cp), best
@@ -886,3 +896,62 @@ def invert_surface(disparity, max_step, out):
             if t1 <= t0 or not _continuous(disparity, x, y, max_step):
                 continue
             _cover(out, out, False, x, t0, t1, s0, s1, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _nearest_pixel(u, v, h, w):
+    """The pixel cv2.remap's INTER_NEAREST reads for map point (u, v) (rounded half to even, as
+    its float maps are), -1 outside (its BORDER_CONSTANT)."""
+    xi = int(np.rint(u))
+    yi = int(np.rint(v))
+    if xi < 0 or yi < 0 or xi >= w or yi >= h:
+        return -1, -1
+    return xi, yi
+
+
+@njit(cache=True, parallel=True)
+def nearest(img, u, v, out):
+    """out[r, c] = img at the pixel nearest to (u, v)[r, c] (float32, as the maps hold it), nan
+    where that pixel is outside or not finite."""
+    h, w = img.shape
+    for r in prange(u.shape[0]):
+        for c in range(u.shape[1]):
+            xi, yi = _nearest_pixel(u[r, c], v[r, c], h, w)
+            out[r, c] = np.float32(img[yi, xi]) if xi >= 0 and np.isfinite(img[yi, xi]) else np.nan
+
+
+@njit(cache=True, parallel=True)
+def camera_fields(depth, normal_rect, confidence, u, v, rect_R, out_depth, out_normal, out_conf):
+    """A camera's maps from its sampled depth (camera z, nan = none) and the normal and confidence
+    of the rectified pixel nearest to each of its pixels (u, v): depth, normal (rotated into the
+    camera) and confidence (clipped to 0..1) where the depth is positive and the nearest pixel has
+    both a normal and a confidence, 0 elsewhere. The normal and confidence are taken at float32
+    precision, as the maps store them."""
+    h, w = confidence.shape
+    for r in prange(u.shape[0]):
+        for c in range(u.shape[1]):
+            out_depth[r, c] = 0.0
+            out_conf[r, c] = 0.0
+            out_normal[r, c, 0] = 0.0
+            out_normal[r, c, 1] = 0.0
+            out_normal[r, c, 2] = 0.0
+            d = depth[r, c]
+            if not (np.isfinite(d) and d > 0):
+                continue
+            xi, yi = _nearest_pixel(u[r, c], v[r, c], h, w)
+            if xi < 0:
+                continue
+            n0 = normal_rect[yi, xi, 0]
+            n1 = normal_rect[yi, xi, 1]
+            n2 = normal_rect[yi, xi, 2]
+            k = confidence[yi, xi]
+            if not (np.isfinite(n0) and np.isfinite(n1) and np.isfinite(n2) and np.isfinite(k)):
+                continue
+            n0 = np.float64(np.float32(n0))
+            n1 = np.float64(np.float32(n1))
+            n2 = np.float64(np.float32(n2))
+            k = np.float32(k)
+            out_depth[r, c] = d
+            for j in range(3):  # rectified -> camera: n @ rect_R
+                out_normal[r, c, j] = n0 * rect_R[0, j] + n1 * rect_R[1, j] + n2 * rect_R[2, j]
+            out_conf[r, c] = min(max(k, np.float32(0.0)), np.float32(1.0))
