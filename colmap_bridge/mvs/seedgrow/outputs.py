@@ -37,16 +37,12 @@ def camera_maps(view: View, rect_R: np.ndarray, K_rect: np.ndarray, z_rect: np.n
     COLMAP's dense maps index it."""
     u, v, rz = _rays(view, rect_R, K_rect, view.K)
     depth = _sample(z_rect, u, v) / rz
-    valid = np.isfinite(depth) & (depth > 0)
-    # normal and confidence of the nearest rectified pixel, the four channels in one look-up
+    # normal and confidence of the nearest rectified pixel
     normal_rect = rect_normals(K_rect, z_rect) if normal_rect is None else normal_rect
-    extra = np.concatenate([normal_rect, confidence[..., None]], -1)
-    extra = _nearest(extra, u, v, np.isfinite(extra).all(-1))
-    normal = extra[..., :3] @ rect_R  # rect -> camera
-    conf = extra[..., 3]
-    valid &= np.isfinite(conf)
-    return (np.where(valid, depth, 0).astype(np.float32), np.where(valid[..., None], normal, 0).astype(np.float32),
-            np.where(valid, np.clip(conf, 0, 1), 0).astype(np.float32))
+    out = (np.empty(u.shape, np.float32), np.empty(u.shape + (3,), np.float32), np.empty(u.shape, np.float32))
+    kernels.camera_fields(depth, np.ascontiguousarray(normal_rect, np.float64), np.ascontiguousarray(confidence, np.float64),
+                          u, v, np.ascontiguousarray(rect_R, np.float64), *out)
+    return out
 
 
 def depth_on_pixels(view: View, rect_R: np.ndarray, K_rect: np.ndarray, z_rect: np.ndarray) -> np.ndarray:
@@ -61,13 +57,12 @@ def _remap(img: np.ndarray, u: np.ndarray, v: np.ndarray, interpolation: int) ->
     return cv2.remap(img.astype(np.float32), u, v, interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
-def _nearest(img: np.ndarray, u: np.ndarray, v: np.ndarray, finite: np.ndarray | None = None) -> np.ndarray:
-    """The nearest pixel's value (all channels), nan where it is not ``finite`` (default: where
-    the value is not) or outside."""
-    finite = np.isfinite(img) if finite is None else finite
-    val = _remap(np.where(finite[..., None] if img.ndim == 3 else finite, img, 0), u, v, cv2.INTER_NEAREST)
-    ok = _remap(finite, u, v, cv2.INTER_NEAREST) > 0.5
-    return np.where(ok[..., None] if img.ndim == 3 else ok, val, np.nan)
+def _nearest(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The nearest pixel's value (as cv2.remap's INTER_NEAREST picks it, float32), nan where it is
+    not finite or outside."""
+    out = np.empty(u.shape, np.float32)
+    kernels.nearest(np.ascontiguousarray(img, np.float64), u, v, out)
+    return out
 
 
 def _sample(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
