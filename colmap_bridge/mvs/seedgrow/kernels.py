@@ -955,3 +955,73 @@ def camera_fields(depth, normal_rect, confidence, u, v, rect_R, out_depth, out_n
             for j in range(3):  # rectified -> camera: n @ rect_R
                 out_normal[r, c, j] = n0 * rect_R[0, j] + n1 * rect_R[1, j] + n2 * rect_R[2, j]
             out_conf[r, c] = min(max(k, np.float32(0.0)), np.float32(1.0))
+
+
+@njit(cache=True, inline="always")
+def _fmin(a, b):
+    """np.fmin: the smaller, the other where one is nan."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a <= b else b
+
+
+@njit(cache=True, parallel=True)
+def skew_errors(fit, out):
+    """matcher.skew_error, compiled (the same arithmetic, bit for bit): per pixel the largest over
+    the two axes of the smallest distance of the fitted warp from the disparity map's central,
+    forward and backward differences; 0 where no axis has a neighbour."""
+    h, w = fit.shape[:2]
+    for y in prange(h):
+        for x in range(w):
+            s = fit[y, x, 0]
+            e = np.nan
+            for axis in range(2):
+                warp = fit[y, x, 1 + axis]
+                ahead = np.nan
+                behind = np.nan
+                if axis == 0:
+                    if x + 1 < w:
+                        ahead = fit[y, x + 1, 0] - s
+                    if x >= 1:
+                        behind = s - fit[y, x - 1, 0]
+                else:
+                    if y + 1 < h:
+                        ahead = fit[y + 1, x, 0] - s
+                    if y >= 1:
+                        behind = s - fit[y - 1, x, 0]
+                central = 0.5 * (ahead + behind)
+                err = _fmin(abs(warp - central), _fmin(abs(warp - ahead), abs(warp - behind)))
+                e = err if axis == 0 else -_fmin(-e, -err)  # np.fmax
+            out[y, x] = e if np.isfinite(e) else 0.0
+
+
+@njit(cache=True, parallel=True)
+def slopes(d, gx, gy):
+    """matcher._slopes, compiled (bit for bit): central differences of a disparity map along x and
+    y, one-sided where one neighbour is missing, 0 where both are."""
+    h, w = d.shape
+    for y in prange(h):
+        for x in range(w):
+            for axis in range(2):
+                ahead = np.nan
+                behind = np.nan
+                if axis == 0:
+                    if x + 1 < w:
+                        ahead = d[y, x + 1] - d[y, x]
+                    if x >= 1:
+                        behind = d[y, x] - d[y, x - 1]
+                else:
+                    if y + 1 < h:
+                        ahead = d[y + 1, x] - d[y, x]
+                    if y >= 1:
+                        behind = d[y, x] - d[y - 1, x]
+                both = 0.5 * (ahead + behind)
+                g = both if np.isfinite(both) else (ahead if np.isfinite(ahead) else behind)
+                if not np.isfinite(g):
+                    g = 0.0
+                if axis == 0:
+                    gx[y, x] = g
+                else:
+                    gy[y, x] = g

@@ -189,26 +189,13 @@ def _fit_ok(fit: np.ndarray, ok: np.ndarray, options: SeedGrowOptions, chi2_limi
 
 def skew_error(fit: np.ndarray) -> np.ndarray:
     """How far each fitted patch warp (sx, sy) is from the disparity gradient of the refined map
-    around it (px/px): a correct match on a smooth surface warps its patch as its neighbours say."""
-    s = fit[..., 0]
-    errs = []
-    for axis, warp in ((1, fit[..., 1]), (0, fit[..., 2])):
-        # one-sided differences on each side: at a depth edge the pixel's own surface lies on one
-        # side only, and a central difference across the edge would condemn a correct match
-        ahead = np.full(s.shape, np.nan)
-        behind = np.full(s.shape, np.nan)
-        if axis == 1:
-            ahead[:, :-1] = s[:, 1:] - s[:, :-1]
-            behind[:, 1:] = s[:, 1:] - s[:, :-1]
-        else:
-            ahead[:-1] = s[1:] - s[:-1]
-            behind[1:] = s[1:] - s[:-1]
-        central = 0.5 * (ahead + behind)
-        err = np.fmin(np.abs(warp - central), np.fmin(np.abs(warp - ahead), np.abs(warp - behind)))
-        errs.append(err)
-    err = np.fmax(errs[0], errs[1])
-    # pixels without a neighbour on an axis are judged by the other axis alone
-    return np.where(np.isfinite(err), err, 0.0)
+    around it (px/px): a correct match on a smooth surface warps its patch as its neighbours say.
+    One-sided differences on each side count too: at a depth edge the pixel's own surface lies on
+    one side only, and a central difference across the edge would condemn a correct match; pixels
+    without a neighbour on an axis are judged by the other axis alone (kernels.skew_errors)."""
+    out = np.empty(fit.shape[:2])
+    kernels.skew_errors(np.ascontiguousarray(fit, np.float64), out)
+    return out
 
 
 def _cross(state: PairState, other: PairState, z: np.ndarray, chi2: np.ndarray, levels, options):
@@ -290,18 +277,9 @@ def _square(mask: np.ndarray, radius: int) -> np.ndarray:
 
 def _slopes(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Central differences of a disparity map along x and y (one-sided at its edge, 0 alone)."""
-    out = []
-    for axis in (1, 0):
-        ahead = np.full(d.shape, np.nan)
-        behind = np.full(d.shape, np.nan)
-        diff = np.diff(d, axis=axis)
-        if axis == 1:
-            ahead[:, :-1], behind[:, 1:] = diff, diff
-        else:
-            ahead[:-1], behind[1:] = diff, diff
-        both = 0.5 * (ahead + behind)
-        out.append(np.nan_to_num(np.where(np.isfinite(both), both, np.where(np.isfinite(ahead), ahead, behind))))
-    return out[0], out[1]
+    gx, gy = np.empty(d.shape), np.empty(d.shape)
+    kernels.slopes(np.ascontiguousarray(d, np.float64), gx, gy)
+    return gx, gy
 
 
 def _reverse_job(state: PairState, options: SeedGrowOptions, levels) -> tuple[GrowJob, np.ndarray]:
