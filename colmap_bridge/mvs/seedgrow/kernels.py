@@ -299,24 +299,30 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
             if ya < 0 or ya >= h:
                 continue
             base = ya - s - sy * v
+            # unsigned indices (all checked >= 0): numba then leaves out the negative-index wrap
+            yu = np.uint64(ya)
             rk = rku = rkuu = 0.0
             re = reu = 0.0
             rt = rtu = 0.0
             rd = rdu = 0.0
             for i in range(-n, n + 1):
                 xa = x + i * step
-                if xa < 0 or xa >= w or not vA[ya, xa]:
+                if xa < 0 or xa >= w:
+                    continue
+                xu = np.uint64(xa)
+                if not vA[yu, xu]:
                     continue
                 u = float(i * step)
                 yb = base - sx * u
                 if yb < 0.0 or yb >= h - 1:
                     continue
                 y0 = int(yb)
-                if not vB[y0, xa]:
+                y0u = np.uint64(y0)
+                if not vB[y0u, xu]:
                     continue
                 t = yb - y0
-                a = A[ya, xa]
-                b = B[y0, xa] * (1.0 - t) + B[y0 + 1, xa] * t
+                a = A[yu, xu]
+                b = B[y0u, xu] * (1.0 - t) + B[y0u + np.uint64(1), xu] * t
                 if a <= bg or b <= bg:
                     continue
                 m += 1
@@ -331,7 +337,7 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
                 sab += wa * b
                 if last:
                     continue
-                gy = Bgy[y0, xa] * (1.0 - t) + Bgy[y0 + 1, xa] * t
+                gy = Bgy[y0u, xu] * (1.0 - t) + Bgy[y0u + np.uint64(1), xu] * t
                 wg = wt * gy
                 wgg = wg * gy
                 wggu = wgg * u
