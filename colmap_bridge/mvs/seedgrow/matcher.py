@@ -501,19 +501,24 @@ def grow_jobs(jobs: list[GrowJob], options: SeedGrowOptions, levels, cancel: Can
                 work.append((job, win, (xs[inside], ys[inside], fit[inside], np.zeros(int(inside.sum()), np.int8))))
     counts = {id(job): 0 for job in jobs}
     while work:
-        before = [np.isfinite(job.fit[..., 0]) for job in jobs]
+        # a task writes only its own window: the pixels a round accepts lie in the windows it ran
+        before = [np.isfinite(job.fit[win[1]:win[3], win[0]:win[2], 0]) for job, win, _ in work]
         # the largest tasks first, for an even load across the cores
-        work.sort(key=lambda t: -len(t[2][0]))
+        order = sorted(range(len(work)), key=lambda k: -len(work[k][2][0]))
+        work, before = [work[k] for k in order], [before[k] for k in order]
         done = _in_threads([lambda t=t: task(*t) for t in work], cancel, flag)
-        for (job, _, _), n in zip(work, done):
+        new = {}
+        for (job, (x0, y0, x1, y1), _), n, old in zip(work, done, before):
             counts[id(job)] += n
+            if id(job) not in new:
+                new[id(job)] = np.zeros(job.allowed.shape, bool)
+            new[id(job)][y0:y1, x0:x1] = np.isfinite(job.fit[y0:y1, x0:x1, 0]) & ~old
         work = []
-        for job, wins, old in zip(jobs, windows, before):
-            if len(wins) == 1:
+        for job, wins in zip(jobs, windows):
+            if len(wins) == 1 or id(job) not in new:
                 continue
-            new = np.isfinite(job.fit[..., 0]) & ~old
             for win in wins:
-                seeds = _ring_seeds(job, win, new)
+                seeds = _ring_seeds(job, win, new[id(job)])
                 if seeds is not None:
                     work.append((job, win, seeds))
     return [counts[id(job)] for job in jobs]
