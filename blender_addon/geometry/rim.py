@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import topology
+from .rim_trim import trim_rims
 
 MERGE_RATIO = 0.35  # a fill triangle on a rim edge this short against its neighbours has an angle near 20 deg
 SURFACE_TOLERANCE = 2e-3  # of the local edge length: 2 um at 1 mm triangles, far below a scan's noise
@@ -44,6 +45,8 @@ class RimEdits:
     split_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     split_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     merged: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))  # (mover, kept) pairs
+    # rim vertices whose faces (their star) were trimmed away: the fill covers the star (.rim_trim)
+    trimmed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     changed_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input faces rewritten
     removed_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input faces dropped
     piece_of: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input face of each appended piece
@@ -53,7 +56,12 @@ class RimEdits:
 
     @property
     def edited(self) -> bool:
-        return bool(len(self.split_t) or len(self.merged))
+        return bool(len(self.split_t) or len(self.merged) or len(self.trimmed))
+
+    @property
+    def unused_vertices(self) -> np.ndarray:
+        """Input vertices no edited face uses any more (merged-away and trimmed ones)."""
+        return np.concatenate([self.merged[:, 0], self.trimmed]).astype(np.int64)
 
     def face_source(self) -> np.ndarray:
         """Input face index of every edited face (the kept faces in order, then the pieces)."""
@@ -62,6 +70,7 @@ class RimEdits:
 
     def to_dict(self) -> dict:
         return {"split_vertices": len(self.split_t), "merged_vertices": len(self.merged),
+                "trimmed_vertices": len(self.trimmed), "trimmed": self.trimmed.tolist(),
                 "split_edges": self.split_edges.tolist(), "split_t": [float(t) for t in self.split_t],
                 "merged": self.merged.tolist(), "changed_faces": self.changed_faces.tolist(),
                 "removed_faces": self.removed_faces.tolist(), "piece_of": self.piece_of.tolist(),
@@ -206,19 +215,21 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
     on_loops = np.bincount(np.concatenate(all_loops), minlength=n)
     work = faces.copy()
     movers, kept, removed, worst = _merges(vertices, work, hole_loops, target, editable, on_loops)
-    removed = np.unique(np.asarray(removed, np.int64))
     keep_face = np.ones(m, bool)
     keep_face[removed] = False
-    changed = np.flatnonzero((work != faces).any(axis=1) & keep_face)
-    kept_index = np.flatnonzero(keep_face)
-    work, edit_ok = work[keep_face], editable[keep_face]
-    # the hole loops after the merges: the loops of the edited mesh through the holes' vertices
     hole_vertex = np.zeros(n, bool)
     hole_vertex[np.concatenate(hole_loops)] = True
     border_vertex = np.zeros(n, bool)
     border = [l for l in all_loops if not any(l is h for h in hole_loops)]
     if border:
         border_vertex[np.concatenate(border)] = True
+    # where no merge could fix a rim, the faces around a rim vertex go and the fill covers them
+    trimmed = trim_rims(vertices, work, keep_face, hole_vertex, border_vertex, target, editable)
+    removed = np.flatnonzero(~keep_face)
+    changed = np.flatnonzero((work != faces).any(axis=1) & keep_face)
+    kept_index = np.flatnonzero(keep_face)
+    work, edit_ok = work[keep_face], editable[keep_face]
+    # the hole loops after the merges and trims: the loops of the edited mesh through the holes' vertices
     loops = [l for l in find_boundary_loops(work, n) if hole_vertex[l].any() and not border_vertex[l].any()]
     splits = _splits(vertices, work, loops, target, edit_ok)
     new_points, split_edges, split_t, pieces, piece_of = [], [], [], [], []
@@ -245,6 +256,7 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
         edits.split_edges = np.asarray(split_edges, np.int64).reshape(-1, 2)
         edits.split_t = np.concatenate(split_t)
     edits.merged = np.stack([movers, kept], axis=1).astype(np.int64) if movers else edits.merged
+    edits.trimmed = np.asarray(trimmed, np.int64)
     edits.changed_faces, edits.removed_faces = changed.astype(np.int64), removed
     edits.piece_of = np.asarray(piece_of, np.int64)
     edits.surface_change_mm = worst
