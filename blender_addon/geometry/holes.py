@@ -261,7 +261,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
         if editable.shape != (len(faces),):
             raise ValueError(f"editable_faces has shape {editable.shape} but expected ({len(faces)},)")
         edited_v, edited_f, edits = edit_rims(vertices, faces, [l for _, l in todo], loops,
-                                                        _target_lengths(index, options), editable)
+                                                        _target_lengths(index, options), editable, options.density)
         report.rim = edits
         if edits.edited:
             vertices, faces = edited_v, edited_f

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import topology
-from .rim_trim import trim_rims
+from .refine import DENSITY
+from .rim_trim import ANGLE_TARGET_DEG, trim_rims
 
 MERGE_RATIO = 0.35  # a fill triangle on a rim edge this short against its neighbours has an angle near 20 deg
 SURFACE_TOLERANCE = 2e-3  # of the local edge length: 2 um at 1 mm triangles, far below a scan's noise
@@ -143,8 +144,8 @@ def _merges(vertices, faces, loops, target, editable, on_loops):
             n_new = _unit(topology.face_normals(vertices, new, unit=False))
             if (np.einsum("ij,ij->i", n_old, n_new) < MAX_FLIP_COS).any():
                 continue
-            if topology.triangle_min_angles(vertices, new).min() < 0.5 * topology.triangle_min_angles(vertices, old).min():
-                continue  # a merge may not make its worst face much worse (slivers ruin the fairing's weights)
+            if topology.triangle_min_angles(vertices, new).min() < ANGLE_TARGET_DEG:
+                continue  # the faces a merge changes are new triangles too: as well shaped as the fill's
             deviation = float(np.abs(n_old @ (vertices[keep] - vertices[mover])).max())
             if deviation > SURFACE_TOLERANCE * h:
                 continue
@@ -194,12 +195,20 @@ def _splits(vertices, faces, loops, target, editable):
             if not editable[face] or boundary_count[face] != 1:
                 continue  # a rim ear (two rim edges) is left whole
             k = max(int(np.rint(length[j] / h[j])), 2)  # equal pieces near the local edge length
-            out.append((face, half % 3, np.arange(1, k) / k))
+            t = np.arange(1, k) / k
+            corner = half % 3
+            start, end, apex = faces[face, corner], faces[face, (corner + 1) % 3], faces[face, (corner + 2) % 3]
+            chain = np.vstack([vertices[start], (1 - t)[:, None] * vertices[start] + t[:, None] * vertices[end],
+                               vertices[end]])
+            pieces = np.stack([np.arange(k), np.arange(1, k + 1), np.full(k, k + 1)], axis=1)
+            if topology.triangle_min_angles(np.vstack([chain, vertices[apex]]), pieces).min() < ANGLE_TARGET_DEG:
+                continue  # the pieces are new triangles too: as well shaped as the fill's, or the edge stays
+            out.append((face, corner, t))
     return out
 
 
 def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarray], all_loops: list[np.ndarray],
-              target: np.ndarray, editable: np.ndarray | None = None):
+              target: np.ndarray, editable: np.ndarray | None = None, density: float = DENSITY):
     """Merge and split along the rims of ``hole_loops`` (module doc).
 
     target : (n,) local target edge length per vertex; editable : (m,) bool, faces that may be
@@ -224,7 +233,7 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
     if border:
         border_vertex[np.concatenate(border)] = True
     # where no merge could fix a rim, the faces around a rim vertex go and the fill covers them
-    trimmed = trim_rims(vertices, work, keep_face, hole_vertex, border_vertex, target, editable)
+    trimmed = trim_rims(vertices, work, keep_face, hole_vertex, border_vertex, target, editable, density)
     removed = np.flatnonzero(~keep_face)
     changed = np.flatnonzero((work != faces).any(axis=1) & keep_face)
     kept_index = np.flatnonzero(keep_face)

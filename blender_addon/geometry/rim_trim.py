@@ -1,18 +1,22 @@
-"""Rim trims: grow a hole by the scan faces around a rim vertex whose rim forces a bad fill triangle.
+"""Rim trims: grow a hole by the scan faces around rim vertices whose rim forces a bad fill triangle.
 
-A fill triangle on a rim edge e long, its apex about one local edge length h away, has an angle
-of about 2 atan(e / 2h) opposite e; a rim corner of c degrees is an angle of the triangle that
+A fill triangle on a rim edge e long, its apex a fill edge length s away, has an angle of about
+2 atan(e / 2s) opposite e (the refinement splits a triangle while density x its centroid's
+distance to a corner exceeds the local edge length h, so an equilateral fill triangle ends at
+s = sqrt(3) h / density); a rim corner of c degrees is an angle of the triangle that
 fills it. So each rim vertex has a bound on the fill it allows, ``q`` = the smallest of its rim
 corner and what its two rim edges allow. Where ``q`` is under the fill's angle target, the faces
-around a rim vertex (its star) are removed: the vertex leaves the mesh, its link becomes rim
-with the link's edges (of the scan's own size) and corners (the removed faces' angles), and the
-fill covers the star with its faired patch. Every other vertex keeps its position and no face
-is changed, so the scanned surface outside the trimmed stars is exactly the input's.
+around a few vertices (their stars: a rim vertex, a rim neighbour, the vertices joined to it by
+edges that short) are removed: those vertices leave the mesh, the stars' outer edges (of the
+scan's own size) become rim with the removed faces' angles as corners, and the fill covers the
+stars with its faired patch. Every other vertex keeps its position and no face is changed, so
+the scanned surface outside the trimmed stars is exactly the input's.
 
-A trim is made only where it raises the smallest ``q`` of the rim vertices it touches, keeps the
-mesh manifold (the star is one fan whose inner link vertices are not on any boundary, every link
-edge has a face beyond it) and the faces are editable; trims of one round touch disjoint rim
-pieces, and a few rounds let a trim fix what the last one left.
+A trim is made only where it raises the smallest ``q`` of the rim vertices it touches, the faces
+are editable and the hole stays one simple loop: the removed faces' old rim edges are one run of
+the loop and their new rim edges one simple path between that run's ends, through vertices on no
+other boundary. Trims of one round touch disjoint rim pieces; a few rounds let a trim fix what
+the last one left.
 """
 from __future__ import annotations
 
@@ -22,6 +26,8 @@ from .boundary import find_boundary_loops
 
 ANGLE_TARGET_DEG = 20.0  # the fill's aim for every angle of its triangles (issue 20.5)
 ROUNDS = 4
+# an edge this short against the fill's edge length s allows less than the target: 2 atan(e / 2s) < 20 deg
+SHORT_RATIO = 2.0 * np.tan(np.radians(ANGLE_TARGET_DEG / 2.0))
 
 
 def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -41,23 +47,23 @@ def edge_allows(length, h):
 
 
 class _Rim:
-    """The live faces around the hole loops, with per-vertex corners and face lists."""
+    """The live faces around the hole loops: per-vertex rim corners, face lists near the rims."""
 
-    def __init__(self, vertices, faces, alive, hole_vertex, border_vertex, target):
+    def __init__(self, vertices, faces, alive, hole_vertex, border_vertex, spacing):
         n = len(vertices)
-        self.vertices, self.faces, self.target = vertices, faces, target
+        self.vertices, self.faces, self.spacing = vertices, faces, spacing
         live = np.flatnonzero(alive)
         all_loops = find_boundary_loops(faces[live], n)
         self.on_loops = np.bincount(np.concatenate(all_loops), minlength=n) if all_loops else np.zeros(n, np.int64)
         self.loops = [l for l in all_loops if hole_vertex[l].any() and not border_vertex[l].any()]
         angles = corner_angles(vertices, faces[live])
         self.corner = 360.0 - np.bincount(faces[live].ravel(), weights=angles.ravel(), minlength=n)
-        # faces of every rim vertex and of its neighbours (the stars a trim may remove)
+        # complete face lists of the rim vertices and two rings around them (a trim's stars and their links)
         mark = np.zeros(n, bool)
         if self.loops:
             mark[np.concatenate(self.loops)] = True
-        near = live[mark[faces[live]].any(axis=1)]
-        mark[faces[near].ravel()] = True
+        for _ in range(2):
+            mark[faces[live[mark[faces[live]].any(axis=1)]].ravel()] = True
         rows = live[mark[faces[live]].any(axis=1)]
         self.faces_of: dict[int, list[int]] = {}
         for f, tri in zip(rows.tolist(), faces[rows].tolist()):
@@ -66,7 +72,7 @@ class _Rim:
         self.face_angles = dict(zip(live.tolist(), angles))
 
     def h(self, a, b):
-        return 0.5 * (self.target[a] + self.target[b])
+        return 0.5 * (self.spacing[a] + self.spacing[b])
 
     def length(self, a, b):
         return float(np.linalg.norm(self.vertices[a] - self.vertices[b]))
@@ -76,56 +82,100 @@ class _Rim:
         return min(c, float(edge_allows(self.length(prev, v), self.h(prev, v))),
                    float(edge_allows(self.length(v, nxt), self.h(v, nxt))))
 
-    def chain(self, x, prev, nxt):
-        """x's link from prev to nxt through its faces, or None when its star is not one fan."""
-        star = self.faces_of.get(x, [])
-        chain, faces_left, at = [prev], list(star), prev
-        while at != nxt:
-            step = [f for f in faces_left if at in self.faces[f]]
-            if len(step) != 1:
-                return None
-            f = step[0]
-            faces_left.remove(f)
-            (at,) = set(self.faces[f].tolist()) - {x, at}
-            chain.append(at)
-        return chain if not faces_left else None
+    def short_neighbours(self, x):
+        around = {u for f in self.faces_of.get(x, []) for u in self.faces[f].tolist()} - {x}
+        return [u for u in around if self.length(x, u) < SHORT_RATIO * self.h(x, u)]
 
 
-def _trim_option(rim: _Rim, loop, j, editable, used, border_vertex):
-    """(new smallest q, star faces, x) for removing the star of loop[j], or None where not allowed."""
+def _trim_option(rim: _Rim, loop, position, gone, editable, used, border_vertex):
+    """(new smallest q, old smallest q, removed faces, gone vertices, new rim path) for removing
+    the stars of ``gone``, or None where not allowed (module doc)."""
     L = len(loop)
-    x, prev, nxt = int(loop[j]), int(loop[j - 1]), int(loop[(j + 1) % L])
-    pp, nn = int(loop[j - 2]), int(loop[(j + 2) % L])
-    if L < 5 or rim.on_loops[x] != 1 or border_vertex[x] or used[[x, prev, nxt]].any():
+    gone = set(gone)
+    if L < 5 or any(rim.on_loops[x] > 1 or border_vertex[x] or used[x] for x in gone):
         return None
-    star = rim.faces_of.get(x, [])
-    if not star or not editable[star].all():
+    removed = sorted({f for x in gone for f in rim.faces_of.get(x, [])})
+    if not removed or not editable[removed].all() or len(removed) > 24:
         return None
-    chain = rim.chain(x, prev, nxt)
-    if chain is None or used[chain].any() or (rim.on_loops[chain[1:-1]] != 0).any():
-        return None
-    for a, b in zip(chain[:-1], chain[1:]):  # a face beyond every link edge, or the mesh pinches
-        beyond = set(rim.faces_of.get(a, [])) & set(rim.faces_of.get(b, [])) - set(star)
-        if not beyond:
+    # edges of the removed faces: how many faces each has in all and among the removed
+    count_all, count_removed = {}, {}
+    for f in removed:
+        tri = rim.faces[f].tolist()
+        for a, b in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
+            key = (min(a, b), max(a, b))
+            count_removed[key] = count_removed.get(key, 0) + 1
+            if key not in count_all:
+                count_all[key] = len(set(rim.faces_of.get(a, [])) & set(rim.faces_of.get(b, [])))
+    old_rim = [k for k, c in count_all.items() if c == 1]
+    new_rim = [k for k, c in count_all.items() if c == 2 and count_removed[k] == 1]
+    # the old rim edges must be one run of the loop: positions j of edges (loop[j], loop[j + 1])
+    where = {int(v): j for j, v in enumerate(loop.tolist())}
+    runs = []
+    for a, b in old_rim:
+        if a not in where or b not in where:
             return None
-    gained = {}
-    for f in star:
+        ja, jb = where[a], where[b]
+        if (ja + 1) % L == jb:
+            runs.append(ja)
+        elif (jb + 1) % L == ja:
+            runs.append(jb)
+        else:
+            return None
+    runs = sorted(runs)
+    if not runs or len(runs) >= L - 2:
+        return None
+    gaps = [(runs[(i + 1) % len(runs)] - runs[i]) % L for i in range(len(runs))]
+    if len(runs) > 1 and sorted(gaps)[:-1] != [1] * (len(runs) - 1):
+        return None
+    start = runs[(int(np.argmax(gaps)) + 1) % len(runs)] if len(runs) > 1 else runs[0]
+    first, last = int(loop[start]), int(loop[(start + len(runs)) % L])
+    # the new rim edges must be one simple path first -> last through vertices on no boundary
+    nbr: dict[int, list[int]] = {}
+    for a, b in new_rim:
+        nbr.setdefault(a, []).append(b)
+        nbr.setdefault(b, []).append(a)
+    if first not in nbr or last not in nbr or first in gone or last in gone:
+        return None
+    path, prev, at = [first], -1, first
+    while at != last:
+        step = [u for u in nbr[at] if u != prev]
+        if len(nbr[at]) != (1 if at == first else 2) or len(step) != 1:
+            return None
+        prev, at = at, step[0]
+        path.append(at)
+        if len(path) > len(nbr):
+            return None
+    if len(path) != len(nbr) or len(nbr[last]) != 1 or (rim.on_loops[path[1:-1]] != 0).any():
+        return None
+    if used[path].any():
+        return None
+    # a vertex all of whose faces go (a rim ear inside the run) leaves the mesh too
+    loose = {v for f in removed for v in rim.faces[f].tolist()} - gone - set(path)
+    removed_set = set(removed)
+    if any(not set(rim.faces_of.get(v, [])) <= removed_set or border_vertex[v] for v in loose):
+        return None
+    gone |= loose
+    gained: dict[int, float] = {}
+    for f in removed:
         for v, angle in zip(rim.faces[f].tolist(), rim.face_angles[f]):
-            if v != x:
-                gained[v] = gained.get(v, 0.0) + angle
-    ext = [pp] + chain + [nn]
-    new = min(rim.q(ext[i - 1], ext[i], ext[i + 1], rim.corner[ext[i]] + gained[ext[i]])
-              for i in range(1, len(ext) - 1))
-    return new, star, x, chain
+            gained[v] = gained.get(v, 0.0) + angle
+    before_ix = [(start + k) % L for k in range(len(runs) + 1)]  # the vertices whose q changes
+    before = min(rim.q(int(loop[i - 1]), int(loop[i]), int(loop[(i + 1) % L])) for i in before_ix)
+    ext = [int(loop[start - 1])] + path + [int(loop[(start + len(runs) + 1) % L])]
+    after = min(rim.q(ext[i - 1], ext[i], ext[i + 1], rim.corner[ext[i]] + gained[ext[i]])
+                for i in range(1, len(ext) - 1))
+    return after, before, removed, sorted(gone), path
 
 
-def trim_rims(vertices, faces, alive, hole_vertex, border_vertex, target, editable):
+def trim_rims(vertices, faces, alive, hole_vertex, border_vertex, target, editable, density):
     """Remove rim stars (module doc). faces (m, 3); alive (m,) bool, the faces still there (updated
-    in place); returns the vertices the trims left unused, in trim order."""
+    in place); target (n,) the local edge length h, density the refinement's; returns the vertices
+    the trims left unused, in trim order."""
     dropped: list[int] = []
     n = len(vertices)
+    spacing = np.sqrt(3.0) / density * np.asarray(target)
     for _ in range(ROUNDS):
-        rim = _Rim(vertices, faces, alive, hole_vertex, border_vertex, target)
+        rim = _Rim(vertices, faces, alive, hole_vertex, border_vertex, spacing)
         candidates = []
         for li, loop in enumerate(rim.loops):
             L = len(loop)
@@ -138,25 +188,22 @@ def trim_rims(vertices, faces, alive, hole_vertex, border_vertex, target, editab
         candidates.sort()
         used = np.zeros(n, bool)
         trimmed = 0
-        for q_old, li, j in candidates:
+        for _, li, j in candidates:
             loop = rim.loops[li]
             L = len(loop)
+            x, prev, nxt = int(loop[j]), int(loop[j - 1]), int(loop[(j + 1) % L])
+            choices = [{x}, {prev}, {nxt}, {x, prev}, {x, nxt}, {x, *rim.short_neighbours(x)}]
             best = None
-            for k in (j, j - 1, j + 1):  # the vertex itself or a rim neighbour goes
-                option = _trim_option(rim, loop, k % L, editable, used, border_vertex)
-                if option is None:
-                    continue
-                kk = k % L
-                before = min(rim.q(int(loop[i - 1]), int(loop[i]), int(loop[(i + 1) % L]))
-                             for i in (kk - 1, kk, (kk + 1) % L))
-                if option[0] > before + 1e-9 and (best is None or option[0] > best[0]):
+            for gone in choices:
+                option = _trim_option(rim, loop, j, gone, editable, used, border_vertex)
+                if option is not None and option[0] > option[1] + 1e-9 and (best is None or option[0] > best[0]):
                     best = option
             if best is None:
                 continue
-            _, star, x, chain = best
-            alive[star] = False
-            dropped.append(x)
-            used[[x] + chain] = True
+            _, _, removed, gone, path = best
+            alive[removed] = False
+            dropped += gone
+            used[gone + path] = True
             trimmed += 1
         if not trimmed:
             break
