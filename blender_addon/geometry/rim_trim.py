@@ -70,6 +70,11 @@ class _Rim:
             for v in tri:
                 self.faces_of.setdefault(v, []).append(f)
         self.face_angles = dict(zip(live.tolist(), angles))
+        self.neck: dict[int, tuple[float, int]] = {}
+        for loop in self.loops:
+            pts = loop.tolist()
+            nbrs = [(pts[j - 1], pts[(j + 1) % len(pts)]) for j in range(len(pts))]
+            self.neck.update(zip(pts, self.necks(pts, loop, nbrs)))
 
     def h(self, a, b):
         return 0.5 * (self.spacing[a] + self.spacing[b])
@@ -77,10 +82,23 @@ class _Rim:
     def length(self, a, b):
         return float(np.linalg.norm(self.vertices[a] - self.vertices[b]))
 
-    def q(self, prev, v, nxt, corner=None):
+    def q(self, prev, v, nxt, corner=None, neck=None):
         c = self.corner[v] if corner is None else corner
+        if neck is None:
+            neck = self.neck.get(v, (np.inf, v))
         return min(c, float(edge_allows(self.length(prev, v), self.h(prev, v))),
-                   float(edge_allows(self.length(v, nxt), self.h(v, nxt))))
+                   float(edge_allows(self.length(v, nxt), self.h(v, nxt))),
+                   float(edge_allows(neck[0], self.h(v, neck[1]))))
+
+    def necks(self, points: list[int], loop_vertices: np.ndarray, neighbours: list[tuple[int, int]]):
+        """(distance, vertex) to the nearest vertex of the loop other than each point and its two
+        rim neighbours: the fill joins rim vertices that close by a short edge of its own."""
+        p = self.vertices[points]
+        d = np.linalg.norm(p[:, None] - self.vertices[loop_vertices][None], axis=2)
+        for i, (a, b) in enumerate(neighbours):
+            d[i, np.isin(loop_vertices, [points[i], a, b])] = np.inf
+        k = np.argmin(d, axis=1)
+        return [(float(d[i, k[i]]), int(loop_vertices[k[i]])) for i in range(len(points))]
 
     def short_neighbours(self, x):
         around = {u for f in self.faces_of.get(x, []) for u in self.faces[f].tolist()} - {x}
@@ -162,7 +180,10 @@ def _trim_option(rim: _Rim, loop, position, gone, editable, used, border_vertex)
     before_ix = [(start + k) % L for k in range(len(runs) + 1)]  # the vertices whose q changes
     before = min(rim.q(int(loop[i - 1]), int(loop[i]), int(loop[(i + 1) % L])) for i in before_ix)
     ext = [int(loop[start - 1])] + path + [int(loop[(start + len(runs) + 1) % L])]
-    after = min(rim.q(ext[i - 1], ext[i], ext[i + 1], rim.corner[ext[i]] + gained[ext[i]])
+    inner = {int(loop[(start + k) % L]) for k in range(1, len(runs))}
+    new_loop = np.array([v for v in loop.tolist() if v not in inner] + path[1:-1])
+    necks = rim.necks(path, new_loop, [(ext[i - 1], ext[i + 1]) for i in range(1, len(ext) - 1)])
+    after = min(rim.q(ext[i - 1], ext[i], ext[i + 1], rim.corner[ext[i]] + gained[ext[i]], necks[i - 1])
                 for i in range(1, len(ext) - 1))
     return after, before, removed, sorted(gone), path
 
