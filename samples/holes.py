@@ -206,7 +206,9 @@ def fill_truth(vertices, faces, punched_faces, report, centres, diameters, truth
                spacing_mm: float = 0.1):
     """Fills against the true surface: per site, the signed distance of the fill's surface samples,
     the unsigned distance of the scan's own surface in a RING_MM band around the hole (what the
-    fill should match), and every new triangle's smallest angle (deg). Returns (rows, totals)."""
+    fill should match), and every new triangle's smallest angle (deg): per site the fill's, in the
+    totals also the faces the rim edits changed or cut (``fill_only_*`` leave those out). Returns
+    (rows, totals)."""
     truth = truth or TrueSurface(centres, 0.5 * float(np.max(diameters)) + RING_MM + 3.0)
     new_of_site = {k: [] for k in range(len(centres))}
     for h in report.filled:
@@ -235,6 +237,15 @@ def fill_truth(vertices, faces, punched_faces, report, centres, diameters, truth
                      "ratio": float(np.abs(fill_d).mean() / max(np.abs(ring_d).mean(), 1e-12)),
                      "under_20": float((angles < 20).mean()), "min_angle": float(angles.min())})
     fill_d, ring_d, angles = np.concatenate(fill_all), np.concatenate(ring_all), np.concatenate(angles_all)
+    fill_only = angles
+    # every face that is not an untouched input face counts as new: the fill's and those the rim
+    # edits changed (merges) or cut (pieces of split faces); trimmed faces are gone, the fill covers them
+    rim = report.rim
+    if rim.edited and report.filled:
+        edited = faces[:report.filled[0].first_face]
+        source = rim.face_source()
+        touched = np.isin(source, rim.changed_faces) | (np.arange(len(source)) >= len(source) - len(rim.piece_of))
+        angles = np.concatenate([angles, topology.triangle_min_angles(vertices, edited[touched])])
     corner_min, forced = rim_corners(vertices, np.vstack([faces[h.first_face:h.first_face + h.new_faces]
                                                           for h in report.filled]),
                                      len(vertices) - sum(h.new_vertices for h in report.holes))
@@ -242,7 +253,9 @@ def fill_truth(vertices, faces, punched_faces, report, centres, diameters, truth
               "inside": float((fill_d < 0).mean()), "ring_abs": float(np.abs(ring_d).mean()),
               "ratio": float(np.abs(fill_d).mean() / np.abs(ring_d).mean()),
               "all_ge_20": float((angles >= 20).mean()), "min_angle": float(angles.min()),
-              "new_faces": int(len(angles)), "rim_corner_min": corner_min, "forced_under_20": forced}
+              "new_faces": int(len(angles)), "edited_faces": int(len(angles) - len(fill_only)),
+              "fill_only_ge_20": float((fill_only >= 20).mean()), "fill_only_min_angle": float(fill_only.min()),
+              "rim_corner_min": corner_min, "forced_under_20": forced}
     return rows, totals
 
 
@@ -264,10 +277,11 @@ def rim_corners(vertices, new_faces, n_original: int, limit_deg: float = 20.0):
     return float(corner[rim].min()), int(narrow[new_faces].any(axis=1).sum())
 
 
-def rim_scan(long_run: int = 2):
-    """A curved grid with a 6 mm square hole whose rim has a straight edge ``long_run + 1`` mm long
-    (its inner rim vertices merged away by hand) and, across the hole, a rim edge 0.02 mm long (a
-    rim face split by hand at 2 % of its edge): (vertices, faces, the tiny edge's extra vertex)."""
+def rim_scan():
+    """A curved grid with a 6 mm square hole whose rim has a straight edge 2.25 mm long (the strip of
+    faces along it rebuilt by hand around one face over the edge, its middle rim vertex left
+    unused) and, across the hole, a rim edge 0.02 mm long (a rim face split by hand at 2 % of
+    its edge): (vertices, faces, the tiny edge's extra vertex)."""
     v, f = shapes.grid(25, 25)
     centroid = v[f].mean(axis=1)
     f = f[~((np.abs(centroid[:, 0] - 12) < 3) & (np.abs(centroid[:, 1] - 12) < 3))]
@@ -275,12 +289,21 @@ def rim_scan(long_run: int = 2):
     loop = min(find_boundary_loops(f, len(v)), key=len)
     L = len(loop)
     step = np.roll(v[loop], -1, axis=0) - v[loop]
-    straight = [i for i in range(L) if all(np.allclose(step[(i + k) % L], step[i]) for k in range(long_run + 1))
-                and np.isclose(np.linalg.norm(step[i]), 1.0)]
-    i = straight[0]
-    for k in range(1, long_run + 1):
-        f = np.where(f == loop[(i + k) % L], loop[i], f)
-    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    i = next(i for i in range(L) if np.allclose(step[(i + 1) % L], step[i]) and np.isclose(np.linalg.norm(step[i]), 1.0))
+    p = [int(loop[(i + k) % L]) for k in range(3)]
+    # the row behind the run, away from the hole's centre
+    perp = np.array([-step[i, 1], step[i, 0], 0.0])
+    if np.dot(perp[:2], v[p[1], :2] - 12.0) < 0:
+        perp = -perp
+    q = [int(np.argmin(np.linalg.norm(v[:, :2] - (v[k, :2] + perp[:2]), axis=1))) for k in p]
+    v[p[2], :2] += 0.25 * step[i, :2]  # 2.25 mm: longer than 1.5x the rim's edges around it
+    v[p[2], 2] = 0.02 * (v[p[2], 0] - 12) ** 2
+    strip = np.isin(f, p + q).all(axis=1)
+    normal = topology.face_normals(v, f[strip], unit=False).sum(axis=0)
+    rebuilt = np.array([[p[0], p[2], q[1]], [p[0], q[1], q[0]], [p[2], q[2], q[1]]])
+    flip = topology.face_normals(v, rebuilt) @ normal < 0
+    rebuilt[flip] = rebuilt[flip][:, ::-1]
+    f = np.vstack([f[~strip], rebuilt])
     loop = min(find_boundary_loops(f, len(v)), key=len)
     p, q = loop[len(loop) // 2], loop[len(loop) // 2 + 1]
     k = np.flatnonzero(((f == p) | (f == q)).sum(axis=1) == 2)[0]

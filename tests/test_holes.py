@@ -106,7 +106,9 @@ def test_fills_of_a_poisson_scan_follow_the_true_surface():
     as a reconstruction's: rim edges of 0.004-0.2 mm beside 1 mm ones and rim corners down to 1.2
     deg, which forced needles while the fill kept the rim (96.6 % of new triangles with every angle
     >= 20 deg, smallest 0.2 deg). The rim edits (geometry.rim) merge the tiny rim edges and the
-    slits and split long rim edges, the scanned surface staying where it was."""
+    slits and split long rim edges where the faces they change stay well shaped, and trim (remove)
+    the faces around rim vertices that still force needles, the scanned surface staying where it
+    was or covered by the fill."""
     from colmap_bridge.evaluate.distance import MeshDistance, sample_surface
     from blender_addon.geometry.rim import SURFACE_TOLERANCE
     from samples.holes import surface_offsets
@@ -118,11 +120,13 @@ def test_fills_of_a_poisson_scan_follow_the_true_surface():
     assert len(report.filled) == len(centres) and len(find_boundary_loops(f, len(v))) == 1
     assert abs(totals["fill_signed"]) <= 0.01, totals  # was -0.029 mm
     assert totals["ratio"] <= 1.5, totals  # was 4.1
-    # 98.4 % and 2.0 deg measured (issue 20.5 asks 99 % and 10 deg; 96.6 % and 0.2 deg without rim
-    # edits): what is left are needles on rim edges 0.1-0.35 mm long whose merge would move the
-    # surface more than the tolerance, and fill triangles the refinement leaves long beside them
-    assert totals["all_ge_20"] >= 0.98 and totals["min_angle"] >= 1.5, totals
-    assert totals["rim_corner_min"] >= 10 and totals["forced_under_20"] <= 2, totals  # 1.2 deg and 10 before
+    # every face that is not an untouched input face counted (the fill's and those merges changed or
+    # splits cut): 99.5 % and 13.2 deg measured (issue 20.5 asks 99 % and 10 deg); 96.6 % and 0.2 deg
+    # without rim edits, 97.0 % and 0.5 deg with merges and splits alone (98.4 % and 2.0 deg counting
+    # the fill's faces only). Trims removed the stars the merges could not fix.
+    assert totals["all_ge_20"] >= 0.99 and totals["min_angle"] >= 10, totals
+    assert totals["rim_corner_min"] >= 20 and totals["forced_under_20"] == 0, totals  # 1.2 deg and 10 before
+    assert len(report.rim.trimmed) >= 10
     # the scan's surface: original vertices unmoved, the edited faces within the measured change of it
     rim = report.rim
     assert rim.edited and len(rim.merged) >= 10

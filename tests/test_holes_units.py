@@ -266,6 +266,35 @@ def test_a_tiny_rim_edge_is_merged_and_its_needle_goes():
     assert topology.triangle_min_angles(kept_v, kept_f[len(f):]).min() < 5
 
 
+def test_a_tiny_rim_edge_that_may_not_merge_is_trimmed_and_the_fill_covers_it():
+    """The 0.02 mm rim edge's extra vertex 0.01 mm off the surface: a merge would move the surface
+    5x the tolerance, so the faces around it are removed instead (geometry.rim_trim): it leaves the
+    mesh, every other vertex and every face kept stays exactly as it was, and the fill that covers
+    the trimmed faces has no needle and lies on the surface they had."""
+    from colmap_bridge.evaluate.distance import MeshDistance, sample_surface
+
+    v, f, tiny = rim_scan()
+    v[tiny, 2] += 0.01
+    out_v, out_f, report = fill_holes(v, f)
+    rim = report.rim
+    assert tiny in rim.trimmed and tiny not in rim.merged, rim.to_dict()
+    assert not np.isin(rim.unused_vertices, out_f).any()
+    assert np.array_equal(out_v[:len(v)], v)
+    trimmed = np.setdiff1d(rim.removed_faces, rim.changed_faces)
+    assert np.isin(f[trimmed], rim.trimmed).any(axis=1).all()  # trims remove stars of the trimmed vertices
+    edited = _edited_faces(out_f, report)
+    source = rim.face_source()
+    untouched = ~np.isin(source, np.r_[rim.changed_faces, rim.piece_of])
+    assert np.array_equal(edited[untouched], f[source[untouched]])
+    new = out_f[report.filled[0].first_face:]
+    assert len(find_boundary_loops(out_f, len(out_v))) == 1
+    assert topology.triangle_min_angles(out_v, new).min() >= 20
+    gone, _ = sample_surface(v, f[trimmed], 0.02)
+    assert MeshDistance(out_v, out_f).query(gone).max() <= 0.02  # the trimmed star's 0.01 mm bump, refilled smooth
+    kept_v, kept_f, _ = fill_holes(v, f, HoleOptions(edit_rims=False))
+    assert topology.triangle_min_angles(kept_v, kept_f[len(f):]).min() < 5
+
+
 def test_rim_edits_respect_the_faces_they_may_not_touch():
     v, f, tiny = rim_scan()
     out_v, out_f, report = fill_holes(v, f, editable_faces=np.zeros(len(f), bool))

@@ -121,7 +121,7 @@ def _write_fill(mesh: bpy.types.Mesh, vertices: np.ndarray, faces_out: np.ndarra
     face data). Without rim edits the new triangles are appended after the polygons; with them
     (triangle meshes only: see :func:`fill_holes_object`) edited polygons are rewritten in
     place, their values interpolated on split edges, pieces of split faces follow with their
-    face's values, then the new triangles, and the faces and vertices merges left unused go.
+    face's values, then the new triangles, and the faces and vertices merges and trims left unused go.
     Per-vertex colours of new vertices come from the hole's rim (harmonic over the new
     triangles; split vertices between their edge's ends) instead of the attribute default, black."""
     n_old, p_old, l_old = len(mesh.vertices), len(mesh.polygons), len(mesh.loops)
@@ -178,7 +178,7 @@ def _write_fill(mesh: bpy.types.Mesh, vertices: np.ndarray, faces_out: np.ndarra
         filled = harmonic_fill(grown, faces_out[n_faces if not edited else n_edited:], new_vertices)
         mesh.attributes[name].data.foreach_set("color", np.ascontiguousarray(filled, np.float32).ravel())
     if edited:
-        _drop(mesh, rim.removed_faces, rim.merged[:, 0] if len(rim.merged) else [])
+        _drop(mesh, rim.removed_faces, rim.unused_vertices)
 
 
 def _drop(mesh: bpy.types.Mesh, polygons, vertices) -> None:
