@@ -6,7 +6,7 @@
    border), with round holes punched 2-15 mm across: per hole size the mean distance of the
    filled surface to the original surface, the share of new triangles whose smallest angle is at
    least 20 degrees, and new edge lengths relative to the hole boundary's mean edge; with the rims
-   kept as they are and with the rim edits (geometry/rim.py: merges and splits), what they did.
+   kept as they are and with the rim edits (geometry/rim.py: merges, splits and trims), what they did.
 2. Taubin smoothing of a noisy icosphere: noise reduction and volume change.
 3. A 200k-triangle face scan with 50 holes: time to find and fill them all.
 The scenarios are samples/holes.py's (the tests use them too).
@@ -70,8 +70,10 @@ def main() -> None:
         print(f"   all fills against the true surface: mean signed {totals['fill_signed']:+.4f} mm (target within "
               f"+-0.01; {100 * totals['inside']:.0f} % of fill points inside), mean |error| {totals['fill_abs']:.4f} mm "
               f"= {totals['ratio']:.2f} x the scan's around the holes ({totals['ring_abs']:.4f} mm; target <= 1.5)")
-        print(f"   new triangles: {100 * totals['all_ge_20']:.1f} % with every angle >= 20 deg (target >= 99 %), "
-              f"smallest angle {totals['min_angle']:.1f} deg (target >= 10)")
+        print(f"   new triangles (the fill's and the {totals.get('edited_faces', 0)} faces rim edits changed or cut): "
+              f"{100 * totals['all_ge_20']:.1f} % with every angle >= 20 deg (target >= 99 %), "
+              f"smallest angle {totals['min_angle']:.1f} deg (target >= 10); the fill's alone "
+              f"{100 * totals['fill_only_ge_20']:.1f} %, {totals['fill_only_min_angle']:.1f} deg")
         rim = report.rim
         edited = f[:report.filled[0].first_face] if report.filled else f
         pieces = edited[np.isin(rim.face_source(), rim.piece_of)]
@@ -79,8 +81,8 @@ def main() -> None:
         print(f"   rim edits: {len(rim.split_t)} split vertices on {len(np.unique(rim.piece_of))} faces "
               f"(pieces: {len(pieces)}, smallest angle {piece_angles.min() if len(pieces) else float('nan'):.1f} deg; "
               f"the scan's own smallest {topology.triangle_min_angles(v0, punched).min():.1f} deg), "
-              f"{len(rim.merged)} merges removing {len(rim.removed_faces)} faces, moved corners at most "
-              f"{rim.surface_change_mm:.4f} mm off their faces' planes")
+              f"{len(rim.merged)} merges, {len(rim.trimmed)} vertices trimmed; {len(rim.removed_faces)} faces removed, "
+              f"moved corners at most {rim.surface_change_mm:.4f} mm off their faces' planes")
         print(f"   what the edited rims allow: smallest rim corner {totals['rim_corner_min']:.1f} deg; "
               f"{totals['forced_under_20']} new triangles sit in rim corners under 20 deg "
               f"(at most {100 * (1 - totals['forced_under_20'] / totals['new_faces']):.1f} % can reach 20)")

@@ -13,8 +13,9 @@ modified, results are new arrays):
     height field over their plane are meshed in that plane and lifted by the thin-plate equation
     (``height_patch``), the others faired in 3D. The scan's vertices stay the first n rows,
     unmoved; its faces come first in order, except where the rims were edited (``rim``: merges
-    drop a face, merged and split faces are rewritten in place, pieces of split faces follow;
-    ``HoleReport.rim`` lists it all), then the holes' new vertices and faces, grouped per hole
+    drop a face, trims (``rim_trim``) drop the faces around a rim vertex for the fill to cover,
+    merged and split faces are rewritten in place, pieces of split faces follow; merged-away and
+    trimmed vertices are left unused; ``HoleReport.rim`` lists it all), then the holes' new vertices and faces, grouped per hole
     (HoleRecord.first_vertex / first_face ranges). Without rim edits (``HoleOptions(edit_rims=
     False)``, or none needed) the input's faces are an unchanged prefix. ``progress(fraction,
     message)`` is called between stages; returning False raises ``Cancelled``.

@@ -52,8 +52,9 @@ class HoleOptions:
     # patch holes whose surroundings are a height field in their plane (most scan holes; the
     # others are patched in space)
     planar: bool = True
-    # merge and split rim vertices where the rim's own shape rules out good triangles (.rim); the
-    # scanned surface stays (splits lie in their faces, merges within 0.2 % of the edge length)
+    # merge, split and trim rims where the rim's own shape rules out good triangles (.rim); the
+    # scanned surface stays (splits lie in their faces, merges within 0.2 % of the edge length,
+    # trimmed faces are covered by the fill)
     edit_rims: bool = True
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
@@ -239,7 +240,7 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
         ``options.edit_rims`` False none).
     Returns (vertices, faces, HoleReport); inputs are not modified. The scanned surface is kept:
     the input's vertices are the first n rows, unmoved. Faces are the input's in order, except
-    where the rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge are left
+    where the rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge or a trim are left
     out, merged or split faces are rewritten in place, further pieces of split faces follow;
     then the split vertices follow the input's. The holes' new vertices and triangles come last,
     one contiguous range per hole (HoleRecord.first_vertex / first_face). Without rim edits

@@ -16,6 +16,10 @@ fix such rims without changing the scanned surface:
   short rim edges, were measured to make more needles, not fewer: the fill sizes its triangles
   by the rim's edge lengths.) Split vertices are points of the edge (a, b) at a fraction t.
 
+A merge or a split is made only where every face it changes or makes keeps all its angles at
+the fill's target (20 degrees): those faces count as new triangles. What merges cannot fix is
+trimmed (:mod:`.rim_trim`): the faces around a rim vertex are removed and the fill covers them.
+
 Original vertices keep their positions and indices. The edited face list is the input's in
 order without the removed faces, edited faces rewritten in place (a split face's first piece),
 then the further pieces of split faces (:class:`RimEdits` says which face each came from).
