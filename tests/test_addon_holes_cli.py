@@ -214,7 +214,7 @@ def test_python_m_bad_input_is_one_line_too(tmp_path):
 
 
 def test_fill_holes_on_a_ply_interpolates_split_vertices_and_drops_merged_ones(tmp_path):
-    """A rim with a 3 mm edge (split) and a 0.02 mm one (merged): the split vertices take colour and
+    """A rim with a 2.25 mm edge (split) and a 0.02 mm one (merged): the split vertices take colour and
     normal from their edge's ends, the merged-away vertex leaves the file, all else stays."""
     from plyfile import PlyData
 

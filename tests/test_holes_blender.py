@@ -125,7 +125,7 @@ def test_clean_keeps_vertex_colours(scene):
 
 
 def test_rim_edits_keep_uvs_colours_and_face_data_in_blender(scene):
-    """A rim with a 3 mm edge (split) and a 0.02 mm one (merged): Blender's mesh gets the numpy
+    """A rim with a 2.25 mm edge (split) and a 0.02 mm one (merged): Blender's mesh gets the numpy
     call's faces (the unused mover dropped), split corners' UVs and split vertices' colours
     interpolated along their edge, pieces their face's data."""
     from blender_addon.blender.mesh_arrays import corner_uv_from_mesh
@@ -167,4 +167,34 @@ def test_rim_edits_keep_uvs_colours_and_face_data_in_blender(scene):
     obj.data.color_attributes["Col"].data.foreach_get("color", colours)
     split = remap[len(v) + np.arange(len(rim.split_t))]
     assert np.abs(colours.reshape(-1, 4)[split, :3] - colour_of(bv[split] * 1000.0)).max() < 1e-5
+    assert len(find_boundary_loops(bf, len(bv))) == 1
+
+
+def test_rim_trims_drop_the_trimmed_vertices_in_blender(scene):
+    """The 0.02 mm rim edge's extra vertex lifted off the surface, so it is trimmed, not merged:
+    Blender's mesh is the numpy call's with the unused vertices (trimmed and merged-away) gone,
+    the kept polygons' UVs as they were."""
+    from blender_addon.blender.mesh_arrays import corner_uv_from_mesh
+    from samples.holes import rim_scan
+
+    v, f, tiny = rim_scan()
+    v[tiny, 2] += 0.01
+    uv_of = lambda p: p[:, :2] / 25.0 + [0.01, 0.02]  # noqa: E731
+    obj = bpy.data.objects.new("scan", mesh_from_arrays("scan", v * 0.001, f, corner_uv=uv_of(v[f.ravel()])))
+    scene.collection.objects.link(obj)
+    given_v, given_f = arrays_from_mesh(obj.data)
+    report = fill_holes_object(obj)
+    rim = report.rim
+    assert tiny in rim.trimmed and len(report.filled) == 1
+    expected_v, expected_f, _ = fill_holes(given_v * 1000.0, given_f)
+    stays = np.ones(len(expected_v), bool)
+    stays[rim.unused_vertices] = False
+    remap = np.cumsum(stays) - 1
+    bv, bf = arrays_from_mesh(obj.data)
+    assert np.allclose(bv * 1000.0, expected_v[stays], atol=1e-3) and np.array_equal(bf, remap[expected_f])
+    n_edited = report.filled[0].first_face
+    kept = ~np.isin(rim.face_source(), np.r_[rim.changed_faces, rim.piece_of])
+    uv = corner_uv_from_mesh(obj.data).reshape(-1, 3, 2)[:n_edited]
+    truth = uv_of(bv[bf[:n_edited].ravel()] * 1000.0).reshape(-1, 3, 2)
+    assert np.abs(uv[kept] - truth[kept]).max() < 1e-6
     assert len(find_boundary_loops(bf, len(bv))) == 1
