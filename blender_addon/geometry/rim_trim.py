@@ -20,6 +20,8 @@ the last one left.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .boundary import find_boundary_loops
@@ -49,9 +51,10 @@ def edge_allows(length, h):
 class _Rim:
     """The live faces around the hole loops: per-vertex rim corners, face lists near the rims."""
 
-    def __init__(self, vertices, faces, alive, hole_vertex, border_vertex, spacing):
+    def __init__(self, vertices, points, faces, alive, hole_vertex, border_vertex, spacing):
         n = len(vertices)
-        self.vertices, self.faces, self.spacing = vertices, faces, spacing
+        self.vertices, self.faces = vertices, faces
+        self.spacing, self.points = spacing, points
         live = np.flatnonzero(alive)
         all_loops = find_boundary_loops(faces[live], n)
         self.on_loops = np.bincount(np.concatenate(all_loops), minlength=n) if all_loops else np.zeros(n, np.int64)
@@ -80,23 +83,26 @@ class _Rim:
         return 0.5 * (self.spacing[a] + self.spacing[b])
 
     def length(self, a, b):
-        return float(np.linalg.norm(self.vertices[a] - self.vertices[b]))
+        return math.dist(self.points[a], self.points[b])
+
+    def allows(self, length, a, b):
+        """edge_allows for one edge (scalar maths: called for every rim vertex a trim touches)."""
+        return math.degrees(2.0 * math.atan(length / (self.spacing[a] + self.spacing[b])))
 
     def q(self, prev, v, nxt, corner=None, neck=None):
         c = self.corner[v] if corner is None else corner
         if neck is None:
-            neck = self.neck.get(v, (np.inf, v))
-        return min(c, float(edge_allows(self.length(prev, v), self.h(prev, v))),
-                   float(edge_allows(self.length(v, nxt), self.h(v, nxt))),
-                   float(edge_allows(neck[0], self.h(v, neck[1]))))
+            neck = self.neck.get(v, (math.inf, v))
+        return min(c, self.allows(self.length(prev, v), prev, v), self.allows(self.length(v, nxt), v, nxt),
+                   self.allows(neck[0], v, neck[1]))
 
     def necks(self, points: list[int], loop_vertices: np.ndarray, neighbours: list[tuple[int, int]]):
         """(distance, vertex) to the nearest vertex of the loop other than each point and its two
         rim neighbours: the fill joins rim vertices that close by a short edge of its own."""
         p = self.vertices[points]
         d = np.linalg.norm(p[:, None] - self.vertices[loop_vertices][None], axis=2)
-        for i, (a, b) in enumerate(neighbours):
-            d[i, np.isin(loop_vertices, [points[i], a, b])] = np.inf
+        skip = np.c_[points, np.asarray(neighbours, np.int64).reshape(-1, 2)]
+        d[(loop_vertices[None, None, :] == skip[:, :, None]).any(axis=1)] = np.inf
         k = np.argmin(d, axis=1)
         return [(float(d[i, k[i]]), int(loop_vertices[k[i]])) for i in range(len(points))]
 
@@ -195,8 +201,20 @@ def trim_rims(vertices, faces, alive, hole_vertex, border_vertex, target, editab
     dropped: list[int] = []
     n = len(vertices)
     spacing = np.sqrt(3.0) / density * np.asarray(target)
+    # the faces within a few rings of the holes, wide enough that the trims (a ring per round at
+    # most) never reach the cut: the rest of the scan cannot take part
+    live = np.flatnonzero(alive)
+    mark = hole_vertex.copy()
+    for _ in range(2 * ROUNDS + 4):
+        mark[faces[live[mark[faces[live]].any(axis=1)]].ravel()] = True
+    region = live[mark[faces[live]].any(axis=1)]
+    faces, editable = faces[region], np.asarray(editable)[region]
+    sub_alive = np.ones(len(region), bool)
+    near = np.unique(faces)
+    points = dict(zip(near.tolist(), vertices[near].tolist()))  # Python floats for the scalar maths
+    spacing = dict(zip(near.tolist(), spacing[near].tolist()))
     for _ in range(ROUNDS):
-        rim = _Rim(vertices, faces, alive, hole_vertex, border_vertex, spacing)
+        rim = _Rim(vertices, points, faces, sub_alive, hole_vertex, border_vertex, spacing)
         candidates = []
         for li, loop in enumerate(rim.loops):
             L = len(loop)
@@ -222,7 +240,8 @@ def trim_rims(vertices, faces, alive, hole_vertex, border_vertex, target, editab
             if best is None:
                 continue
             _, _, removed, gone, path = best
-            alive[removed] = False
+            sub_alive[removed] = False
+            alive[region[removed]] = False
             dropped += gone
             used[gone + path] = True
             trimmed += 1
