@@ -230,8 +230,10 @@ def trim_rims(vertices, faces, alive, hole_vertex, border_vertex, target, editab
         for _, li, j in candidates:
             loop = rim.loops[li]
             L = len(loop)
-            x, prev, nxt = int(loop[j]), int(loop[j - 1]), int(loop[(j + 1) % L])
-            choices = [{x}, {prev}, {nxt}, {x, prev}, {x, nxt}, {x, *rim.short_neighbours(x)}]
+            at = [int(loop[(j + k) % L]) for k in range(-2, 3)]
+            # runs of one to three rim vertices at or beside this one, and its cluster of vertices as close
+            choices = [set(at[a:a + k]) for k in (1, 2, 3) for a in range(5 - k + 1) if a <= 3 and a + k >= 2]
+            choices.append({at[2], *rim.short_neighbours(at[2])})
             best = None
             for gone in choices:
                 option = _trim_option(rim, loop, j, gone, editable, used, border_vertex)
