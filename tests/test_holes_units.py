@@ -301,3 +301,16 @@ def test_rim_edits_respect_the_faces_they_may_not_touch():
     assert not report.rim.edited and np.array_equal(out_f[:len(f)], f)
     with pytest.raises(ValueError, match="editable_faces"):
         fill_holes(v, f, editable_faces=np.zeros(3, bool))
+
+
+def test_rim_edits_never_grow_a_hole_past_the_size_limits():
+    """rim_scan's hole has 24 boundary edges: with max_edges at that, its trim (which lengthens the
+    loop) would leave it too long to fill, wider than it was; so no edit is made and it is filled."""
+    v, f, tiny = rim_scan()
+    v[tiny, 2] += 0.01
+    loop = min(find_boundary_loops(f, len(v)), key=len)
+    _, _, free = fill_holes(v, f)
+    assert len(free.rim.trimmed) and free.holes[0].stats.edge_count > len(loop)
+    out_v, out_f, report = fill_holes(v, f, HoleOptions(max_edges=len(loop)))
+    assert len(report.filled) == 1 and len(find_boundary_loops(out_f, len(out_v))) == 1
+    assert not report.rim.edited and np.array_equal(out_f[:len(f)], f)

@@ -261,15 +261,28 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
         editable = np.ones(len(faces), bool) if editable_faces is None else np.asarray(editable_faces, bool)
         if editable.shape != (len(faces),):
             raise ValueError(f"editable_faces has shape {editable.shape} but expected ({len(faces)},)")
-        edited_v, edited_f, edits = edit_rims(vertices, faces, [l for _, l in todo], loops,
-                                                        _target_lengths(index, options), editable, options.density)
-        report.rim = edits
-        if edits.edited:
-            vertices, faces = edited_v, edited_f
-            loops, todo = _holes_to_fill(vertices, faces, options, report)
-            if not todo:
-                return vertices, faces, report
-            index = _MeshIndex(vertices, faces)
+        edit_loops = [l for _, l in todo]
+        while edit_loops:
+            edited_v, edited_f, edits = edit_rims(vertices, faces, edit_loops, loops, _target_lengths(index, options),
+                                                  editable, options.density)
+            if not edits.edited:
+                break
+            check = HoleReport()
+            _, edited_todo = _holes_to_fill(edited_v, edited_f, options, check)
+            on_filled = np.zeros(len(edited_v), bool)
+            for _, l in edited_todo:
+                on_filled[l] = True
+            # a hole the edits grew past the size limits would stay open, wider than it was: edit the others only
+            still = [bool(on_filled[l].any()) for l in edit_loops]
+            if all(still):
+                report.rim = edits
+                vertices, faces = edited_v, edited_f
+                loops, todo = _holes_to_fill(vertices, faces, options, report)
+                if not todo:
+                    return vertices, faces, report
+                index = _MeshIndex(vertices, faces)
+                break
+            edit_loops = [l for l, ok in zip(edit_loops, still) if ok]
     return _fill(vertices, faces, index, todo, options, step, report)
 
 

@@ -6,8 +6,8 @@ distance to a corner exceeds the local edge length h, so an equilateral fill tri
 s = sqrt(3) h / density); a rim corner of c degrees is an angle of the triangle that
 fills it. So each rim vertex has a bound on the fill it allows, ``q`` = the smallest of its rim
 corner and what its two rim edges allow. Where ``q`` is under the fill's angle target, the faces
-around a few vertices (their stars: a rim vertex, a rim neighbour, the vertices joined to it by
-edges that short) are removed: those vertices leave the mesh, the stars' outer edges (of the
+around a few vertices (their stars: a run of one to three rim vertices at or beside it, or the
+vertices joined to it by edges that short, whichever allows most) are removed: those vertices leave the mesh, the stars' outer edges (of the
 scan's own size) become rim with the removed faces' angles as corners, and the fill covers the
 stars with its faired patch. Every other vertex keeps its position and no face is changed, so
 the scanned surface outside the trimmed stars is exactly the input's.
