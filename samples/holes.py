@@ -264,12 +264,7 @@ def rim_corners(vertices, new_faces, n_original: int, limit_deg: float = 20.0):
     angles at each original vertex summed, degrees) and how many new triangles sit in a rim corner
     narrower than ``limit_deg``. A triangle in such a corner has an angle no larger than the corner,
     so while the rim is kept as it is, that many new triangles miss the limit whatever the fill."""
-    v = vertices[new_faces]
-    angle = np.empty(new_faces.shape)
-    for k in range(3):
-        u, w = v[:, (k + 1) % 3] - v[:, k], v[:, (k + 2) % 3] - v[:, k]
-        cos = np.einsum("ij,ij->i", u, w) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1), 1e-300)
-        angle[:, k] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    angle = topology.corner_angles(vertices, new_faces)
     corner = np.bincount(new_faces.ravel(), weights=angle.ravel(), minlength=len(vertices))
     rim = np.unique(new_faces[new_faces < n_original])
     narrow = np.zeros(len(vertices), bool)

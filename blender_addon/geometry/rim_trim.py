@@ -3,14 +3,16 @@
 A fill triangle on a rim edge e long, its apex a fill edge length s away, has an angle of about
 2 atan(e / 2s) opposite e (the refinement splits a triangle while density x its centroid's
 distance to a corner exceeds the local edge length h, so an equilateral fill triangle ends at
-s = sqrt(3) h / density); a rim corner of c degrees is an angle of the triangle that
-fills it. So each rim vertex has a bound on the fill it allows, ``q`` = the smallest of its rim
-corner and what its two rim edges allow. Where ``q`` is under the fill's angle target, the faces
-around a few vertices (their stars: a run of one to three rim vertices at or beside it, or the
-vertices joined to it by edges that short, whichever allows most) are removed: those vertices leave the mesh, the stars' outer edges (of the
-scan's own size) become rim with the removed faces' angles as corners, and the fill covers the
-stars with its faired patch. Every other vertex keeps its position and no face is changed, so
-the scanned surface outside the trimmed stars is exactly the input's.
+s = sqrt(3) h / density); two rim vertices e apart across a narrow neck of the hole are joined by
+a fill edge that short; a rim corner of c degrees is an angle of the triangle that fills it. So
+each rim vertex has a bound on the fill it allows, ``q`` = the smallest of its rim corner and
+what its two rim edges and its nearest other rim vertex allow. Where ``q`` is under the fill's
+angle target, the faces around a few vertices (their stars: a run of one to three rim vertices
+at or beside it, or the vertices joined to it by edges that short, whichever allows most) are
+removed: those vertices leave the mesh, the stars' outer edges (of the scan's own size) become
+rim with the removed faces' angles as corners, and the fill covers the stars with its faired
+patch. Every other vertex keeps its position and no face is changed, so the scanned surface
+outside the trimmed stars is exactly the input's.
 
 A trim is made only where it raises the smallest ``q`` of the rim vertices it touches, the faces
 are editable and the hole stays one simple loop: the removed faces' old rim edges are one run of
@@ -25,27 +27,12 @@ import math
 import numpy as np
 
 from .boundary import find_boundary_loops
+from .topology import corner_angles
 
 ANGLE_TARGET_DEG = 20.0  # the fill's aim for every angle of its triangles (issue 20.5)
 ROUNDS = 4
 # an edge this short against the fill's edge length s allows less than the target: 2 atan(e / 2s) < 20 deg
 SHORT_RATIO = 2.0 * np.tan(np.radians(ANGLE_TARGET_DEG / 2.0))
-
-
-def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(m, 3) interior angle of every face corner, degrees."""
-    p = vertices[faces]
-    out = np.empty(faces.shape)
-    for k in range(3):
-        u, w = p[:, (k + 1) % 3] - p[:, k], p[:, (k + 2) % 3] - p[:, k]
-        cos = np.einsum("ij,ij->i", u, w) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1), 1e-300)
-        out[:, k] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    return out
-
-
-def edge_allows(length, h):
-    """The angle (deg) opposite a rim edge of this length in a fill triangle whose apex is h away."""
-    return np.degrees(2.0 * np.arctan(np.asarray(length) / (2.0 * np.asarray(h))))
 
 
 class _Rim:
@@ -86,7 +73,9 @@ class _Rim:
         return math.dist(self.points[a], self.points[b])
 
     def allows(self, length, a, b):
-        """edge_allows for one edge (scalar maths: called for every rim vertex a trim touches)."""
+        """The angle (deg) opposite an edge of this length, at a vertex and its neighbour a and b, in
+        a fill triangle whose apex is the fill's edge length away (scalar maths: called for every rim
+        vertex a trim touches)."""
         return math.degrees(2.0 * math.atan(length / (self.spacing[a] + self.spacing[b])))
 
     def q(self, prev, v, nxt, corner=None, neck=None):

@@ -133,16 +133,20 @@ def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(face_normals(vertices, faces, unit=False), axis=1)
 
 
+def corner_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m, 3) interior angle of every triangle corner (at faces[:, k]), degrees."""
+    v = vertices[faces]
+    out = np.empty(np.shape(faces), dtype=np.float64)
+    for k in range(3):
+        p, q = v[:, (k + 1) % 3] - v[:, k], v[:, (k + 2) % 3] - v[:, k]
+        cos = np.einsum("ij,ij->i", p, q) / np.maximum(np.linalg.norm(p, axis=1) * np.linalg.norm(q, axis=1), 1e-300)
+        out[:, k] = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    return out
+
+
 def triangle_min_angles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(m,) smallest interior angle per triangle, degrees."""
-    v = vertices[faces]
-    e = [v[:, (k + 1) % 3] - v[:, k] for k in range(3)]
-    angles = []
-    for k in range(3):
-        p, q = e[k], -e[(k + 2) % 3]
-        cos = np.einsum("ij,ij->i", p, q) / np.maximum(np.linalg.norm(p, axis=1) * np.linalg.norm(q, axis=1), 1e-300)
-        angles.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
-    return np.min(angles, axis=0)
+    return corner_angles(vertices, faces).min(axis=1)
 
 
 def remove_unused_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
