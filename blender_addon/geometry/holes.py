@@ -239,10 +239,12 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
     editable_faces : optional (m,) bool, the faces the rim edits may touch (default all; with
         ``options.edit_rims`` False none).
     Returns (vertices, faces, HoleReport); inputs are not modified. The scanned surface is kept:
-    the input's vertices are the first n rows, unmoved. Faces are the input's in order, except
-    where the rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge or a trim are left
-    out, merged or split faces are rewritten in place, further pieces of split faces follow;
-    then the split vertices follow the input's. The holes' new vertices and triangles come last,
+    the input's vertices are the first n rows, unmoved (merged-away and trimmed ones stay there,
+    unused: ``report.rim.unused_vertices``). Faces are the input's in order, except where the
+    rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge or a trim
+    (:mod:`.rim_trim`; the fill covers those) are left out, merged or split faces are rewritten
+    in place, further pieces of split faces follow; then the split vertices follow the input's.
+    Edits are made only where the hole stays within the size limits. The holes' new vertices and triangles come last,
     one contiguous range per hole (HoleRecord.first_vertex / first_face). Without rim edits
     (``report.rim.edited`` False) the input's faces are an unchanged prefix.
     """
