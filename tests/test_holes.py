@@ -127,6 +127,13 @@ def test_fills_of_a_poisson_scan_follow_the_true_surface():
     assert totals["all_ge_20"] >= 0.99 and totals["min_angle"] >= 10, totals
     assert totals["rim_corner_min"] >= 20 and totals["forced_under_20"] == 0, totals  # 1.2 deg and 10 before
     assert len(report.rim.trimmed) >= 10
+    # trims and merges leave a manifold, consistently oriented surface: each directed edge once,
+    # no edge with more than two faces, the trimmed and merged-away vertices unused
+    directed = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    assert len(np.unique(directed, axis=0)) == len(directed)
+    from blender_addon.geometry import topology
+    assert topology.edge_face_counts(f, len(v))[1].max() == 2
+    assert not np.isin(report.rim.unused_vertices, f).any()
     # the scan's surface: original vertices unmoved, the edited faces within the measured change of it
     rim = report.rim
     assert rim.edited and len(rim.merged) >= 10

@@ -119,6 +119,8 @@ def _trim_option(rim: _Rim, loop, position, gone, editable, used, border_vertex)
             count_removed[key] = count_removed.get(key, 0) + 1
             if key not in count_all:
                 count_all[key] = len(set(rim.faces_of.get(a, [])) & set(rim.faces_of.get(b, [])))
+    if any(c > 2 for c in count_all.values()):
+        return None  # an edge of three faces: not a surface to cut
     old_rim = [k for k, c in count_all.items() if c == 1]
     new_rim = [k for k, c in count_all.items() if c == 2 and count_removed[k] == 1]
     # the old rim edges must be one run of the loop: positions j of edges (loop[j], loop[j + 1])
