@@ -314,3 +314,19 @@ def test_rim_edits_never_grow_a_hole_past_the_size_limits():
     out_v, out_f, report = fill_holes(v, f, HoleOptions(max_edges=len(loop)))
     assert len(report.filled) == 1 and len(find_boundary_loops(out_f, len(out_v))) == 1
     assert not report.rim.edited and np.array_equal(out_f[:len(f)], f)
+
+
+def test_relocation_moves_a_needles_apex_without_turning_a_triangle_over():
+    """A fan whose free centre sits far off a short rim edge: moved, its triangles' smallest angle
+    grows, no triangle turns over, the rim stays where it was."""
+    from blender_addon.geometry.refine import relocate_for_angles
+
+    ring = np.array([[0.0, 0.0], [0.3, 0.0], [1.2, 0.6], [1.0, 1.5], [-0.6, 1.6], [-1.0, 0.6]])
+    points = np.c_[np.vstack([ring, [0.2, 1.3]]), np.zeros(7)]
+    faces = np.array([[k, (k + 1) % 6, 6] for k in range(6)])
+    before = topology.triangle_min_angles(points, faces).min()
+    after_points = relocate_for_angles(points, faces, n_fixed=6)
+    after = topology.triangle_min_angles(after_points, faces).min()
+    assert np.array_equal(after_points[:6], points[:6]) and not np.allclose(after_points[6], points[6])
+    assert after > before + 5, (before, after)
+    assert np.all(topology.face_normals(after_points, faces)[:, 2] > 0)

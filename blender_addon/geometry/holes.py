@@ -19,7 +19,8 @@ from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .fairing import WEIGHTS, fair
 from .height_patch import height_problem, hole_frame, is_height_field, lift
 from .rim import RimEdits, edit_rims
-from .refine import DENSITY, _rekey, delaunay_flips, improve_patches, refine_patches, tangential_relaxation
+from .refine import (DENSITY, _rekey, delaunay_flips, improve_patches, refine_patches, relocate_for_angles,
+                     tangential_relaxation)
 from .triangulate import triangulate_holes
 
 PLANAR_RELAXATION_ROUNDS = 4  # in-plane smoothing and Delaunay swaps after the planar remeshing
@@ -409,6 +410,8 @@ def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: H
             for _ in range(PLANAR_RELAXATION_ROUNDS):
                 points = tangential_relaxation(points, patch_faces, n_loop)
                 patch_faces, _ = delaunay_flips(points, patch_faces, _rekey(locked_keys, n_loop, len(points)))
+            points = relocate_for_angles(points, patch_faces, n_loop)
+            patch_faces, _ = delaunay_flips(points, patch_faces, _rekey(locked_keys, n_loop, len(points)))
         if options.fairing_order and len(points) > n_loop:
             step(0.5, "fairing patches")
             problem = height_problem(vertices, faces, loops, frames)

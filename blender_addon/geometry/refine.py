@@ -326,3 +326,61 @@ def tangential_relaxation(points: np.ndarray, faces: np.ndarray, n_fixed: int, i
         points[ok] += step * move[ok]
     return points
 
+
+
+def _smallest_angle_around(xy: np.ndarray, tri: np.ndarray, p: int, at: np.ndarray) -> float:
+    """Smallest angle (deg) of the planar triangles ``tri`` with vertex p placed at ``at``; -1 when
+    one of them would turn over or vanish."""
+    from .topology import corner_angles
+
+    q = xy[tri]
+    q[tri == p] = at
+    d1, d2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
+    if ((d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) <= 0).any():
+        return -1.0
+    flat = np.c_[q.reshape(-1, 2), np.zeros(q.size // 2)]
+    return float(corner_angles(flat, np.arange(len(flat)).reshape(-1, 3)).min())
+
+
+def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, target_deg: float = 20.0,
+                        passes: int = 3) -> np.ndarray:
+    """Move free vertices (index >= n_fixed) of triangles with an angle under ``target_deg`` to
+    where the smallest angle of their own triangles is largest, among points on the way to the
+    centre of their link and to the apex of an equilateral triangle over the edge opposite them
+    in their worst triangle (a needle on a short rim edge wants its apex closer and centred).
+    Planar patches only (z = 0, faces counter-clockwise); a move never turns a triangle over.
+    Only the few vertices of bad triangles are visited, so the Python loop stays short."""
+    from .topology import corner_angles
+
+    points = np.array(points, dtype=np.float64)
+    faces = np.asarray(faces, np.int64)
+    if len(faces) == 0:
+        return points
+    order = np.argsort(faces.ravel(), kind="stable")
+    starts = np.searchsorted(faces.ravel()[order], np.arange(len(points) + 1))
+    for _ in range(passes):
+        bad = corner_angles(points, faces).min(axis=1) < target_deg
+        movers = np.unique(faces[bad][faces[bad] >= n_fixed])
+        moved = False
+        xy = points[:, :2]
+        for p in movers.tolist():
+            tri = faces[order[starts[p]:starts[p + 1]] // 3]
+            here = xy[p].copy()
+            best, best_at = _smallest_angle_around(xy, tri, p, here), None
+            k = int(np.argmin(corner_angles(points, tri).min(axis=1)))
+            a, b = [int(x) for x in tri[k] if x != p]
+            mid, edge = 0.5 * (xy[a] + xy[b]), xy[b] - xy[a]
+            normal = np.array([-edge[1], edge[0]])
+            normal *= np.sign(np.dot(normal, here - mid)) or 1.0
+            for goal in (xy[np.unique(tri[tri != p])].mean(axis=0), mid + normal * (np.sqrt(3.0) / 2.0)):
+                for t in (0.25, 0.5, 0.75, 1.0):
+                    at = here + t * (goal - here)
+                    value = _smallest_angle_around(xy, tri, p, at)
+                    if value > best + 1e-6:
+                        best, best_at = value, at
+            if best_at is not None:
+                points[p, :2] = best_at
+                moved = True
+        if not moved:
+            break
+    return points
