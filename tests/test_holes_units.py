@@ -325,7 +325,8 @@ def test_relocation_moves_a_needles_apex_without_turning_a_triangle_over():
     points = np.c_[np.vstack([ring, [0.2, 1.3]]), np.zeros(7)]
     faces = np.array([[k, (k + 1) % 6, 6] for k in range(6)])
     before = topology.triangle_min_angles(points, faces).min()
-    after_points = relocate_for_angles(points, faces, n_fixed=6)
+    after_points, after_faces = relocate_for_angles(points, faces, n_fixed=6)
+    assert np.array_equal(after_faces, faces)  # a free vertex to move: nothing split
     after = topology.triangle_min_angles(after_points, faces).min()
     assert np.array_equal(after_points[:6], points[:6]) and not np.allclose(after_points[6], points[6])
     assert after > before + 5, (before, after)

@@ -410,7 +410,7 @@ def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: H
             for _ in range(PLANAR_RELAXATION_ROUNDS):
                 points = tangential_relaxation(points, patch_faces, n_loop)
                 patch_faces, _ = delaunay_flips(points, patch_faces, _rekey(locked_keys, n_loop, len(points)))
-            points = relocate_for_angles(points, patch_faces, n_loop)
+            points, patch_faces = relocate_for_angles(points, patch_faces, n_loop)
             patch_faces, _ = delaunay_flips(points, patch_faces, _rekey(locked_keys, n_loop, len(points)))
         if options.fairing_order and len(points) > n_loop:
             step(0.5, "fairing patches")

@@ -353,9 +353,10 @@ def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, tar
     from .topology import corner_angles
 
     points = np.array(points, dtype=np.float64)
-    faces = np.asarray(faces, np.int64)
+    faces = np.array(faces, np.int64)
     if len(faces) == 0:
-        return points
+        return points, faces
+    points, faces = _split_fixed_needles(points, faces, n_fixed, target_deg)
     order = np.argsort(faces.ravel(), kind="stable")
     starts = np.searchsorted(faces.ravel()[order], np.arange(len(points) + 1))
     for _ in range(passes):
@@ -383,4 +384,48 @@ def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, tar
                 moved = True
         if not moved:
             break
-    return points
+    return points, faces
+
+
+def _split_fixed_needles(points, faces, n_fixed, target_deg):
+    """Triangles under ``target_deg`` between three fixed vertices (rim to rim) have no vertex to
+    move: the longer interior edge at their smallest angle is split at its midpoint (both its
+    faces), giving the relocation a free vertex there."""
+    from .topology import corner_angles
+
+    angles = corner_angles(points, faces)
+    bad = np.flatnonzero((angles.min(axis=1) < target_deg) & (faces < n_fixed).all(axis=1))
+    if len(bad) == 0:
+        return points, faces
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    where = {(int(x), int(y)): h for h, (x, y) in enumerate(zip(a.tolist(), b.tolist()))}
+    used = np.zeros(len(faces), bool)
+    new_points, new_faces = [], []
+    for f in bad.tolist():
+        k = int(np.argmin(angles[f]))
+        best = None
+        for j in (k, (k + 2) % 3):  # this face's two edges at the apex, as it runs them: x -> y
+            x, y = int(faces[f, j]), int(faces[f, (j + 1) % 3])
+            across = where.get((y, x))
+            if across is None:
+                continue  # a rim edge
+            length = float(np.linalg.norm(points[x] - points[y]))
+            if best is None or length > best[0]:
+                best = (length, x, y, 3 * f + j, across)
+        if best is None:
+            continue
+        _, x, y, h1, h2 = best
+        f1, f2 = h1 // 3, h2 // 3
+        if used[f1] or used[f2]:
+            continue
+        used[f1] = used[f2] = True
+        m = len(points) + len(new_points)
+        new_points.append(0.5 * (points[x] + points[y]))
+        c1 = int(faces[f1, (h1 % 3 + 2) % 3])  # face f1 runs x -> y -> c1
+        c2 = int(faces[f2, (h2 % 3 + 2) % 3])  # face f2 runs y -> x -> c2
+        faces[f1] = [x, m, c1]
+        faces[f2] = [y, m, c2]
+        new_faces += [[m, y, c1], [m, x, c2]]
+    if not new_points:
+        return points, faces
+    return np.vstack([points, new_points]), np.vstack([faces, new_faces])
