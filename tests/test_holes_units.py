@@ -331,3 +331,20 @@ def test_relocation_moves_a_needles_apex_without_turning_a_triangle_over():
     assert np.array_equal(after_points[:6], points[:6]) and not np.allclose(after_points[6], points[6])
     assert after > before + 5, (before, after)
     assert np.all(topology.face_normals(after_points, faces)[:, 2] > 0)
+
+
+def test_a_needle_between_three_rim_vertices_is_split_and_its_new_vertex_moved():
+    """Rim vertices 0, 1 (0.2 apart) and 3 make a needle with no free vertex: its longer interior
+    edge at the needle's apex is split, the new vertex moved, every triangle stays counter-clockwise
+    and the patch still tiles the same polygon."""
+    from blender_addon.geometry.refine import relocate_for_angles
+
+    rim = np.array([[0.0, 0.0], [0.2, 0.0], [0.9, 0.7], [0.1, 1.3], [-0.8, 0.6]])
+    points = np.c_[rim, np.zeros(5)]
+    faces = np.array([[0, 1, 3], [1, 2, 3], [0, 3, 4]])
+    before = topology.triangle_min_angles(points, faces).min()
+    out_p, out_f = relocate_for_angles(points, faces, n_fixed=5)
+    assert len(out_p) == 6 and len(out_f) == 5 and np.array_equal(out_p[:5], points)
+    assert np.all(topology.face_normals(out_p, out_f)[:, 2] > 0)
+    assert topology.face_areas(out_p, out_f).sum() == pytest.approx(topology.face_areas(points, faces).sum())
+    assert topology.triangle_min_angles(out_p, out_f).min() > before + 5
