@@ -121,11 +121,11 @@ def test_fills_of_a_poisson_scan_follow_the_true_surface():
     assert abs(totals["fill_signed"]) <= 0.01, totals  # was -0.029 mm
     assert totals["ratio"] <= 1.5, totals  # was 4.1
     # every face that is not an untouched input face counted (the fill's and those merges changed or
-    # splits cut): 99.8 % and 17.4 deg measured (issue 20.5 asks 99 % and 10 deg); 96.6 % and 0.2 deg
-    # without rim edits, 97.0 % and 0.5 deg with merges and splits alone (98.4 % and 2.0 deg counting
-    # the fill's faces only). Trims removed the stars the merges could not fix, the last in-plane
-    # relocation took 99.6 % / 12.7 deg to 99.8 % / 17.4 deg.
-    assert totals["all_ge_20"] >= 0.995 and totals["min_angle"] >= 15, totals
+    # splits cut): 99.95 % (one of 2105 under 20 deg) and 18.8 deg measured (issue 20.5 asks 99 % and
+    # 10 deg); 96.6 % and 0.2 deg without rim edits, 97.0 % and 0.5 deg with merges and splits alone
+    # (98.4 % and 2.0 deg counting the fill's faces only). Trims removed the stars the merges could
+    # not fix (99.6 %, 12.7 deg), the last in-plane relocation moved the needles' free vertices.
+    assert totals["all_ge_20"] >= 0.998 and totals["min_angle"] >= 17, totals
     assert totals["rim_corner_min"] >= 20 and totals["forced_under_20"] == 0, totals  # 1.2 deg and 10 before
     assert len(report.rim.trimmed) >= 10
     # trims and merges leave a manifold, consistently oriented surface: each directed edge once,
