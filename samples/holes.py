@@ -284,7 +284,8 @@ def rim_scan():
     loop = min(find_boundary_loops(f, len(v)), key=len)
     L = len(loop)
     step = np.roll(v[loop], -1, axis=0) - v[loop]
-    i = next(i for i in range(L) if np.allclose(step[(i + 1) % L], step[i]) and np.isclose(np.linalg.norm(step[i]), 1.0))
+    i = next(i for i in range(L)
+             if np.allclose(step[(i + 1) % L], step[i]) and np.isclose(np.linalg.norm(step[i]), 1.0))
     p = [int(loop[(i + k) % L]) for k in range(3)]
     # the row behind the run, away from the hole's centre
     perp = np.array([-step[i, 1], step[i, 0], 0.0])

@@ -15,8 +15,8 @@ modified, results are new arrays):
     unmoved; its faces come first in order, except where the rims were edited (``rim``: merges
     drop a face, trims (``rim_trim``) drop the faces around a rim vertex for the fill to cover,
     merged and split faces are rewritten in place, pieces of split faces follow; merged-away and
-    trimmed vertices are left unused; ``HoleReport.rim`` lists it all), then the holes' new vertices and faces, grouped per hole
-    (HoleRecord.first_vertex / first_face ranges). Without rim edits (``HoleOptions(edit_rims=
+    trimmed vertices are left unused; ``HoleReport.rim`` lists it all), then the holes' new
+    vertices and faces, grouped per hole (HoleRecord.first_vertex / first_face ranges). Without rim edits (``HoleOptions(edit_rims=
     False)``, or none needed) the input's faces are an unchanged prefix. ``progress(fraction,
     message)`` is called between stages; returning False raises ``Cancelled``.
 ``clean_mesh(vertices, faces, options=CleanupOptions()) -> (vertices, faces, CleanupReport)``

@@ -245,9 +245,9 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
     rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge or a trim
     (:mod:`.rim_trim`; the fill covers those) are left out, merged or split faces are rewritten
     in place, further pieces of split faces follow; then the split vertices follow the input's.
-    Edits are made only where the hole stays within the size limits. The holes' new vertices and triangles come last,
-    one contiguous range per hole (HoleRecord.first_vertex / first_face). Without rim edits
-    (``report.rim.edited`` False) the input's faces are an unchanged prefix.
+    Edits are made only where the hole stays within the size limits. The holes' new vertices and
+    triangles come last, one contiguous range per hole (HoleRecord.first_vertex / first_face).
+    Without rim edits (``report.rim.edited`` False) the input's faces are an unchanged prefix.
     """
     options = options or HoleOptions()
     step = checked(progress, "hole filling")
