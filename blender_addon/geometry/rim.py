@@ -213,10 +213,11 @@ def _splits(vertices, faces, loops, target, editable):
 
 def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarray], all_loops: list[np.ndarray],
               target: np.ndarray, editable: np.ndarray | None = None, density: float = DENSITY):
-    """Merge and split along the rims of ``hole_loops`` (module doc).
+    """Merge, trim and split along the rims of ``hole_loops`` (module doc, :mod:`.rim_trim`).
 
     target : (n,) local target edge length per vertex; editable : (m,) bool, faces that may be
-    edited (default all). Returns (vertices (n + s, 3), faces, RimEdits).
+    edited (default all); density : the refinement's (it sets the fill's edge length the trims
+    judge rim edges against). Returns (vertices (n + s, 3), faces, RimEdits).
     """
     from .boundary import find_boundary_loops
 
