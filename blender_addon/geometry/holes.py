@@ -19,7 +19,8 @@ from .boundary import LoopStats, find_boundary_loops, loop_stats
 from .fairing import WEIGHTS, fair
 from .height_patch import height_problem, hole_frame, is_height_field, lift
 from .rim import RimEdits, edit_rims
-from .refine import DENSITY, _rekey, delaunay_flips, improve_patches, refine_patches, tangential_relaxation
+from .refine import (DENSITY, _rekey, delaunay_flips, improve_patches, refine_patches, relocate_for_angles,
+                     tangential_relaxation)
 from .triangulate import triangulate_holes
 
 PLANAR_RELAXATION_ROUNDS = 4  # in-plane smoothing and Delaunay swaps after the planar remeshing
@@ -52,8 +53,9 @@ class HoleOptions:
     # patch holes whose surroundings are a height field in their plane (most scan holes; the
     # others are patched in space)
     planar: bool = True
-    # merge and split rim vertices where the rim's own shape rules out good triangles (.rim); the
-    # scanned surface stays (splits lie in their faces, merges within 0.2 % of the edge length)
+    # merge, split and trim rims where the rim's own shape rules out good triangles (.rim); the
+    # scanned surface stays (splits lie in their faces, merges within 0.2 % of the edge length,
+    # trimmed faces are covered by the fill)
     edit_rims: bool = True
     max_triangulation_loop: int = 120  # longer loops are first cut by chords
 
@@ -238,12 +240,14 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
     editable_faces : optional (m,) bool, the faces the rim edits may touch (default all; with
         ``options.edit_rims`` False none).
     Returns (vertices, faces, HoleReport); inputs are not modified. The scanned surface is kept:
-    the input's vertices are the first n rows, unmoved. Faces are the input's in order, except
-    where the rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge are left
-    out, merged or split faces are rewritten in place, further pieces of split faces follow;
-    then the split vertices follow the input's. The holes' new vertices and triangles come last,
-    one contiguous range per hole (HoleRecord.first_vertex / first_face). Without rim edits
-    (``report.rim.edited`` False) the input's faces are an unchanged prefix.
+    the input's vertices are the first n rows, unmoved (merged-away and trimmed ones stay there,
+    unused: ``report.rim.unused_vertices``). Faces are the input's in order, except where the
+    rims were edited (``report.rim``, :mod:`.rim`): faces dropped by a merge or a trim
+    (:mod:`.rim_trim`; the fill covers those) are left out, merged or split faces are rewritten
+    in place, further pieces of split faces follow; then the split vertices follow the input's.
+    Edits are made only where the hole stays within the size limits. The holes' new vertices and
+    triangles come last, one contiguous range per hole (HoleRecord.first_vertex / first_face).
+    Without rim edits (``report.rim.edited`` False) the input's faces are an unchanged prefix.
     """
     options = options or HoleOptions()
     step = checked(progress, "hole filling")
@@ -260,15 +264,28 @@ def fill_holes(vertices, faces, options: HoleOptions | None = None, progress: Pr
         editable = np.ones(len(faces), bool) if editable_faces is None else np.asarray(editable_faces, bool)
         if editable.shape != (len(faces),):
             raise ValueError(f"editable_faces has shape {editable.shape} but expected ({len(faces)},)")
-        edited_v, edited_f, edits = edit_rims(vertices, faces, [l for _, l in todo], loops,
-                                                        _target_lengths(index, options), editable)
-        report.rim = edits
-        if edits.edited:
-            vertices, faces = edited_v, edited_f
-            loops, todo = _holes_to_fill(vertices, faces, options, report)
-            if not todo:
-                return vertices, faces, report
-            index = _MeshIndex(vertices, faces)
+        edit_loops = [l for _, l in todo]
+        while edit_loops:
+            edited_v, edited_f, edits = edit_rims(vertices, faces, edit_loops, loops, _target_lengths(index, options),
+                                                  editable, options.density)
+            if not edits.edited:
+                break
+            check = HoleReport()
+            _, edited_todo = _holes_to_fill(edited_v, edited_f, options, check)
+            on_filled = np.zeros(len(edited_v), bool)
+            for _, l in edited_todo:
+                on_filled[l] = True
+            # a hole the edits grew past the size limits would stay open, wider than it was: edit the others only
+            still = [bool(on_filled[l].any()) for l in edit_loops]
+            if all(still):
+                report.rim = edits
+                vertices, faces = edited_v, edited_f
+                loops, todo = _holes_to_fill(vertices, faces, options, report)
+                if not todo:
+                    return vertices, faces, report
+                index = _MeshIndex(vertices, faces)
+                break
+            edit_loops = [l for l, ok in zip(edit_loops, still) if ok]
     return _fill(vertices, faces, index, todo, options, step, report)
 
 
@@ -393,6 +410,8 @@ def _patch_batch(vertices, faces, index: "_MeshIndex", loops, frames, options: H
             for _ in range(PLANAR_RELAXATION_ROUNDS):
                 points = tangential_relaxation(points, patch_faces, n_loop)
                 patch_faces, _ = delaunay_flips(points, patch_faces, _rekey(locked_keys, n_loop, len(points)))
+            points, patch_faces = relocate_for_angles(points, patch_faces, n_loop)
+            patch_faces, _ = delaunay_flips(points, patch_faces, _rekey(locked_keys, n_loop, len(points)))
         if options.fairing_order and len(points) > n_loop:
             step(0.5, "fairing patches")
             problem = height_problem(vertices, faces, loops, frames)
