@@ -266,9 +266,85 @@ def test_a_tiny_rim_edge_is_merged_and_its_needle_goes():
     assert topology.triangle_min_angles(kept_v, kept_f[len(f):]).min() < 5
 
 
+def test_a_tiny_rim_edge_that_may_not_merge_is_trimmed_and_the_fill_covers_it():
+    """The 0.02 mm rim edge's extra vertex 0.01 mm off the surface: a merge would move the surface
+    5x the tolerance, so the faces around it are removed instead (geometry.rim_trim): it leaves the
+    mesh, every other vertex and every face kept stays exactly as it was, and the fill that covers
+    the trimmed faces has no needle and lies on the surface they had."""
+    from colmap_bridge.evaluate.distance import MeshDistance, sample_surface
+
+    v, f, tiny = rim_scan()
+    v[tiny, 2] += 0.01
+    out_v, out_f, report = fill_holes(v, f)
+    rim = report.rim
+    assert tiny in rim.trimmed and tiny not in rim.merged, rim.to_dict()
+    assert not np.isin(rim.unused_vertices, out_f).any()
+    assert np.array_equal(out_v[:len(v)], v)
+    trimmed = np.setdiff1d(rim.removed_faces, rim.changed_faces)
+    assert np.isin(f[trimmed], rim.trimmed).any(axis=1).all()  # trims remove stars of the trimmed vertices
+    edited = _edited_faces(out_f, report)
+    source = rim.face_source()
+    untouched = ~np.isin(source, np.r_[rim.changed_faces, rim.piece_of])
+    assert np.array_equal(edited[untouched], f[source[untouched]])
+    new = out_f[report.filled[0].first_face:]
+    assert len(find_boundary_loops(out_f, len(out_v))) == 1
+    assert topology.triangle_min_angles(out_v, new).min() >= 20
+    gone, _ = sample_surface(v, f[trimmed], 0.02)
+    assert MeshDistance(out_v, out_f).query(gone).max() <= 0.02  # the trimmed star's 0.01 mm bump, refilled smooth
+    kept_v, kept_f, _ = fill_holes(v, f, HoleOptions(edit_rims=False))
+    assert topology.triangle_min_angles(kept_v, kept_f[len(f):]).min() < 5
+
+
 def test_rim_edits_respect_the_faces_they_may_not_touch():
     v, f, tiny = rim_scan()
     out_v, out_f, report = fill_holes(v, f, editable_faces=np.zeros(len(f), bool))
     assert not report.rim.edited and np.array_equal(out_f[:len(f)], f)
     with pytest.raises(ValueError, match="editable_faces"):
         fill_holes(v, f, editable_faces=np.zeros(3, bool))
+
+
+def test_rim_edits_never_grow_a_hole_past_the_size_limits():
+    """rim_scan's hole has 24 boundary edges: with max_edges at that, its trim (which lengthens the
+    loop) would leave it too long to fill, wider than it was; so no edit is made and it is filled."""
+    v, f, tiny = rim_scan()
+    v[tiny, 2] += 0.01
+    loop = min(find_boundary_loops(f, len(v)), key=len)
+    _, _, free = fill_holes(v, f)
+    assert len(free.rim.trimmed) and free.holes[0].stats.edge_count > len(loop)
+    out_v, out_f, report = fill_holes(v, f, HoleOptions(max_edges=len(loop)))
+    assert len(report.filled) == 1 and len(find_boundary_loops(out_f, len(out_v))) == 1
+    assert not report.rim.edited and np.array_equal(out_f[:len(f)], f)
+
+
+def test_relocation_moves_a_needles_apex_without_turning_a_triangle_over():
+    """A fan whose free centre sits far off a short rim edge: moved, its triangles' smallest angle
+    grows, no triangle turns over, the rim stays where it was."""
+    from blender_addon.geometry.refine import relocate_for_angles
+
+    ring = np.array([[0.0, 0.0], [0.3, 0.0], [1.2, 0.6], [1.0, 1.5], [-0.6, 1.6], [-1.0, 0.6]])
+    points = np.c_[np.vstack([ring, [0.2, 1.3]]), np.zeros(7)]
+    faces = np.array([[k, (k + 1) % 6, 6] for k in range(6)])
+    before = topology.triangle_min_angles(points, faces).min()
+    after_points, after_faces = relocate_for_angles(points, faces, n_fixed=6)
+    assert np.array_equal(after_faces, faces)  # a free vertex to move: nothing split
+    after = topology.triangle_min_angles(after_points, faces).min()
+    assert np.array_equal(after_points[:6], points[:6]) and not np.allclose(after_points[6], points[6])
+    assert after > before + 5, (before, after)
+    assert np.all(topology.face_normals(after_points, faces)[:, 2] > 0)
+
+
+def test_a_needle_between_three_rim_vertices_is_split_and_its_new_vertex_moved():
+    """Rim vertices 0, 1 (0.2 apart) and 3 make a needle with no free vertex: its longer interior
+    edge at the needle's apex is split, the new vertex moved, every triangle stays counter-clockwise
+    and the patch still tiles the same polygon."""
+    from blender_addon.geometry.refine import relocate_for_angles
+
+    rim = np.array([[0.0, 0.0], [0.2, 0.0], [0.9, 0.7], [0.1, 1.3], [-0.8, 0.6]])
+    points = np.c_[rim, np.zeros(5)]
+    faces = np.array([[0, 1, 3], [1, 2, 3], [0, 3, 4]])
+    before = topology.triangle_min_angles(points, faces).min()
+    out_p, out_f = relocate_for_angles(points, faces, n_fixed=5)
+    assert len(out_p) == 6 and len(out_f) == 5 and np.array_equal(out_p[:5], points)
+    assert np.all(topology.face_normals(out_p, out_f)[:, 2] > 0)
+    assert topology.face_areas(out_p, out_f).sum() == pytest.approx(topology.face_areas(points, faces).sum())
+    assert topology.triangle_min_angles(out_p, out_f).min() > before + 5
