@@ -11,11 +11,11 @@ CENTRE = np.array([3.0, -2.0, 1.0])
 RADIUS = 40.0
 
 
-def _capture(scene, size=200):
+def _capture(scene, size=200, lamps=None):
     focal = 2.5 * size  # 0.8 mm per pixel at the sphere for 200 px
     cams = (ring(8, 400.0, size, focal) + ring(4, 400.0, size, focal, height=250.0, phase=0.3)
             + ring(4, 400.0, size, focal, height=-250.0, phase=0.3))
-    renders = [scene.render(c, seed=i) for i, c in enumerate(cams)]
+    renders = [scene.render(c, seed=i, lamps=lamps) for i, c in enumerate(cams)]
     return cams, [r[0] for r in renders], [r[1] for r in renders]
 
 
@@ -44,6 +44,30 @@ def test_carving_a_textured_sphere_from_a_loose_hull_recovers_it_within_a_voxel(
     surface = CENTRE + RADIUS * u / np.linalg.norm(u, axis=1, keepdims=True)
     from scipy.spatial import cKDTree
     assert np.percentile(cKDTree(verts).query(surface)[0], 95) <= result.voxel_mm
+
+
+def test_carving_a_shaded_textureless_sphere_recovers_it_within_a_voxel():
+    """Uniform matte albedo under three lamps fixed in the world: a surface point has the same
+    radiance in every camera, a voxel off the surface sees differently shaded points. The shading
+    changes by a few grey levels per millimetre, under the 2 % a single pixel's test allows; the
+    patch means (noise shrunk by their pixel count) see it."""
+    scene = Sphere(CENTRE, RADIUS)
+    cams, images, sils = _capture(scene, lamps=[[1, 1, 1], [-1, 0.3, 0.5], [0.2, -1, -0.6]])
+    loose = [s if i in (0, 3, 5) else None for i, s in enumerate(sils)]
+    hull = visual_hull(cams, loose, np.full(3, -50.0), np.full(3, 50.0), HullOptions(voxel_mm=1.0))
+    hv, _ = hull.mesh()
+    assert np.percentile(scene.distance(hv), 90) > 5.0
+    result = space_carve(cams, images, hull, CarveOptions(voxel_mm=1.0), silhouettes=sils)
+    verts, _ = result.mesh()
+    d = scene.distance(verts)
+    assert (d <= result.voxel_mm).mean() >= 0.95
+    assert np.percentile(d, 99) <= 2.0 * result.voxel_mm
+    before, _ = hull.occupancy(result.voxel_mm)
+    removed = result.origin + np.argwhere(before & ~result.occupancy) * result.voxel_mm
+    assert scene.inside(removed, margin=result.voxel_mm).mean() < 1e-3  # not carved through
+    # the voxel's own footprint alone leaves a bulge: the shading is below its threshold
+    alone = space_carve(cams, images, hull, CarveOptions(voxel_mm=1.0, patch_px=0.5), silhouettes=sils)
+    assert (scene.distance(alone.mesh()[0]) <= alone.voxel_mm).mean() < 0.95
 
 
 def test_carving_opens_a_concavity_the_visual_hull_fills():

@@ -9,12 +9,21 @@ and the plane, so it was visited first; each kept surface voxel marks the pixels
 those cameras, and later voxels are judged only on pixels nobody marked. Passes repeat until one
 removes (almost) nothing.
 
-Consistency is the adaptive test of Slabaugh et al.: the spread of the per-camera mean colours
-must stay below ``threshold`` plus ``kappa`` times the spread inside each camera's footprint (a
-voxel on a textured surface, up to half a voxel off it, sees different texture in each camera in
-proportion to the texture's local contrast). The default threshold is three times the images'
-noise, measured on the subject (Immerkaer's estimator, made robust with a median), and at least
-2 % of full scale.
+Consistency is the adaptive test of Slabaugh et al., at two scales; a voxel goes when either
+fails. At the voxel's own footprint the spread of the per-camera mean colours must stay below
+``threshold`` plus ``kappa`` times the spread inside each camera's footprint (a voxel on a
+textured surface, up to half a voxel off it, sees different texture in each camera in proportion
+to the texture's local contrast); the default threshold is three times the images' noise,
+measured on the subject (Immerkaer's estimator, made robust with a median), and at least 2 % of
+full scale. That test cannot see smooth shading: on a matte surface of uniform colour under lamps
+fixed in the world a voxel d mm off the surface sees points whose shading differs by a few grey
+levels per millimetre, under one pixel's noise and the 2 %. So the same test runs again over a
+square patch of at least ``patch_px`` pixels either side: its mean's noise is the pixel's over
+the square root of its pixel count, and the spread allowed is ``noise_sigmas`` deviations of that
+(from the measured noise, not an absolute) plus ``kappa`` times the patches' inner spread (which
+keeps texture and contours, where the patch means differ anyway, to the first test).
+Where the shading does not vary at all (saturated or flat-lit regions) no test can tell a voxel
+off the surface from one on it: the photo hull stays where the visual hull put it.
 
 Carving needs cameras that record the same radiance (the same illumination and response): give
 it one such group, such as the stereo cameras of a face rig.
@@ -53,6 +62,11 @@ class CarveOptions:
     max_passes: int = 6
     converged_fraction: float = 1e-4  # stop when a pass removes fewer than this share of the voxels
     footprint_scale: float = 1.2  # footprint half-size over half the voxel's projected size
+    # the second test's patch: least half-size (pixels; 0.5 turns the test off). 2.5 (5 x 5): the
+    # mean's noise a fifth of a pixel's; wider patches gain little and reach over more contours
+    patch_px: float = 2.5
+    noise_sigmas: float = 3.0  # patch test: deviations of the patch means' noise allowed
+    patch_threshold: float = 0.0  # patch test: spread always allowed on top (0..1 of full scale)
 
     def validate(self) -> None:
         if self.voxel_mm is not None and not self.voxel_mm > 0:
@@ -61,6 +75,8 @@ class CarveOptions:
             raise ValueError(f"carve threshold must be > 0, got {self.threshold}")
         if self.kappa < 0 or self.min_views < 2 or self.max_passes < 1 or self.footprint_scale <= 0:
             raise ValueError("carve options: kappa >= 0, min_views >= 2, max_passes >= 1, footprint_scale > 0")
+        if self.patch_px < 0.5 or self.noise_sigmas < 0 or self.patch_threshold < 0:
+            raise ValueError("carve options: patch_px >= 0.5, noise_sigmas >= 0, patch_threshold >= 0")
 
 
 @dataclass
@@ -71,6 +87,7 @@ class CarveResult:
     threshold: float
     passes: list  # voxels removed per pass
     seconds: float
+    noise: float = 0.0  # the images' noise (deviation, 0..1 of full scale) the rule was derived from
 
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """Closed mesh of the carved volume, smoothed by half a voxel (marching tetrahedra over the
@@ -169,9 +186,9 @@ def _dominant(c, x, y, z, centres, axis, direction, slack):
 
 
 @njit(cache=True)
-def _footprint(c, x, y, z, R, t, intr, size, half_mm, scale):
+def _footprint(c, x, y, z, R, t, intr, size, half_mm, scale, least_px):
     """(ok, u0, u1, v0, v1): the square a voxel centred at (x, y, z) covers in camera c's image
-    (pixel coordinates, COLMAP's convention), clipped to the image."""
+    (pixel coordinates, COLMAP's convention; at least ``least_px`` either side), clipped to the image."""
     xc = R[c, 0, 0] * x + R[c, 0, 1] * y + R[c, 0, 2] * z + t[c, 0]
     yc = R[c, 1, 0] * x + R[c, 1, 1] * y + R[c, 1, 2] * z + t[c, 1]
     zc = R[c, 2, 0] * x + R[c, 2, 1] * y + R[c, 2, 2] * z + t[c, 2]
@@ -183,7 +200,7 @@ def _footprint(c, x, y, z, R, t, intr, size, half_mm, scale):
     w, h = size[c, 0], size[c, 1]
     if u < 0.0 or v < 0.0 or u >= w or v >= h:
         return False, 0.0, 0.0, 0.0, 0.0
-    hs = max(scale * half_mm * max(fx, fy) / zc, 0.5)
+    hs = max(scale * half_mm * max(fx, fy) / zc, least_px)
     return True, max(u - hs, 0.0), min(u + hs, float(w)), max(v - hs, 0.0), min(v + hs, float(h))
 
 
@@ -195,22 +212,27 @@ def _overlap(i, a, b):
 
 @njit(cache=True)
 def _inconsistent(x, y, z, axis, direction, centres, active, n_active, R, t, intr, size, images, marks, half_mm, scale,
-                  thr, kappa, min_views):
-    """Photo-consistency of one voxel: box-filtered colour of each camera's footprint over the
-    pixels nobody has marked yet; a camera sees the voxel when at least half its footprint is free."""
+                  thr, kappa, min_views, sigma, z_noise, patch_px):
+    """Photo-consistency of one voxel: box-filtered colour of each camera's patch (the voxel's
+    footprint, at least ``patch_px`` pixels either side of its centre) over the pixels nobody has
+    marked yet; a camera sees the voxel when at least half its patch is free. The spread allowed is
+    ``thr`` plus ``z_noise`` deviations of the patch means' own noise (``sigma`` per pixel, shrunk
+    by the patch's pixel count) plus ``kappa`` times the spread inside the patches."""
     nch = images.shape[1]
     n_vis = 0
     m0 = m1 = m2 = q0 = q1 = q2 = 0.0  # sums of per-camera means and of their squares
     within = 0.0
+    noise2 = 0.0  # sum over cameras of the patch mean's noise variance over sigma^2
     for a in range(n_active):
         c = active[a]
         if not _dominant(c, x, y, z, centres, axis, direction, DOMINANCE):
             continue
-        ok, u0, u1, v0, v1 = _footprint(c, x, y, z, R, t, intr, size, half_mm, scale)
+        ok, u0, u1, v0, v1 = _footprint(c, x, y, z, R, t, intr, size, half_mm, scale, patch_px)
         if not ok:
             continue
         wsum = 0.0
         free = 0.0
+        w2sum = 0.0
         s0 = s1 = s2 = w0 = w1 = w2 = 0.0
         for row in range(int(v0), min(int(math.ceil(v1)), size[c, 1])):
             wr = _overlap(row, v0, v1)
@@ -220,6 +242,7 @@ def _inconsistent(x, y, z, axis, direction, centres, active, n_active, R, t, int
                 if marks[c, row, col] != 0 or wt <= 0.0:
                     continue
                 free += wt
+                w2sum += wt * wt
                 val = images[c, 0, row, col]
                 s0 += wt * val
                 w0 += wt * val * val
@@ -242,6 +265,9 @@ def _inconsistent(x, y, z, axis, direction, centres, active, n_active, R, t, int
         q0 += s0 * s0
         q1 += s1 * s1
         q2 += s2 * s2
+        noise2 += w2sum / (free * free)
+        # the whole patch's spread, not scaled down to the voxel's footprint: scaled, a patch that
+        # reaches over an occluding contour (a step, not a ramp) carved a shaded sphere away entirely
         within += (max(w0 / free - s0 * s0, 0.0) + max(w1 / free - s1 * s1, 0.0) + max(w2 / free - s2 * s2, 0.0)) / nch
     if n_vis < min_views:
         return False
@@ -249,19 +275,28 @@ def _inconsistent(x, y, z, axis, direction, centres, active, n_active, R, t, int
     m1 /= n_vis
     m2 /= n_vis
     between = (max(q0 / n_vis - m0 * m0, 0.0) + max(q1 / n_vis - m1 * m1, 0.0) + max(q2 / n_vis - m2 * m2, 0.0)) / nch
-    return math.sqrt(between) > thr + kappa * math.sqrt(within / n_vis)
+    # the spread of n_vis noisy means, each of variance sigma^2 noise2_c, has an expected square of
+    # (n_vis - 1) / n_vis times their mean variance
+    noise = sigma * math.sqrt(noise2 / n_vis * (n_vis - 1) / n_vis)
+    return math.sqrt(between) > thr + z_noise * noise + kappa * math.sqrt(within / n_vis)
 
 
 @njit(cache=True)
 def _voxel_inconsistent(x, y, z, h, axis, direction, centres, active, n_active, R, t, intr, size, images, marks, scale,
-                        thr, kappa, min_views):
-    return _inconsistent(x, y, z, axis, direction, centres, active, n_active, R, t, intr, size, images, marks, 0.5 * h,
-                         scale, thr, kappa, min_views)
+                        rule, min_views):
+    """Inconsistent at the voxel's own footprint (texture) or over the wider patch (shading: its mean
+    has less noise). ``rule``: (footprint threshold, kappa, noise sigma, patch threshold, patch noise
+    deviations, patch half-size px)."""
+    if _inconsistent(x, y, z, axis, direction, centres, active, n_active, R, t, intr, size, images, marks, 0.5 * h,
+                     scale, rule[0], rule[1], min_views, rule[2], 0.0, 0.5):
+        return True
+    return rule[5] > 0.5 and _inconsistent(x, y, z, axis, direction, centres, active, n_active, R, t, intr, size, images,
+                                           marks, 0.5 * h, scale, rule[3], rule[1], min_views, rule[2], rule[4], rule[5])
 
 
 @njit(cache=True)
 def _test_plane(occ, origin, h, axis, direction, p, centres, active, n_active, R, t, intr, size, images, marks, scale,
-                thr, kappa, min_views, flags):
+                rule, min_views, flags):
     nq, nr = flags.shape
     for q in range(nq):
         for r in range(nr):
@@ -270,7 +305,7 @@ def _test_plane(occ, origin, h, axis, direction, p, centres, active, n_active, R
             if occ[i, j, k] == 0 or not _surface(occ, i, j, k):
                 continue
             if _voxel_inconsistent(origin[0] + i * h, origin[1] + j * h, origin[2] + k * h, h, axis, direction, centres,
-                                   active, n_active, R, t, intr, size, images, marks, scale, thr, kappa, min_views):
+                                   active, n_active, R, t, intr, size, images, marks, scale, rule, min_views):
                 flags[q, r] = 1
 
 
@@ -286,7 +321,7 @@ def _mark_plane(occ, origin, h, axis, direction, p, centres, active, n_active, R
                 c = active[a]
                 if not _dominant(c, x, y, z, centres, axis, direction, 0.9 * DOMINANCE):
                     continue
-                ok, u0, u1, v0, v1 = _footprint(c, x, y, z, R, t, intr, size, 0.5 * h, scale)
+                ok, u0, u1, v0, v1 = _footprint(c, x, y, z, R, t, intr, size, 0.5 * h, scale, 0.5)
                 if ok:
                     # pixels whose centre the voxel covers: marking every pixel it touches would
                     # grow each occluder by a pixel and close off concavities
@@ -296,7 +331,7 @@ def _mark_plane(occ, origin, h, axis, direction, p, centres, active, n_active, R
 
 
 @njit(cache=True)
-def _sweep(occ, origin, h, axis, direction, R, t, intr, size, centres, images, marks, scale, thr, kappa, min_views):
+def _sweep(occ, origin, h, axis, direction, R, t, intr, size, centres, images, marks, scale, rule, min_views):
     """One plane sweep along ``axis`` (``direction`` +1 or -1); returns the number of voxels removed."""
     n = occ.shape
     nq, nr = n[(axis + 1) % 3], n[(axis + 2) % 3]
@@ -318,7 +353,7 @@ def _sweep(occ, origin, h, axis, direction, R, t, intr, size, centres, images, m
             continue
         while n_active >= min_views:
             _test_plane(occ, origin, h, axis, direction, p, centres, active, n_active, R, t, intr, size, images, marks,
-                        scale, thr, kappa, min_views, flags)
+                        scale, rule, min_views, flags)
             count = 0
             for q in range(nq):
                 for r in range(nr):
@@ -358,12 +393,14 @@ def space_carve(cameras: list[PinholeCamera], images: list[np.ndarray], hull: Vi
     h = options.voxel_mm or 1.5 * pixel_footprint_mm(cameras, 0.5 * (lo + hi))
     occ, origin = hull.occupancy(h)
     occ = np.ascontiguousarray(occ.astype(np.uint8))
+    sils = silhouettes or [None] * len(chans)
+    sigma = float(np.median([noise_level(np.moveaxis(c, 0, -1), s) for c, s in zip(chans, sils)]))
     if options.threshold is not None:
         thr = float(options.threshold)
     else:
-        sils = silhouettes or [None] * len(chans)
-        thr = 3.0 * float(np.median([noise_level(np.moveaxis(c, 0, -1), s) for c, s in zip(chans, sils)]))
-        thr = max(thr, MIN_THRESHOLD)
+        thr = max(3.0 * sigma, MIN_THRESHOLD)
+    rule = np.array([thr, options.kappa, sigma, options.patch_threshold, options.noise_sigmas, options.patch_px],
+                    np.float64)
     a = stack(cameras)
     hmax = max(c.height for c in cameras)
     wmax = max(c.width for c in cameras)
@@ -380,13 +417,13 @@ def space_carve(cameras: list[PinholeCamera], images: list[np.ndarray], hull: Vi
             if cancel is not None and cancel():
                 raise KeyboardInterrupt
             removed += _sweep(occ, origin, h, axis, direction, a.R, a.t, a.intrinsics, a.size, a.centres, imgs, marks,
-                              options.footprint_scale, thr, options.kappa, options.min_views)
+                              options.footprint_scale, rule, options.min_views)
             if progress is not None:
                 progress(p * len(sweeps) + s + 1, options.max_passes * len(sweeps))
         passes.append(removed)
         if removed <= options.converged_fraction * total0:
             break
-    return CarveResult(occ.astype(bool), origin, h, thr, passes, time.perf_counter() - start)
+    return CarveResult(occ.astype(bool), origin, h, thr, passes, time.perf_counter() - start, noise=sigma)
 
 
 def _smooth_mesh(occ: np.ndarray, origin: np.ndarray, h: float, slab: int = 48) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,8 @@ class CarveMatcherOptions:
     voxel_mm: float | None = None  # None: 1.5 pixel footprints at the matching size (volume.carve)
     threshold: float | None = None  # colour spread 0..1 always allowed; None: from the images' noise
     kappa: float = 1.0
+    patch_px: float = 2.5  # the shading test's patch half-size (volume.carve); 0.5: footprint test only
+    noise_sigmas: float = 3.0
     min_views: int = 2
     max_passes: int = 6
     # below fusion's override_confidence (a carved pixel never vetoes stereo) and above its
@@ -43,7 +45,8 @@ class CarveMatcherOptions:
     def validate(self) -> "CarveMatcherOptions":
         check_fields(self)
         positive(self, "voxel_mm", "threshold", "max_passes")
-        at_least(self, 0, "kappa")
+        at_least(self, 0, "kappa", "noise_sigmas")
+        at_least(self, 0.5, "patch_px")
         at_least(self, 2, "min_views")
         within(self, "confidence", 0.0, 1.0)
         require(self.confidence > 0, "confidence", "above 0 (0 is 'no depth')", self.confidence)
@@ -52,7 +55,8 @@ class CarveMatcherOptions:
 
     def carve_options(self) -> CarveOptions:
         return CarveOptions(voxel_mm=self.voxel_mm, threshold=self.threshold, kappa=self.kappa,
-                            min_views=self.min_views, max_passes=self.max_passes)
+                            patch_px=self.patch_px, noise_sigmas=self.noise_sigmas, min_views=self.min_views,
+                            max_passes=self.max_passes)
 
 
 def _hull(ws: DenseWorkspace):
