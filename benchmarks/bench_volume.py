@@ -357,7 +357,7 @@ def bench_textureless(width: int, voxel: float, size: int) -> None:
             st = run_carve(ws_path, CarveMatcherOptions(voxel_mm=voxel, max_image_size=size))
         row(f"textureless: carving at {voxel} mm voxels", f"{clk}",
             f"{st['voxels'] / 1e6:.1f} M voxels left; removed per pass {st['removed_per_pass']}; "
-            f"threshold {st['threshold'] * 255:.2f} DN")
+            f"footprint threshold {st['threshold'] * 255:.2f} DN; patch test from the noise {st['noise'] * 255:.2f} DN")
         fusion = FusionOptions(max_image_size=size)
         for label, matchers in (("PatchMatch alone", ("patchmatch",)), ("carving alone", ("carve",)),
                                 ("PatchMatch + carving", ("patchmatch", "carve"))):
