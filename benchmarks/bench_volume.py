@@ -354,7 +354,8 @@ def bench_textureless(width: int, voxel: float, size: int) -> None:
         row("textureless: hull alone, true surface within 1 mm", f"{rec:.1f} %", f"precision {prec:.1f} %")
         _patch_match_rows("textureless", "with hull bounds", ws_path, gt_mesh, PatchMatchOptions(max_image_size=size))
         with Clock() as clk:
-            st = run_carve(ws_path, CarveMatcherOptions(voxel_mm=voxel, max_image_size=size))
+            # the rendered cameras record the same radiance: the shading (patch) test may run
+            st = run_carve(ws_path, CarveMatcherOptions(voxel_mm=voxel, max_image_size=size, patch_px=2.5))
         row(f"textureless: carving at {voxel} mm voxels", f"{clk}",
             f"{st['voxels'] / 1e6:.1f} M voxels left; removed per pass {st['removed_per_pass']}; "
             f"footprint threshold {st['threshold'] * 255:.2f} DN; patch test from the noise {st['noise'] * 255:.2f} DN")

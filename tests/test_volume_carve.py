@@ -57,7 +57,7 @@ def test_carving_a_shaded_textureless_sphere_recovers_it_within_a_voxel():
     hull = visual_hull(cams, loose, np.full(3, -50.0), np.full(3, 50.0), HullOptions(voxel_mm=1.0))
     hv, _ = hull.mesh()
     assert np.percentile(scene.distance(hv), 90) > 5.0
-    result = space_carve(cams, images, hull, CarveOptions(voxel_mm=1.0), silhouettes=sils)
+    result = space_carve(cams, images, hull, CarveOptions(voxel_mm=1.0, patch_px=2.5), silhouettes=sils)
     verts, _ = result.mesh()
     d = scene.distance(verts)
     assert (d <= result.voxel_mm).mean() >= 0.95
@@ -66,7 +66,7 @@ def test_carving_a_shaded_textureless_sphere_recovers_it_within_a_voxel():
     removed = result.origin + np.argwhere(before & ~result.occupancy) * result.voxel_mm
     assert scene.inside(removed, margin=result.voxel_mm).mean() < 1e-3  # not carved through
     # the voxel's own footprint alone leaves a bulge: the shading is below its threshold
-    alone = space_carve(cams, images, hull, CarveOptions(voxel_mm=1.0, patch_px=0.5), silhouettes=sils)
+    alone = space_carve(cams, images, hull, CarveOptions(voxel_mm=1.0), silhouettes=sils)
     assert (scene.distance(alone.mesh()[0]) <= alone.voxel_mm).mean() < 0.95
 
 

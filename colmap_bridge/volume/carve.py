@@ -17,8 +17,8 @@ to the texture's local contrast); the default threshold is three times the image
 measured on the subject (Immerkaer's estimator, made robust with a median), and at least 2 % of
 full scale. That test cannot see smooth shading: on a matte surface of uniform colour under lamps
 fixed in the world a voxel d mm off the surface sees points whose shading differs by a few grey
-levels per millimetre, under one pixel's noise and the 2 %. So the same test runs again over a
-square patch of at least ``patch_px`` pixels either side: its mean's noise is the pixel's over
+levels per millimetre, under one pixel's noise and the 2 %. So, when asked (``patch_px`` above
+0.5), the same test runs again over a square patch of at least ``patch_px`` pixels either side: its mean's noise is the pixel's over
 the square root of its pixel count, and the spread allowed is ``noise_sigmas`` deviations of that
 (from the measured noise, not an absolute) plus ``kappa`` times the patches' inner spread (which
 keeps texture and contours, where the patch means differ anyway, to the first test).
@@ -62,9 +62,12 @@ class CarveOptions:
     max_passes: int = 6
     converged_fraction: float = 1e-4  # stop when a pass removes fewer than this share of the voxels
     footprint_scale: float = 1.2  # footprint half-size over half the voxel's projected size
-    # the second test's patch: least half-size (pixels; 0.5 turns the test off). 2.5 (5 x 5): the
-    # mean's noise a fifth of a pixel's; wider patches gain little and reach over more contours
-    patch_px: float = 2.5
+    # the second test's patch: least half-size (pixels; 0.5, the default, turns the test off). 2.5
+    # (5 x 5): the mean's noise a fifth of a pixel's. Off by default: it assumes the cameras record
+    # the same radiance to within their noise; on the dino's photographs (0.5 mm voxels) it ran
+    # away into the object (foreground covered 53 % against 87 %), so it is for captures whose
+    # cameras are radiometrically matched (bench_volume's textureless variant)
+    patch_px: float = 0.5
     noise_sigmas: float = 3.0  # patch test: deviations of the patch means' noise allowed
     patch_threshold: float = 0.0  # patch test: spread always allowed on top (0..1 of full scale)
 

@@ -33,7 +33,7 @@ class CarveMatcherOptions:
     voxel_mm: float | None = None  # None: 1.5 pixel footprints at the matching size (volume.carve)
     threshold: float | None = None  # colour spread 0..1 always allowed; None: from the images' noise
     kappa: float = 1.0
-    patch_px: float = 2.5  # the shading test's patch half-size (volume.carve); 0.5: footprint test only
+    patch_px: float = 0.5  # the shading test's patch half-size (volume.carve); 0.5: off (footprint test only)
     noise_sigmas: float = 3.0
     min_views: int = 2
     max_passes: int = 6
