@@ -12,7 +12,7 @@ import heapq
 import numpy as np
 from numba import njit, prange
 
-from ..kernel import spread_step
+from ..kernel import FAST, spread_step
 
 NOT_SEEN = 1  # cross-pair status: the other pair cannot see the point (outside, occluded, no match)
 CONSISTENT = 2
@@ -52,7 +52,7 @@ def _support(u, v, r2, da, db, wk):
     return 1.0 / (q * q * (1.0 + (u * u + v * v) / r2))
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FAST)
 def ncc_at(A, B, vA, vB, x, y, s, sx, sy, n, step, min_std, bg, wk=0.0):
     """NCC of the reference patch at (x, y) with the target patch at (x, y - s), warped by the
     disparity gradient (sx, sy) across the patch (linear interpolation along the column).
@@ -147,12 +147,16 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
     """Best of the disparities guess + k (|k| <= search, following the slope two more steps if
     the best is at the end), refined by a parabola; patches warped by (sx, sy).
     Returns (disparity, ncc)."""
+    # every correlation is taken once: the parabola's neighbours are usually among those searched
+    pad = search + 3
+    scores = np.full(2 * pad + 1, np.nan)
     lo = -search
     hi = search
     best = -3.0
     kb = lo
     for k in range(lo, hi + 1):
         v = ncc_at(A, B, vA, vB, x, y, guess + k, sx, sy, n, step, min_std, bg, wk)
+        scores[k + pad] = v
         if v > best:
             best = v
             kb = k
@@ -160,6 +164,7 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
         if kb == lo:
             lo -= 1
             v = ncc_at(A, B, vA, vB, x, y, guess + lo, sx, sy, n, step, min_std, bg, wk)
+            scores[lo + pad] = v
             if v > best:
                 best = v
                 kb = lo
@@ -168,6 +173,7 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
         elif kb == hi:
             hi += 1
             v = ncc_at(A, B, vA, vB, x, y, guess + hi, sx, sy, n, step, min_std, bg, wk)
+            scores[hi + pad] = v
             if v > best:
                 best = v
                 kb = hi
@@ -177,8 +183,12 @@ def match_near(A, B, vA, vB, x, y, guess, sx, sy, search, n, step, min_std, bg, 
             break
     if best < -1.0:
         return np.nan, -2.0
-    cm = ncc_at(A, B, vA, vB, x, y, guess + kb - 1, sx, sy, n, step, min_std, bg, wk)
-    cp = ncc_at(A, B, vA, vB, x, y, guess + kb + 1, sx, sy, n, step, min_std, bg, wk)
+    cm = scores[kb - 1 + pad]
+    if cm != cm:
+        cm = ncc_at(A, B, vA, vB, x, y, guess + kb - 1, sx, sy, n, step, min_std, bg, wk)
+    cp = scores[kb + 1 + pad]
+    if cp != cp:
+        cp = ncc_at(A, B, vA, vB, x, y, guess + kb + 1, sx, sy, n, step, min_std, bg, wk)
     if cm < -1.0 or cp < -1.0:
         return guess + kb, best
     return guess + kb + _parabola(cm, best, cp), best
@@ -206,38 +216,34 @@ def _lerp_col(img, x, yf):
     return img[y0, x] * (1.0 - t) + img[y0 + 1, x] * t
 
 
-@njit(cache=True)
-def _solve5(M, r):
-    """Gaussian elimination with partial pivoting for the 5x5 normal equations."""
-    a = M.copy()
-    b = r.copy()
+@njit(cache=True, fastmath=FAST)
+def _solve5(M):
+    """Gaussian elimination with partial pivoting of the 5x5 normal equations augmented by their
+    right-hand side (M[:, 5]), in place; the solution goes to M[:, 5]."""
     for c in range(5):
         p = c
         for i in range(c + 1, 5):
-            if abs(a[i, c]) > abs(a[p, c]):
+            if abs(M[i, c]) > abs(M[p, c]):
                 p = i
-        if abs(a[p, c]) < 1e-12:
+        if abs(M[p, c]) < 1e-12:
             return False
         if p != c:
-            for j in range(5):
-                a[c, j], a[p, j] = a[p, j], a[c, j]
-            b[c], b[p] = b[p], b[c]
+            for j in range(c, 6):
+                M[c, j], M[p, j] = M[p, j], M[c, j]
         for i in range(c + 1, 5):
-            f = a[i, c] / a[c, c]
-            for j in range(c, 5):
-                a[i, j] -= f * a[c, j]
-            b[i] -= f * b[c]
+            f = M[i, c] / M[c, c]
+            for j in range(c, 6):
+                M[i, j] -= f * M[c, j]
     for c in range(4, -1, -1):
-        acc = b[c]
+        acc = M[c, 5]
         for j in range(c + 1, 5):
-            acc -= a[c, j] * b[j]
-        b[c] = acc / a[c, c]
-    r[:] = b
+            acc -= M[c, j] * M[j, 5]
+        M[c, 5] = acc / M[c, c]
     return True
 
 
-@njit(cache=True)
-def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=0.0):
+@njit(cache=True, fastmath=FAST)
+def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=0.0, final=True):
     """Gauss-Newton fit of the target patch to the reference one.
 
     Unknowns: disparity s, its gradients (sx, sy) across the patch, gain and offset. ``out``
@@ -246,6 +252,15 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
     samples (<= bg) were left out. Returns False when the fit leaves the image or diverges.
     With ``wk`` > 0 the fit is weighted by the samples' support (_support, the target's centre
     taken at the current disparity) and chi2_raw is the weighted mean square times the patch size.
+    ``final`` False: only the warp is wanted (out[4], out[5] are nan), and the pass at the final
+    warp that measures the residual and the correlation is left out.
+
+    One pass over the patch per iteration, plus one at the final warp: the Jacobian of a sample is
+    (-gain gy, -gain gy u, -gain gy v, b, 1), so the normal equations and the gradient are sums of
+    gy^2, gy b, gy, gy a against 1, u, v (and their products), gained afterwards, and the patch
+    moments. Those sums do not need the gain or offset, so the first pass also gives the starting
+    gain and offset (from its moments), and the sums over u are taken per patch row, whose v is
+    one number.
     """
     h, w = B.shape
     if not _inside(vA, x, y):
@@ -254,13 +269,12 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
     r2 = float(n * step) ** 2 + 1.0
     ca = A[y, x]
     s, sx, sy = s0, sx0, sy0
-    M = np.zeros((5, 5))
-    g = np.zeros(5)
-    # gain and offset start from the patches' moments at the starting warp
+    M = np.empty((5, 6))  # normal equations | gradient
     gain = 1.0
     off = 0.0
-    for it in range(iterations + 2):
-        last = it == iterations + 1  # residual and correlation at the final warp
+    sw = sa = saa = sb = sbb = sab = 0.0
+    for it in range(iterations + (1 if final else 0)):
+        last = it == iterations  # moments (residual, correlation) at the final warp only
         cb = _centre_b(B, vB, x, y - s) if wk > 0.0 else 0.0
         if cb != cb:
             cb = 0.0
@@ -273,47 +287,88 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
         sb = 0.0
         sbb = 0.0
         sab = 0.0
-        rr = 0.0
         m = 0
-        M[:, :] = 0.0
-        g[:] = 0.0
+        # sums of w gy^2 (k: 1, u, v, uu, uv, vv), w gy b (e), w gy (t), w gy a (d) (1, u, v)
+        k0 = k1 = k2 = k11 = k12 = k22 = 0.0
+        e0 = e1 = e2 = 0.0
+        t0 = t1 = t2 = 0.0
+        d0 = d1 = d2 = 0.0
         for j in range(-n, n + 1):
-            v = j * step
-            ya = y + v
+            v = float(j * step)
+            ya = y + j * step
+            if ya < 0 or ya >= h:
+                continue
+            base = ya - s - sy * v
+            # unsigned indices (all checked >= 0): numba then leaves out the negative-index wrap
+            yu = np.uint64(ya)
+            rk = rku = rkuu = 0.0
+            re = reu = 0.0
+            rt = rtu = 0.0
+            rd = rdu = 0.0
             for i in range(-n, n + 1):
-                u = i * step
-                xa = x + u
-                if not _sample_ok(vA, xa, ya):
+                xa = x + i * step
+                if xa < 0 or xa >= w:
                     continue
-                yb = ya - (s + sx * u + sy * v)
-                if yb < 0.0 or yb >= h - 1 or not vB[int(yb), xa]:
+                xu = np.uint64(xa)
+                if not vA[yu, xu]:
                     continue
-                a = A[ya, xa]
-                b = _lerp_col(B, xa, yb)
+                u = float(i * step)
+                yb = base - sx * u
+                if yb < 0.0 or yb >= h - 1:
+                    continue
+                y0 = int(yb)
+                y0u = np.uint64(y0)
+                if not vB[y0u, xu]:
+                    continue
+                t = yb - y0
+                a = A[yu, xu]
+                b = B[y0u, xu] * (1.0 - t) + B[y0u + np.uint64(1), xu] * t
                 if a <= bg or b <= bg:
                     continue
                 m += 1
                 wt = _support(u, v, r2, a - ca, kb * (b - cb), wk)
+                wa = wt * a
+                wb = wt * b
                 sw += wt
-                sa += wt * a
-                saa += wt * a * a
-                sb += wt * b
-                sbb += wt * b * b
-                sab += wt * a * b
-                if it == 0:
-                    continue
-                r = a - gain * b - off
+                sa += wa
+                saa += wa * a
+                sb += wb
+                sbb += wb * b
+                sab += wa * b
                 if last:
-                    rr += wt * r * r
                     continue
-                gy = _lerp_col(Bgy, xa, yb)
-                # d(gain*b + off)/d(s, sx, sy, gain, off); b moves against the disparity
-                j0 = -gain * gy
-                jac = (j0, j0 * u, j0 * v, b, 1.0)
-                for p in range(5):
-                    g[p] += wt * jac[p] * r
-                    for q in range(p, 5):
-                        M[p, q] += wt * jac[p] * jac[q]
+                gy = Bgy[y0u, xu] * (1.0 - t) + Bgy[y0u + np.uint64(1), xu] * t
+                wg = wt * gy
+                wgg = wg * gy
+                wggu = wgg * u
+                rk += wgg
+                rku += wggu
+                rkuu += wggu * u
+                wgb = wg * b
+                re += wgb
+                reu += wgb * u
+                rt += wg
+                rtu += wg * u
+                wga = wg * a
+                rd += wga
+                rdu += wga * u
+            if last:
+                continue
+            k0 += rk
+            k1 += rku
+            k2 += v * rk
+            k11 += rkuu
+            k12 += v * rku
+            k22 += v * v * rk
+            e0 += re
+            e1 += reu
+            e2 += v * re
+            t0 += rt
+            t1 += rtu
+            t2 += v * rt
+            d0 += rd
+            d1 += rdu
+            d2 += v * rd
         if 2 * m < full:
             return False
         va = saa - sa * sa / sw
@@ -321,28 +376,60 @@ def lsm(A, B, Bgy, vA, vB, x, y, s0, sx0, sy0, n, step, iterations, bg, out, wk=
         if va <= 0.0 or vb <= 0.0:
             return False
         if it == 0:
+            # gain and offset start from the patches' moments at the starting warp
             gain = np.sqrt(va / vb)
             off = (sa - gain * sb) / sw
-            continue
         if last:
             break
+        gg = gain * gain
+        M[0, 0] = gg * k0
+        M[0, 1] = gg * k1
+        M[0, 2] = gg * k2
+        M[1, 1] = gg * k11
+        M[1, 2] = gg * k12
+        M[2, 2] = gg * k22
+        M[0, 3] = -gain * e0
+        M[1, 3] = -gain * e1
+        M[2, 3] = -gain * e2
+        M[0, 4] = -gain * t0
+        M[1, 4] = -gain * t1
+        M[2, 4] = -gain * t2
+        M[3, 3] = sbb
+        M[3, 4] = sb
+        M[4, 4] = sw
         for p in range(5):
             for q in range(p):
                 M[p, q] = M[q, p]
-        if not _solve5(M, g):
+        # the gradient sum w jac r, r = a - gain b - off
+        M[0, 5] = -gain * (d0 - gain * e0 - off * t0)
+        M[1, 5] = -gain * (d1 - gain * e1 - off * t1)
+        M[2, 5] = -gain * (d2 - gain * e2 - off * t2)
+        M[3, 5] = sab - gain * sbb - off * sb
+        M[4, 5] = sa - gain * sb - off * sw
+        if not _solve5(M):
             return False
-        s += g[0]
-        sx += g[1]
-        sy += g[2]
-        gain += g[3]
-        off += g[4]
+        s += M[0, 5]
+        sx += M[1, 5]
+        sy += M[2, 5]
+        gain += M[3, 5]
+        off += M[4, 5]
         if abs(s - s0) > 2.0 or abs(sx) > 2.0 or abs(sy) > 2.0 or gain <= 0.0:
             return False
+    if not final:
+        out[0] = s
+        out[1] = sx
+        out[2] = sy
+        out[3] = gain
+        out[4] = np.nan
+        out[5] = np.nan
+        return True
+    # sum w r^2 at the final warp, from its moments
+    rr = saa - 2.0 * gain * sab - 2.0 * off * sa + gain * gain * sbb + 2.0 * gain * off * sb + off * off * sw
     out[0] = s
     out[1] = sx
     out[2] = sy
     out[3] = gain
-    out[4] = rr / (1.0 + gain * gain) * full / sw
+    out[4] = max(rr, 0.0) / (1.0 + gain * gain) * full / sw
     out[5] = (sab - sa * sb / sw) / np.sqrt(va * vb)
     return True
 
@@ -517,7 +604,8 @@ def polish_all(A, B, Bgy, vA, vB, fit, n, step, iterations, bg, max_change, wk=0
             s = fit[y, x, 0]
             if not np.isfinite(s):
                 continue
-            if lsm(A, B, Bgy, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], n, step, iterations, bg, res, wk) \
+            # only the warp changes: the residual and correlation at the final warp are not needed
+            if lsm(A, B, Bgy, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], n, step, iterations, bg, res, wk, False) \
                     and abs(res[0] - s) <= max_change:
                 fit[y, x, 0] = res[0]
                 fit[y, x, 1] = res[1]
@@ -814,3 +902,132 @@ def invert_surface(disparity, max_step, out):
             if t1 <= t0 or not _continuous(disparity, x, y, max_step):
                 continue
             _cover(out, out, False, x, t0, t1, s0, s1, 0.0)
+
+
+@njit(cache=True, inline="always")
+def _nearest_pixel(u, v, h, w):
+    """The pixel cv2.remap's INTER_NEAREST reads for map point (u, v) (rounded half to even, as
+    its float maps are), -1 outside (its BORDER_CONSTANT)."""
+    xi = int(np.rint(u))
+    yi = int(np.rint(v))
+    if xi < 0 or yi < 0 or xi >= w or yi >= h:
+        return -1, -1
+    return xi, yi
+
+
+@njit(cache=True, parallel=True)
+def nearest(img, u, v, out):
+    """out[r, c] = img at the pixel nearest to (u, v)[r, c] (float32, as the maps hold it), nan
+    where that pixel is outside or not finite."""
+    h, w = img.shape
+    for r in prange(u.shape[0]):
+        for c in range(u.shape[1]):
+            xi, yi = _nearest_pixel(u[r, c], v[r, c], h, w)
+            out[r, c] = np.float32(img[yi, xi]) if xi >= 0 and np.isfinite(img[yi, xi]) else np.nan
+
+
+@njit(cache=True, parallel=True)
+def camera_fields(depth, normal_rect, confidence, u, v, rect_R, out_depth, out_normal, out_conf):
+    """A camera's maps from its sampled depth (camera z, nan = none) and the normal and confidence
+    of the rectified pixel nearest to each of its pixels (u, v): depth, normal (rotated into the
+    camera) and confidence (clipped to 0..1) where the depth is positive and the nearest pixel has
+    both a normal and a confidence, 0 elsewhere. The normal and confidence are taken at float32
+    precision, as the maps store them."""
+    h, w = confidence.shape
+    for r in prange(u.shape[0]):
+        for c in range(u.shape[1]):
+            out_depth[r, c] = 0.0
+            out_conf[r, c] = 0.0
+            out_normal[r, c, 0] = 0.0
+            out_normal[r, c, 1] = 0.0
+            out_normal[r, c, 2] = 0.0
+            d = depth[r, c]
+            if not (np.isfinite(d) and d > 0):
+                continue
+            xi, yi = _nearest_pixel(u[r, c], v[r, c], h, w)
+            if xi < 0:
+                continue
+            n0 = normal_rect[yi, xi, 0]
+            n1 = normal_rect[yi, xi, 1]
+            n2 = normal_rect[yi, xi, 2]
+            k = confidence[yi, xi]
+            if not (np.isfinite(n0) and np.isfinite(n1) and np.isfinite(n2) and np.isfinite(k)):
+                continue
+            n0 = np.float64(np.float32(n0))
+            n1 = np.float64(np.float32(n1))
+            n2 = np.float64(np.float32(n2))
+            k = np.float32(k)
+            out_depth[r, c] = d
+            for j in range(3):  # rectified -> camera: n @ rect_R
+                out_normal[r, c, j] = n0 * rect_R[0, j] + n1 * rect_R[1, j] + n2 * rect_R[2, j]
+            out_conf[r, c] = min(max(k, np.float32(0.0)), np.float32(1.0))
+
+
+@njit(cache=True, inline="always")
+def _fmin(a, b):
+    """np.fmin: the smaller, the other where one is nan."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a <= b else b
+
+
+@njit(cache=True, parallel=True)
+def skew_errors(fit, out):
+    """matcher.skew_error, compiled (the same arithmetic, bit for bit): per pixel the largest over
+    the two axes of the smallest distance of the fitted warp from the disparity map's central,
+    forward and backward differences; 0 where no axis has a neighbour."""
+    h, w = fit.shape[:2]
+    for y in prange(h):
+        for x in range(w):
+            s = fit[y, x, 0]
+            e = np.nan
+            for axis in range(2):
+                warp = fit[y, x, 1 + axis]
+                ahead = np.nan
+                behind = np.nan
+                if axis == 0:
+                    if x + 1 < w:
+                        ahead = fit[y, x + 1, 0] - s
+                    if x >= 1:
+                        behind = s - fit[y, x - 1, 0]
+                else:
+                    if y + 1 < h:
+                        ahead = fit[y + 1, x, 0] - s
+                    if y >= 1:
+                        behind = s - fit[y - 1, x, 0]
+                central = 0.5 * (ahead + behind)
+                err = _fmin(abs(warp - central), _fmin(abs(warp - ahead), abs(warp - behind)))
+                e = err if axis == 0 else -_fmin(-e, -err)  # np.fmax
+            out[y, x] = e if np.isfinite(e) else 0.0
+
+
+@njit(cache=True, parallel=True)
+def slopes(d, gx, gy):
+    """matcher._slopes, compiled (bit for bit): central differences of a disparity map along x and
+    y, one-sided where one neighbour is missing, 0 where both are."""
+    h, w = d.shape
+    for y in prange(h):
+        for x in range(w):
+            for axis in range(2):
+                ahead = np.nan
+                behind = np.nan
+                if axis == 0:
+                    if x + 1 < w:
+                        ahead = d[y, x + 1] - d[y, x]
+                    if x >= 1:
+                        behind = d[y, x] - d[y, x - 1]
+                else:
+                    if y + 1 < h:
+                        ahead = d[y + 1, x] - d[y, x]
+                    if y >= 1:
+                        behind = d[y, x] - d[y - 1, x]
+                both = 0.5 * (ahead + behind)
+                g = both if np.isfinite(both) else (ahead if np.isfinite(ahead) else behind)
+                if not np.isfinite(g):
+                    g = 0.0
+                if axis == 0:
+                    gx[y, x] = g
+                else:
+                    gy[y, x] = g
