@@ -24,6 +24,7 @@ from ...workspace.maps import map_path
 from ...errors import WorkspaceError
 from ...progress import Progress, Steps
 from . import kernels
+from .edges import compete_at_edges
 from .noise import noise_sigma, residual_sigma
 from .options import SeedGrowOptions
 from .outputs import KIND, camera_maps, rect_normals, write_camera_maps, write_pair_ply
@@ -263,10 +264,25 @@ def _forward_job(state: PairState, seeds) -> GrowJob:
                    np.ones(p.shape, np.bool_), seeds, state.noise)
 
 
-def _finish(state: PairState, fit: np.ndarray, options: SeedGrowOptions) -> None:
+def _edges(images, fit, level, levels, state: PairState, options: SeedGrowOptions, stat: str) -> np.ndarray:
+    """The grown fit with its pixels by depth edges decided between the surfaces either side
+    (edges.compete_at_edges; before the polish, which refits whichever surface won)."""
+    if options.edge_window <= 0:
+        return fit
+    fit, changed = compete_at_edges(*images, fit, level, levels, options.max_disparity_step, options.edge_window // 2,
+                                    options.background_level, state.noise)
+    state.stats[stat] = changed
+    return fit
+
+
+def _finish(state: PairState, fit: np.ndarray, options: SeedGrowOptions, level: np.ndarray | None = None,
+            levels: np.ndarray | None = None) -> None:
     """The polish fit of every grown pixel and the skew check: the pair's disparity, depth,
     confidence and chi-squared maps."""
     pair = state.pair
+    if level is not None:
+        fit = _edges((pair.ref_image, pair.tgt_image, state.ref_valid, state.tgt_valid), fit, level, levels, state,
+                     options, "edge_changed")
     if options.polish_diameter > 0:
         kernels.polish_all(pair.ref_image, pair.tgt_image, state.tgt_gy, state.ref_valid, state.tgt_valid, fit,
                            options.polish_diameter // 2, 1, options.polish_iterations, options.background_level, 0.5)
@@ -342,8 +358,12 @@ def _reverse_job(state: PairState, options: SeedGrowOptions, levels) -> tuple[Gr
     return job, inv
 
 
-def _reverse_result(state: PairState, job: GrowJob, inv: np.ndarray, grown: int, options: SeedGrowOptions) -> np.ndarray:
+def _reverse_result(state: PairState, job: GrowJob, inv: np.ndarray, grown: int, options: SeedGrowOptions,
+                    levels: np.ndarray | None = None) -> np.ndarray:
     band = job.allowed
+    if levels is not None:  # the reverse growth fattens as the forward one does: the same competition
+        job.fit = _edges(job.images[:2] + job.images[3:], job.fit, job.level, levels, state, options,
+                         "reverse_edge_changed")
     ok = band & np.isfinite(job.fit[..., 0]) & (skew_error(job.fit) <= options.maxskewerror)
     state.stats["reverse_band"] = int(band.sum())
     state.stats["reverse_grown"] = int(grown)
@@ -616,7 +636,7 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
             state.stats["grown"] = n
     with profile.part("polish, skew"):
         for state, job in zip(states, jobs):
-            _finish(state, job.fit, options)
+            _finish(state, job.fit, options, job.level, levels)
     for state in states:
         state.stats["grow_s"] = (time.perf_counter() - t) / len(states)
     on_stage("checks")
@@ -625,7 +645,7 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
         with profile.part("reverse band growth"):
             prepared = [_reverse_job(st, options, levels) for st in states]
             counts = grow_jobs([job for job, _ in prepared], options, levels, cancel, flag)
-            reverse = [_reverse_result(st, job, inv, n, options) for st, (job, inv), n in zip(states, prepared, counts)]
+            reverse = [_reverse_result(st, job, inv, n, options, levels) for st, (job, inv), n in zip(states, prepared, counts)]
         with profile.part("left-right check"):
             for state, back in zip(states, reverse):
                 _left_right(state, back, options)

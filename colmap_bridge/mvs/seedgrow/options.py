@@ -99,6 +99,9 @@ class SeedGrowOptions:
     # half size) but on the face rig's smooth skin they select too few samples (coverage -2.6
     # points); 24 leaves the face rig as it was and adds density on the cones pair.
     support_contrast: float = 24.0
+    # (ours) pixels by a depth edge of the grown map decide between the surfaces on either side
+    # of it with a window this wide (px; 0 = off): edges.py
+    edge_window: int = 5
 
     def seed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(lower, upper) corners of the seed volume (world mm), or None: no box (the default)."""
@@ -126,7 +129,7 @@ class SeedGrowOptions:
             within(self, name, -1.0, 1.0)
         at_least(self, 0, "seed_pixel_step", "grow_search", "grow_tile", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
                  "polish_iterations", "median_max_diff", "pixelnoise", "left_right_max_diff", "median_min_disparity",
-                 "occlusion_margin", "support_contrast")
+                 "occlusion_margin", "support_contrast", "edge_window")
         image_size(self)
         return self
 
