@@ -28,13 +28,16 @@ def horizontal(cones):
 
 
 def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
-    """Measured at half size (defaults, with the patches' support weights): 0.930 of the
-    non-occluded pixels, 1.8 % more than 2 px off (plain patches: 0.910 at 1.8 %; SGBM 5x5: 0.91
-    at 2.3-2.7 %). The bounds sit a little below (0.925, 2.0 %), to catch a regression."""
+    """Measured at half size (defaults, with the patches' support weights and the competition at
+    depth edges): 0.925 of the non-occluded pixels, 1.2 % more than 2 px off (without the
+    competition 0.930 at 1.8 %; plain patches: 0.910 at 1.8 %; SGBM 5x5: 0.91 at 2.3-2.7 %). The
+    bounds sit a little below (0.920, 1.4 %), to catch a regression: the density bound was 0.925
+    before the competition, which trades 0.005 of density at half size (none at full size) for
+    a third fewer wrong pixels; the bad-2 bound was 2.0 %."""
     ref, tgt, gt, nocc, d_range = cones
     disparity, state = horizontal
     density, bad = score(disparity, gt, nocc)
-    assert density >= 0.925 and bad <= 0.020, (density, bad, state.stats)
+    assert density >= 0.920 and bad <= 0.014, (density, bad, state.stats)
     # the checks in the matcher remove what they are for: the left-right check acts, and turning
     # it off leaves more wrong pixels
     assert state.stats["left_right_removed"] > 0
@@ -56,6 +59,24 @@ def test_each_post_check_removes_mostly_what_the_growth_got_wrong(cones, horizon
     for name in ("skew", "left-right", "median"):
         n, w = scores[name]
         assert n > 0 and w / n >= 4 * base, (name, n, w, base)
+
+
+def test_competition_at_depth_edges_returns_fattened_pixels_to_their_surface(cones, horizontal):
+    """Growth spills the nearer surface over depth edges by up to a patch radius, in both
+    matching directions alike (the left-right check cannot see it). The competition at the
+    edges gives those pixels back to the surface across the edge: the grown map, before any
+    check, has fewer wrong pixels at the same density, and so has the final one. Measured at
+    half size: grown 2.9 % -> 2.3 % wrong, final 1.8 % -> 1.2 % at density 0.930 -> 0.925."""
+    ref, tgt, gt, nocc, d_range = cones
+    _, state = horizontal
+    off, off_state = seedgrow_disparity(ref, tgt, d_range, SeedGrowOptions(edge_window=0))
+    assert state.stats["edge_changed"] > 0 and state.stats["reverse_edge_changed"] > 0
+    grown, wrong = check_scores(ref, state, gt, nocc)["grown"]
+    grown_off, wrong_off = check_scores(ref, off_state, gt, nocc)["grown"]
+    assert abs(grown - grown_off) <= 0.001 * nocc.sum() and wrong <= 0.85 * wrong_off, (grown, wrong, grown_off, wrong_off)
+    density, bad = score(horizontal[0], gt, nocc)
+    off_density, off_bad = score(off, gt, nocc)
+    assert bad <= 0.8 * off_bad and density >= off_density - 0.01, (density, bad, off_density, off_bad)
 
 
 def test_support_weights_match_more_of_the_pixels_by_depth_edges(cones, horizontal):
