@@ -48,8 +48,9 @@ def test_cones_density_and_bad2_against_ground_truth(cones, horizontal):
 def test_each_post_check_removes_mostly_what_the_growth_got_wrong(cones, horizontal):
     """Each of the skew, left-right and median checks removes pixels, and what it removes is off
     by > 2 px far more often than the grown map's pixels are. Measured at half size over the
-    non-occluded pixels: grown 0.980 density, 2.9 % wrong; skew removes 1002 px (22 % wrong),
-    left-right 577 (24 %), median 201 (22 %): each 7-8 times the grown map's rate (4 asserted).
+    non-occluded pixels (with the competition at depth edges): grown 0.980 density, 2.3 % wrong;
+    skew removes 1123 px (20 % wrong), left-right 600 (22 %), median 241 (22 %): each about 9
+    times the grown map's rate (4 asserted; before the competition: 2.9 % grown, 22-24 % removed).
     The grown map also bounds what any check can reach: its density before checks."""
     ref, tgt, gt, nocc, d_range = cones
     _, state = horizontal

@@ -100,7 +100,11 @@ class SeedGrowOptions:
     # points); 24 leaves the face rig as it was and adds density on the cones pair.
     support_contrast: float = 24.0
     # (ours) pixels by a depth edge of the grown map decide between the surfaces on either side
-    # of it with a window this wide (px; 0 = off): edges.py
+    # of it, each judged by its best window of this width that contains the pixel (px; 0 = off;
+    # edges.py): growth's wide patch spills the nearer surface over the edge, a window this small
+    # straddles it by a pixel or two. Measured on the cones pair (full size): bad-2 0.015 -> 0.010
+    # at the same density; 3 and 7 did worse at half size; face rig: accuracy the same, coverage
+    # 96.2 -> 96.1 % on one pair, 95.4 on the other as before.
     edge_window: int = 5
 
     def seed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
