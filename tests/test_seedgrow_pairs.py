@@ -74,7 +74,8 @@ def test_competition_at_depth_edges_returns_fattened_pixels_to_their_surface(con
     assert state.stats["edge_changed"] > 0 and state.stats["reverse_edge_changed"] > 0
     grown, wrong = check_scores(ref, state, gt, nocc)["grown"]
     grown_off, wrong_off = check_scores(ref, off_state, gt, nocc)["grown"]
-    assert abs(grown - grown_off) <= 0.001 * nocc.sum() and wrong <= 0.85 * wrong_off, (grown, wrong, grown_off, wrong_off)
+    assert abs(grown - grown_off) <= 0.001 * nocc.sum() and wrong <= 0.85 * wrong_off, \
+        (grown, wrong, grown_off, wrong_off)
     density, bad = score(horizontal[0], gt, nocc)
     off_density, off_bad = score(off, gt, nocc)
     assert bad <= 0.8 * off_bad and density >= off_density - 0.01, (density, bad, off_density, off_bad)

@@ -645,7 +645,8 @@ def match_frame(views: WorkspaceViews, frame: str, options: SeedGrowOptions = Se
         with profile.part("reverse band growth"):
             prepared = [_reverse_job(st, options, levels) for st in states]
             counts = grow_jobs([job for job, _ in prepared], options, levels, cancel, flag)
-            reverse = [_reverse_result(st, job, inv, n, options, levels) for st, (job, inv), n in zip(states, prepared, counts)]
+            reverse = [_reverse_result(st, job, inv, n, options, levels)
+                       for st, (job, inv), n in zip(states, prepared, counts)]
         with profile.part("left-right check"):
             for state, back in zip(states, reverse):
                 _left_right(state, back, options)
