@@ -42,54 +42,13 @@ def jump_pixels(disparity: np.ndarray, max_step: float) -> np.ndarray:
     return edge
 
 
-@njit(cache=True, inline="always")
-def _window_cost(A, B, vA, vB, x, y, s, sx, sy, gain, r, bg):
-    """Mean squared residual over the (2r+1)^2 window centred at (x, y) of the plane hypothesis
-    s + sx*u + sy*v, after each view's window mean is removed (offset) and the target scaled by
-    ``gain``; inf when fewer than half the samples are usable."""
-    h = B.shape[0]
-    sa = 0.0
-    sb = 0.0
-    saa = 0.0
-    sbb = 0.0
-    sab = 0.0
-    m = 0
-    for v in range(-r, r + 1):
-        ya = y + v
-        for u in range(-r, r + 1):
-            xa = x + u
-            if not (0 <= xa < A.shape[1] and 0 <= ya < A.shape[0]) or not vA[ya, xa]:
-                continue
-            yb = ya - (s + sx * u + sy * v)
-            if yb < 0.0 or yb >= h - 1:
-                continue
-            y0 = int(yb)
-            if not vB[y0, xa] or not vB[y0 + 1, xa]:
-                continue
-            t = yb - y0
-            a = A[ya, xa]
-            b = B[y0, xa] * (1.0 - t) + B[y0 + 1, xa] * t
-            if a <= bg or b <= bg:
-                continue
-            m += 1
-            sa += a
-            sb += b
-            saa += a * a
-            sbb += b * b
-            sab += a * b
-    if 2 * m < (2 * r + 1) ** 2:
-        return np.inf
-    ssd = (saa - sa * sa / m) - 2.0 * gain * (sab - sa * sb / m) + gain * gain * (sbb - sb * sb / m)
-    return ssd / m
-
-
 @njit(cache=True)
 def _shifted_cost(A, B, vA, vB, x, y, s, sx, sy, gain, r, bg, a, b, ok):
-    """The least mean squared residual of the plane hypothesis s + sx*u + sy*v over every
-    (2r+1)^2 window that contains (x, y) (shiftable windows), each window's means removed
-    (offset) and the target scaled by ``gain``; inf when no window has half its samples usable
-    (outside either image, or backdrop <= ``bg``). ``a``, ``b``, ``ok``: scratch arrays of
-    (4r+1)^2 samples."""
+    """(centred, least) mean squared residual of the plane hypothesis s + sx*u + sy*v over the
+    (2r+1)^2 window centred at (x, y) and over every such window that contains it (shiftable
+    windows), each window's means removed (offset) and the target scaled by ``gain``; inf for a
+    window without half its samples usable (outside either image, or backdrop <= ``bg``).
+    ``a``, ``b``, ``ok``: scratch arrays of (4r+1)^2 samples."""
     h = B.shape[0]
     R = 2 * r
     side = 2 * R + 1
@@ -116,6 +75,7 @@ def _shifted_cost(A, B, vA, vB, x, y, s, sx, sy, gain, r, bg, a, b, ok):
             b[k] = bv
             ok[k] = True
     best = np.inf
+    centre = np.inf
     full = (2 * r + 1) ** 2
     for oy in range(-r, r + 1):
         for ox in range(-r, r + 1):
@@ -139,9 +99,11 @@ def _shifted_cost(A, B, vA, vB, x, y, s, sx, sy, gain, r, bg, a, b, ok):
             if 2 * m < full:
                 continue
             ssd = (saa - sa * sa / m) - 2.0 * gain * (sab - sa * sb / m) + gain * gain * (sbb - sb * sb / m)
+            if ox == 0 and oy == 0:
+                centre = ssd / m
             if ssd / m < best:
                 best = ssd / m
-    return best
+    return centre, best
 
 
 @njit(cache=True, parallel=True)
@@ -186,10 +148,9 @@ def compete(A, B, vA, vB, fit, level, levels, edge, max_step, r, bg, limit, rati
             if best_lo < 0 and best_hi < 0:
                 continue
             g = fit[y, x, 3]
-            cost = _window_cost(A, B, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], g, r, bg)
-            if cost <= limit * (1.0 + g * g):
+            centre, cost = _shifted_cost(A, B, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], g, r, bg, sa_, sb_, ok_)
+            if centre <= limit * (1.0 + g * g):
                 continue
-            cost = _shifted_cost(A, B, vA, vB, x, y, s, fit[y, x, 1], fit[y, x, 2], g, r, bg, sa_, sb_, ok_)
             win = -1
             win_s = s
             for k in range(2):
@@ -200,7 +161,7 @@ def compete(A, B, vA, vB, fit, level, levels, edge, max_step, r, bg, limit, rati
                 qx = q - qy * w
                 pred = p_lo if k == 0 else p_hi
                 c = _shifted_cost(A, B, vA, vB, x, y, pred, fit[qy, qx, 1], fit[qy, qx, 2], fit[qy, qx, 3], r, bg,
-                                  sa_, sb_, ok_)
+                                  sa_, sb_, ok_)[1]
                 if c * ratio < cost:
                     cost, win, win_s = c * ratio, q, pred
             if win >= 0:
