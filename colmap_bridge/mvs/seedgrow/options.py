@@ -99,6 +99,13 @@ class SeedGrowOptions:
     # half size) but on the face rig's smooth skin they select too few samples (coverage -2.6
     # points); 24 leaves the face rig as it was and adds density on the cones pair.
     support_contrast: float = 24.0
+    # (ours) pixels by a depth edge of the grown map decide between the surfaces on either side
+    # of it, each judged by its best window of this width that contains the pixel (px; 0 = off;
+    # edges.py): growth's wide patch spills the nearer surface over the edge, a window this small
+    # straddles it by a pixel or two. Measured on the cones pair (full size): bad-2 0.015 -> 0.010
+    # at the same density; 3 and 7 did worse at half size; face rig: accuracy the same, coverage
+    # 96.2 -> 96.1 % on one pair, 95.4 on the other as before.
+    edge_window: int = 5
 
     def seed_box(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(lower, upper) corners of the seed volume (world mm), or None: no box (the default)."""
@@ -126,7 +133,7 @@ class SeedGrowOptions:
             within(self, name, -1.0, 1.0)
         at_least(self, 0, "seed_pixel_step", "grow_search", "grow_tile", "max_disparity_step", "background_level", "min_texture", "polish_diameter",
                  "polish_iterations", "median_max_diff", "pixelnoise", "left_right_max_diff", "median_min_disparity",
-                 "occlusion_margin", "support_contrast")
+                 "occlusion_margin", "support_contrast", "edge_window")
         image_size(self)
         return self
 
