@@ -22,7 +22,7 @@ from ..progress import Progress
 from .atlas import TexelSurface
 from .cameras import PinholeCamera
 from .fill import dilate, push_pull, push_pull_points
-from .image import bicubic, bilinear, erode_distance, laplacian_energy, photo_to_linear
+from .image import aperture_correct, bicubic, bilinear, erode_distance, laplacian_energy, photo_to_linear
 from .levelling import Gains, MeshLaplacian, fit_gains, scatter_to_vertices, smooth_field
 from .orientation import oriented_faces
 from .surface import face_normals, interpolate, vertex_normals
@@ -52,6 +52,9 @@ class BakeOptions:
     padding: int = 4  # texels of dilation beyond chart borders
     fill_cell_texels: float = 4.0  # voxel of the 3D push-pull that fills unseen texels, in texel sizes
     interpolation: str = "cubic"  # photo look-up: "cubic" (Catmull-Rom, keeps detail) or "linear"
+    # width of the area each photo pixel integrates light over, in pixels: its box blur is undone to
+    # second order where the detail stands above the noise (image.aperture_correct); 0: off
+    pixel_aperture: float = 1.0
     visibility: VisibilityOptions = field(default_factory=VisibilityOptions)
 
 
@@ -131,6 +134,9 @@ def sample_camera(depth_map: DepthMap, photo: np.ndarray, surface: TexelSurface,
         subject = np.isfinite(depth_map.depth)
         core = erode_distance(subject, options.silhouette_px) >= options.silhouette_px
         linear, _ = dilate(linear, core, options.silhouette_px + 1)
+    if options.pixel_aperture > 0:
+        core = erode_distance(np.isfinite(depth_map.depth), options.silhouette_px + 1) > options.silhouette_px
+        linear = aperture_correct(linear, core, options.pixel_aperture)
     grey = photo[..., :3].astype(np.float32).mean(axis=2) / (255.0 if photo.dtype == np.uint8 else 1.0)
     sharpness = laplacian_energy(grey, options.sharpness_radius_px).astype(np.float32)
     # colour and sharpness from one lookup of a 4-channel image: the gathers dominate
