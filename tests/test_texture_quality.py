@@ -96,3 +96,64 @@ def test_bake_of_a_generated_capture_through_the_import_meets_the_targets(captur
     # surface no camera truly sees that still took a photo's colour: grazing texels just inside the
     # silhouettes, wider in pixels at this size (measured 3.1 %; 1.1 % at half size)
     assert got["unseen_not_marked"] <= 0.04
+
+
+@pytest.fixture(scope="module")
+def smooth_scene():
+    """The sample's mesh and quarter-size texture cameras photographing a smooth albedo (no detail
+    finer than ~20 mm) with 3 DN of noise: the bake's error against the truth is the noise."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from blender_addon.texturing.atlas import rasterize_atlas
+    from tests.fixtures.texture_quality import render_photo, scaled_camera, true_visibility
+    from tests.fixtures.texture_scene import face_atlas, face_mesh, texture_cameras
+
+    v, f = face_mesh()
+    cams = [scaled_camera(c, 0.25) for c in texture_cameras()[0]]
+
+    def albedo(points, triangles=None, bary=None):
+        p = np.asarray(points, dtype=np.float64)
+        wave = 0.5 + 0.5 * np.sin(p[:, 0] / 23.0) * np.cos(p[:, 1] / 31.0)
+        return np.stack([0.30 + 0.15 * wave, 0.20 + 0.08 * wave, 0.15 + 0.05 * wave], axis=1)
+
+    photos = [render_photo(c, v, f, albedo, supersample=2, noise_dn=3.0, seed=10 + k) for k, c in enumerate(cams)]
+    atlas = replace(face_atlas(), resolution=512)
+    surface = rasterize_atlas(atlas, v, f)
+    truth = true_visibility(cams, v, f, surface.position, surface.triangle)
+    return v, f, cams, photos, surface, albedo(surface.position), truth
+
+
+def test_cameras_that_see_a_point_well_average_their_noise(smooth_scene):
+    """Where both texture cameras see the surface within 60 deg, the blend of the two is closer to
+    the truth than either camera baked alone: their noise is independent and averages (two equal
+    weights halve its variance, -3 dB)."""
+    import numpy as np
+
+    from blender_addon.texturing.bake import bake
+
+    v, f, cams, photos, surface, truth_colour, truth = smooth_scene
+    both = (truth.seen & (truth.cos >= 0.5)).all(axis=0)
+    assert both.sum() > 5000
+
+    def mse(cameras, pics, options=BakeOptions()):
+        image = bake(v, f, surface, cameras, pics, options).image.reshape(-1, 3)[surface.pixel]
+        from blender_addon.texturing.image import linear_to_srgb
+
+        return float(np.mean((linear_to_srgb(image[both]).astype(np.float64) - linear_to_srgb(truth_colour[both])) ** 2))
+
+    pair = mse(cams, photos)
+    alone = [mse([c], [p]) for c, p in zip(cams, photos)]
+    print(f"MSE over texels both see within 60 deg: blend {pair:.3g}, 1C alone {alone[0]:.3g}, 2C alone {alone[1]:.3g};"
+          f" gain {10 * np.log10(min(alone) / pair):.2f} dB")
+    # measured: gain 2.8 dB over the better camera (3 dB is the ideal for two equal weights)
+    assert pair <= 0.6 * min(alone)
+    # the angle and distance terms weigh only where there is detail above the noise: fixed
+    # cos^3 / z^2 weights favour one camera where both see well
+    fixed = mse(cams, photos, BakeOptions(adaptive_weights=False))
+    print(f"fixed weights: {fixed:.3g} ({10 * np.log10(min(alone) / fixed):.2f} dB)")
+    assert pair <= 0.9 * fixed, (pair, fixed)
+    # the photos' pixel-blur correction stays off where there is no detail above the noise
+    uncorrected = mse(cams, photos, BakeOptions(pixel_aperture=0.0))
+    assert pair <= 1.05 * uncorrected, (pair, uncorrected)

@@ -22,7 +22,7 @@ from ..progress import Progress
 from .atlas import TexelSurface
 from .cameras import PinholeCamera
 from .fill import dilate, push_pull, push_pull_points
-from .image import aperture_correct, bicubic, bilinear, erode_distance, laplacian_energy, photo_to_linear
+from .image import aperture_correct, bicubic, bilinear, detail_gain, erode_distance, laplacian_energy, photo_to_linear
 from .levelling import Gains, MeshLaplacian, fit_gains, scatter_to_vertices, smooth_field
 from .orientation import oriented_faces
 from .surface import face_normals, interpolate, vertex_normals
@@ -55,6 +55,9 @@ class BakeOptions:
     # width of the area each photo pixel integrates light over, in pixels: its box blur is undone to
     # second order where the detail stands above the noise (image.aperture_correct); 0: off
     pixel_aperture: float = 1.0
+    # the angle and distance terms weigh in proportion to the local detail above the noise (equal
+    # weights where the photos hold only noise: it averages); False: always cos^p (ref / z)^2
+    adaptive_weights: bool = True
     visibility: VisibilityOptions = field(default_factory=VisibilityOptions)
 
 
@@ -134,9 +137,10 @@ def sample_camera(depth_map: DepthMap, photo: np.ndarray, surface: TexelSurface,
         subject = np.isfinite(depth_map.depth)
         core = erode_distance(subject, options.silhouette_px) >= options.silhouette_px
         linear, _ = dilate(linear, core, options.silhouette_px + 1)
-    if options.pixel_aperture > 0:
-        core = erode_distance(np.isfinite(depth_map.depth), options.silhouette_px + 1) > options.silhouette_px
-        linear = aperture_correct(linear, core, options.pixel_aperture)
+    core = erode_distance(np.isfinite(depth_map.depth), options.silhouette_px + 1) > options.silhouette_px
+    detail, laplacian = detail_gain(linear, core)
+    linear = aperture_correct(linear, detail, laplacian, options.pixel_aperture)
+    del laplacian
     grey = photo[..., :3].astype(np.float32).mean(axis=2) / (255.0 if photo.dtype == np.uint8 else 1.0)
     sharpness = laplacian_energy(grey, options.sharpness_radius_px).astype(np.float32)
     # colour and sharpness from one lookup of a 4-channel image: the gathers dominate
@@ -144,8 +148,16 @@ def sample_camera(depth_map: DepthMap, photo: np.ndarray, surface: TexelSurface,
     looked_up = bicubic(stack, uv) if options.interpolation == "cubic" else bilinear(stack, uv)
     colour, sharp = np.ascontiguousarray(looked_up[:, :3]), looked_up[:, 3].copy()
     floor = options.weight_floor
-    w = np.power(np.clip(cos, 0.0, 1.0), options.angle_power).astype(np.float32)
-    w *= np.float32(reference_distance) ** 2 / (z * z)
+    # A sample's error is the photo's noise, the same for every camera, plus the detail its pixel
+    # footprint on the surface loses, which grows as the view turns grazing or moves away. Where
+    # the photo holds no detail above its noise, equal weights average the cameras' noise best;
+    # where detail dominates, the sharper (more frontal, closer) view should win. So the angle and
+    # distance terms act in proportion to the detail gain g: cos^(1 + (p - 1) g) (ref / z)^(2 g).
+    g = detail[np.clip(uv[:, 1].astype(np.int64), 0, camera.height - 1),
+               np.clip(uv[:, 0].astype(np.int64), 0, camera.width - 1)] if options.adaptive_weights else 1.0
+    c = np.clip(cos, 1e-6, 1.0)
+    w = np.exp(np.log(c) * (1.0 + (options.angle_power - 1.0) * g)
+               + 2.0 * g * np.log(np.float32(reference_distance) / z)).astype(np.float32)
     margin = np.minimum(np.minimum(uv[:, 0], camera.width - uv[:, 0]), np.minimum(uv[:, 1], camera.height - uv[:, 1]))
     w *= np.maximum(_smoothstep(margin / (options.border_fraction * min(camera.width, camera.height))), floor)
     dist = edge_distance(depth_map, options)

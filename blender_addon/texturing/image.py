@@ -131,25 +131,38 @@ def erode_distance(mask: np.ndarray, steps: int) -> np.ndarray:
     return dist
 
 
-def aperture_correct(linear: np.ndarray, inside: np.ndarray, aperture: float = 1.0, radius: int = 3,
-                     floor_quantile: float = 0.1) -> np.ndarray:
+def detail_gain(linear: np.ndarray, inside: np.ndarray, radius: int = 3, floor_quantile: float = 0.1,
+                noise_margin: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """How much of the local detail stands above the noise: ((H,W) float32 gain in [0,1], (H,W,3)
+    Laplacian B_xx + B_yy of ``linear``).
+
+    The local detail energy E is the squared Laplacian of the grey image over a (2r+1)^2 window;
+    the noise's energy N is ``noise_margin`` times that of the flattest ``floor_quantile`` of the
+    ``inside`` pixels (the subject; on skin the flattest windows are mostly noise, and the
+    flattest tenth of 7x7 windows of pure noise lies well below its mean energy, so twice it
+    bounds the mean from above: pure noise gets no gain); the gain is the Wiener-like (E - N) / E,
+    0 outside ``inside``."""
+    img = np.asarray(linear, dtype=np.float32)
+    p = np.pad(img, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    lap = (p[:-2, 1:-1] + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]) - 4 * img
+    energy = box_mean((lap.mean(axis=2) ** 2).astype(np.float64), radius)
+    if not inside.any():
+        return np.zeros(img.shape[:2], np.float32), lap
+    noise = noise_margin * float(np.quantile(energy[inside], floor_quantile))
+    gain = np.where(inside, np.clip(1.0 - noise / np.maximum(energy, 1e-30), 0.0, 1.0), 0.0).astype(np.float32)
+    return gain, lap
+
+
+def aperture_correct(linear: np.ndarray, gain: np.ndarray, lap: np.ndarray, aperture: float = 1.0) -> np.ndarray:
     """Undo, to second order, the blur of each pixel integrating light over its area.
 
     A pixel that integrates over a box ``aperture`` pixels wide blurs the image along each axis by
     a kernel of variance aperture^2 / 12, i.e. ``B = I + (aperture^2 / 24) I''`` to second order; so
     ``I ~ B - (aperture^2 / 24) (B_xx + B_yy)`` (the kernel [-a, 1 + 2a, -a] per axis, a =
     aperture^2 / 24). The bake wants the surface's colour at a point, not averaged over a pixel.
-    The correction also lifts the noise, so it is applied in proportion to how far the local detail
-    energy (squared Laplacian of the grey image over a (2r+1)^2 window) lies above the noise's: a
-    Wiener-like gain (E - N) / E, with N the energy of the flattest ``floor_quantile`` of the
-    ``inside`` pixels (the subject), which on skin is mostly noise. (H,W,3) float32 in and out;
-    pixels outside ``inside`` are left as they are."""
-    if aperture <= 0 or not inside.any():
+    The correction also lifts the noise, so it is applied in proportion to ``gain`` (how far the
+    detail stands above the noise, :func:`detail_gain`, which also gives ``lap``). (H,W,3) float32."""
+    if aperture <= 0:
         return linear
     img = np.asarray(linear, dtype=np.float32)
-    p = np.pad(img, ((1, 1), (1, 1), (0, 0)), mode="edge")
-    lap = (p[:-2, 1:-1] + p[2:, 1:-1] + p[1:-1, :-2] + p[1:-1, 2:]) - 4 * img  # B_xx + B_yy
-    energy = box_mean((lap.mean(axis=2) ** 2).astype(np.float64), radius)
-    noise = float(np.quantile(energy[inside], floor_quantile))
-    gain = np.where(inside, np.clip(1.0 - noise / np.maximum(energy, 1e-30), 0.0, 1.0), 0.0).astype(np.float32)
     return np.maximum(img - np.float32(aperture * aperture / 24.0) * gain[..., None] * lap, 0.0)
