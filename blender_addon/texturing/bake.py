@@ -131,14 +131,13 @@ def sample_camera(depth_map: DepthMap, photo: np.ndarray, surface: TexelSurface,
     texel = np.flatnonzero(proj.visible)
     uv, z, cos = proj.uv[texel], proj.z[texel], proj.cos[texel]
     linear = photo_to_linear(photo[..., :3])
+    inner = erode_distance(np.isfinite(depth_map.depth), options.silhouette_px + 1)
     if options.silhouette_px > 0:
         # Pixels on the subject's outline mix it with the background; a grazing view maps each of
         # them onto a wide strip of surface. Replace them by their inner neighbours' colour.
-        subject = np.isfinite(depth_map.depth)
-        core = erode_distance(subject, options.silhouette_px) >= options.silhouette_px
-        linear, _ = dilate(linear, core, options.silhouette_px + 1)
-    core = erode_distance(np.isfinite(depth_map.depth), options.silhouette_px + 1) > options.silhouette_px
-    detail, laplacian = detail_gain(linear, core)
+        linear, _ = dilate(linear, inner >= options.silhouette_px, options.silhouette_px + 1)
+    # the detail above the noise, from pixels whose 3x3 Laplacian reads no replaced pixel
+    detail, laplacian = detail_gain(linear, inner > options.silhouette_px)
     linear = aperture_correct(linear, detail, laplacian, options.pixel_aperture)
     del laplacian
     grey = photo[..., :3].astype(np.float32).mean(axis=2) / (255.0 if photo.dtype == np.uint8 else 1.0)

@@ -148,7 +148,8 @@ def detail_gain(linear: np.ndarray, inside: np.ndarray, radius: int = 3, floor_q
     energy = box_mean((lap.mean(axis=2) ** 2).astype(np.float64), radius)
     if not inside.any():
         return np.zeros(img.shape[:2], np.float32), lap
-    noise = noise_margin * float(np.quantile(energy[inside], floor_quantile))
+    flat = energy[inside]
+    noise = noise_margin * float(np.quantile(flat[::max(1, len(flat) // 100_000)], floor_quantile))  # a sample will do
     gain = np.where(inside, np.clip(1.0 - noise / np.maximum(energy, 1e-30), 0.0, 1.0), 0.0).astype(np.float32)
     return gain, lap
 
