@@ -18,7 +18,7 @@ even light (no distortion, no undistortion). Figures:
 - PSNR (sRGB, 8-bit scale) of the baked texture against the truth (ground_truth/texture.json: the
   colour every camera sees) at every atlas texel's surface point, over the surface a texture camera
   sees within 60 deg of its view direction (target >= 42 dB), and over the surface only one camera
-  sees (target >= 38 dB). "Seen" is judged independently of the add-on: the bridge's z-buffer shows
+  sees (target >= 38 dB); the first also split by how many cameras see the point within 60 deg. "Seen" is judged independently of the add-on: the bridge's z-buffer shows
   the point's triangle (or one touching it) at its pixel, and the point faces the camera. The same
   two figures in the cameras' pixels (the bake rendered into each camera against the truth at the
   pixels' surface points).
@@ -88,6 +88,8 @@ def report(figures: dict, bounds: dict | None = None) -> None:
                        ("psnr_one_camera", "PSNR where one camera only sees"), ("psnr_seen_any", "PSNR where seen")):
         target = f" (target >= {TARGETS[key]:.0f})" if key in TARGETS else ""
         print(f"  {label:42s} {figures[key]:6.2f} dB{target}")
+    print("  by cameras seeing within 60 deg: " + ", ".join(
+        f"{k}: {v['psnr']:.2f} dB ({v['texels']} texels)" for k, v in figures["psnr_by_cameras_within_60"].items()))
     pix = figures["in_camera_pixels"]
     print(f"  the same, rendered into the cameras ({pix['pixels_seen_60']} / {pix['pixels_one_camera']} pixels): "
           f"{pix['psnr_seen_60']:.2f} dB within 60 deg, {pix['psnr_one_camera']:.2f} dB where only that camera sees")
