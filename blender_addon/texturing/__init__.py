@@ -27,7 +27,9 @@ Bake (:mod:`.bake`)
     ``source`` (R,R) uint8 (1 + camera index of the texel's heaviest camera, SOURCE_FILLED where
     none saw it, SOURCE_NONE outside charts; ``source_legend()``), ``stats`` (coverage per camera,
     gains/offsets, camera disagreement before/after levelling, orientation, wall and CPU seconds
-    per stage). Photos are looked up with the Catmull-Rom cubic (``interpolation="cubic"``).
+    per stage). Photos are looked up with the Catmull-Rom cubic (``interpolation="cubic"``), their
+    pixels' box blur undone where detail stands above the noise (``pixel_aperture``); angle and
+    distance weights act in proportion to that detail (``adaptive_weights``: noise averages).
     ``progress(fraction, stage)`` returning False raises ``Cancelled``.
 Quality (:mod:`.quality`)
     ``render_atlas(camera, vertices, faces, atlas, image)`` (numpy re-projection), ``psnr``,

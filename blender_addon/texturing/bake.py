@@ -2,8 +2,11 @@
 
 The mesh is first wound consistently and outwards (:mod:`.orientation`). For every atlas texel
 and camera that sees it from the front and unoccluded (:mod:`.visibility`): a weight from the
-viewing angle, the distance, the distance to the image border and to silhouettes and occlusion
-edges, and the photo's local sharpness; the photo is sampled bilinearly in linear light. Cameras
+viewing angle and the distance (acting in proportion to the photo's local detail above its noise:
+where the photos hold only noise, the cameras that see a point weigh alike and average it), the
+distance to the image border and to silhouettes and occlusion edges, and the photo's local
+sharpness; the photo, its pixels' box blur undone to second order where detail stands above the
+noise (:func:`.image.aperture_correct`), is sampled (Catmull-Rom cubic) in linear light. Cameras
 are levelled against each other where they overlap (global gain/offset, then a smooth
 per-vertex correction), blended by weight, and texels no camera saw are filled by push-pull
 diffusion over the surface and marked in the source map (which camera weighed most at each
