@@ -103,3 +103,22 @@ def test_visiting_orders_change_nothing_but_speed():
     np.testing.assert_array_equal(md.query(q, order=order), md.query(q))
     with pytest.raises(ValueError, match="permutation"):
         near.query(pts, order=np.zeros(len(pts), np.int64))
+
+
+def test_surface_sampling_search_is_numpys_on_repeated_and_boundary_values():
+    """The bucketed search of sample_surface's draw: numpy's searchsorted(side="right") exactly, where
+    zero-area faces repeat cdf values and draws fall on or just below them."""
+    from colmap_bridge.evaluate.distance import _search_right
+
+    rng = np.random.default_rng(8)
+    for m in (1, 3, 1000, 50000):
+        a = rng.random(m) ** 4
+        a[rng.random(m) < 0.2] = 0.0
+        a[0] = max(a[0], 1e-3)
+        cdf = np.cumsum(a / a.sum())
+        cdf /= cdf[-1]
+        x = np.concatenate([rng.random(20000), cdf[:-1], np.nextafter(cdf[:-1], 0.0), [0.0, np.nextafter(1.0, 0.0)]])
+        x = x[(x >= 0) & (x < 1)]
+        out = np.empty(len(x), np.int64)
+        _search_right(cdf, x, out)
+        np.testing.assert_array_equal(out, np.searchsorted(cdf, x, side="right"))

@@ -51,9 +51,25 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, spacing_mm: float, s
 
 @njit(cache=True, parallel=True)
 def _search_right(cdf, x, out):
-    """out[i] = the first index whose cdf exceeds x[i] (numpy's searchsorted, side="right")."""
+    """out[i] = the first index whose cdf exceeds x[i] (numpy's searchsorted, side="right"), for x in [0, 1).
+
+    A table of where each of len(cdf) equal steps of [0, 1] starts narrows every search to the few
+    entries of three neighbouring steps (the one x falls in and one on either side, so rounding in
+    x * steps cannot leave the answer outside); the answer is the same one a search of the whole
+    cdf finds, for a fraction of the cache misses."""
+    n = len(cdf)
+    steps = max(n, 1)
+    first = np.empty(steps + 2, np.int64)  # first[k]: entries with cdf <= k / steps
+    j = 0
+    for k in range(steps + 1):
+        edge = k / steps
+        while j < n and cdf[j] <= edge:
+            j += 1
+        first[k] = j
+    first[steps + 1] = n
     for i in prange(len(x)):
-        lo, hi = 0, len(cdf)
+        k = min(max(int(x[i] * steps), 0), steps - 1)
+        lo, hi = first[max(k - 1, 0)], first[k + 2]
         while lo < hi:
             mid = (lo + hi) // 2
             if cdf[mid] <= x[i]:

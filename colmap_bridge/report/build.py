@@ -92,7 +92,7 @@ def _triangle_quality(vertices: np.ndarray, faces: np.ndarray) -> dict:
             "triangle_quality_median": float(np.median(quality)), "triangle_quality_p5": float(np.percentile(quality, 5))}
 
 
-def _waterfall(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, raw, cloud, vertices, faces, gv, gf,
+def _waterfall(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, raw, cloud, mesh_samples, gv, gf,
                views, options: ReportOptions) -> dict:
     """Completeness against the truth after each stage (report/waterfall.py)."""
     stages = {f"matcher {m}": [map_points(v.scaled(maps[(v.name, m)].shape[1], maps[(v.name, m)].shape[0]),
@@ -101,14 +101,19 @@ def _waterfall(ws: DenseWorkspace, stereo: list[View], maps: dict, matchers, raw
     if raw is not None:
         stages["fusion"] = raw.xyz
     stages["cleanup"] = cloud.xyz
-    stages["mesh"], _ = sample_surface(vertices, faces, options.sample_spacing_mm or options.mesh_tolerance_mm / 5,
-                                       seed=1)
+    stages["mesh"] = mesh_samples
     return truth_waterfall(stages, gv, gf, stereo_views=views, min_stereo_views=options.min_stereo_views,
                            tolerance_mm=options.mesh_tolerance_mm)
 
 
+def mesh_samples(vertices: np.ndarray, faces: np.ndarray, options: ReportOptions) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh sampled as the evaluator samples ground truth ((N, 3) points, (N,) face): what the mesh's
+    scores and its waterfall row measure (one draw for both)."""
+    return sample_surface(vertices, faces, options.sample_spacing_mm or options.mesh_tolerance_mm / 5, seed=1)
+
+
 def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions, frame,
-                  waterfall=None) -> tuple[dict, dict]:
+                  waterfall=None, sampled=None) -> tuple[dict, dict]:
     from ..evaluate import MeshDistance, score_points
 
     gt = read_ply(gt_mesh)
@@ -119,7 +124,7 @@ def _ground_truth(gt_mesh: Path, cloud, vertices, faces, options: ReportOptions,
     truth = MeshDistance(gv, gf)
     fused, to_gt = score_points(cloud.xyz, gv, gf, tolerance_mm=options.cloud_tolerance_mm, gt_visible_faces=visible,
                                 sample_spacing_mm=spacing, return_distances=True, distance=truth)
-    samples, on = sample_surface(vertices, faces, spacing or options.mesh_tolerance_mm / 5, seed=1)
+    samples, on = sampled if sampled is not None else mesh_samples(vertices, faces, options)
     mesh, mesh_d = score_points(samples, gv, gf, tolerance_mm=options.mesh_tolerance_mm, gt_visible_faces=visible,
                                 sample_spacing_mm=spacing, return_distances=True, distance=truth,
                                 points_order=surface_order(vertices, faces, on))
@@ -186,10 +191,11 @@ def build_report(frame_dir: Path, workspace: str | Path | DenseWorkspace, matche
         report["quality"]["meshed_pct_of_foreground"] = float(np.mean(fg))
     if gt_mesh is not None:
         raw = read_fused(raw_fused) if raw_fused is not None and Path(raw_fused).is_file() else None
-        waterfall = lambda gv, gf, views: _waterfall(ws, stereo, maps, matchers, raw, cloud, vertices, faces,  # noqa: E731
+        sampled = mesh_samples(vertices, faces, options)
+        waterfall = lambda gv, gf, views: _waterfall(ws, stereo, maps, matchers, raw, cloud, sampled[0],  # noqa: E731
                                                      gv, gf, views, options)
         report["ground_truth"], gt_pics = _ground_truth(Path(gt_mesh), cloud, vertices, faces, options, frame,
-                                                        waterfall)
+                                                        waterfall, sampled)
         pics |= gt_pics
         report["quality"] |= {k: report["ground_truth"][k] for k in ("mesh_accuracy_mm", "mesh_completeness_pct",
                                                                       "mesh_completeness_within_mm", "fused_f1_pct")}

@@ -14,9 +14,8 @@ rig's dark backdrop) that each matcher matched and that the mesh covers.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-
 from ..evaluate.distance import sample_surface
+from ..evaluate.within import SamplesWithin
 from ..volume.silhouettes import SilhouetteOptions, threshold_silhouette
 from ..workspace import View
 
@@ -30,18 +29,6 @@ def map_points(view: View, depth: np.ndarray) -> np.ndarray:
     rows, cols = np.nonzero(depth > 0)
     rays = np.stack([cols, rows, np.ones_like(cols)], axis=1).astype(np.float64) @ np.linalg.inv(view.K).T
     return (rays * depth[rows, cols, None].astype(np.float64) - view.t) @ view.R
-
-
-def _covered(points, samples: np.ndarray, tolerance_mm: float) -> np.ndarray:
-    """Samples within tolerance of a point; ``points`` an (N, 3) array or a list of them (one tree
-    each, or'ed: the same answer as one tree over all of them, cheaper to build)."""
-    out = np.zeros(len(samples), bool)
-    for piece in (points if isinstance(points, list) else [points]):
-        piece = np.asarray(piece, np.float64).reshape(-1, 3)
-        if len(piece):
-            d, _ = cKDTree(piece).query(samples, distance_upper_bound=tolerance_mm, workers=-1)
-            out |= d <= tolerance_mm
-    return out
 
 
 def truth_waterfall(stage_points: dict[str, np.ndarray], gt_vertices: np.ndarray, gt_faces: np.ndarray, *,
@@ -62,12 +49,14 @@ def truth_waterfall(stage_points: dict[str, np.ndarray], gt_vertices: np.ndarray
     groups = {"all": np.ones(len(samples), bool)}
     for k in np.unique(sample_views):
         groups[f"seen_by_{k}_stereo_cameras"] = sample_views == k
+    # one grid over the samples for every stage (the samples are few, the stages' points many)
+    within = SamplesWithin(samples, tolerance_mm)
     covered = {}
     for name, p in stage_points.items():
         if p is None and name == "matchers":
             covered[name] = np.any([c for n, c in covered.items() if n.startswith("matcher ")], axis=0)
         else:
-            covered[name] = _covered(p, samples, tolerance_mm)
+            covered[name] = within.covered(p)  # a list of arrays: their union
     out: dict = {"tolerance_mm": tolerance_mm, "gt_samples": int(len(samples)), "stages": {}}
     previous = None
     for name, cov in covered.items():
