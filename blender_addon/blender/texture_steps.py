@@ -177,8 +177,14 @@ class BakeJob(BackgroundJob):
         obj[BAKE_PROPERTY] = json.dumps(report, default=float)
         # what baked_texture(obj) reads back, kept from memory with the encoded files, so an export
         # right after the bake neither decodes the packed images nor encodes them again
-        atlas = atlas_from_corner_uv(arrays_from_mesh(obj.data)[1], corner_uv_from_mesh(obj.data, UV_LAYER),
-                                     result.atlas.resolution)
+        faces, corner_uv = arrays_from_mesh(obj.data)[1], corner_uv_from_mesh(obj.data, UV_LAYER)
+        if self.atlas is not None and np.array_equal(faces, self.faces) and np.array_equal(corner_uv,
+                                                                                          self.atlas.corner_uv):
+            # the bake's atlas was made from these very triangles and corner UVs (Smart UV
+            # Project, atlas_from_corner_uv): reading it back would give the same atlas again
+            atlas = self.atlas
+        else:
+            atlas = atlas_from_corner_uv(faces, corner_uv, result.atlas.resolution)
         self.baked = BakedTexture(atlas=atlas, linear=stored, source=np.asarray(result.bake.source, np.uint8),
                                   encoded={fmt: image_bytes, "exr": linear_bytes, "source": source_bytes})
         return report

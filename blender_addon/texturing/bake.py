@@ -82,6 +82,7 @@ class BakeResult:
     samples: list[CameraSamples] | None = None
     source: np.ndarray | None = None
     cameras: list[str] = field(default_factory=list)
+    fronts: list[np.ndarray] | None = None
 
     def source_legend(self) -> dict[str, str]:
         """What each value of the source map means (for the deliverable's metadata)."""
@@ -330,6 +331,7 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         finally:
             for job in pending:
                 job.cancel()  # after an error or a cancel: those not started yet are dropped
+    fronts = [dm.triangle for dm in depth_maps]
     del depth_maps, pending
     _apply_sharpness(samples, options)
     stride = fit_stride(n_texels)
@@ -389,4 +391,5 @@ def bake(vertices: np.ndarray, faces: np.ndarray, surface: TexelSurface, cameras
         "cpu_seconds": cpu_timings,  # process CPU time: wall time without waiting for shared cores
     }
     return BakeResult(image=image, textured=textured, chart=chart, stats=stats,
-                      samples=samples if keep_samples else None, source=source, cameras=[c.name for c in cameras])
+                      samples=samples if keep_samples else None, source=source, cameras=[c.name for c in cameras],
+                      fronts=fronts)

@@ -45,13 +45,15 @@ def quality_report(cameras: list[PinholeCamera], photos: list[np.ndarray], verti
     and seam scores."""
     report = {"bake": result.stats, "psnr_db": {}, "seams": seam_scores(atlas, linear_to_srgb(result.image))}
 
-    def score(cam: PinholeCamera, photo: np.ndarray) -> float:
-        render, covered = render_atlas(cam, vertices, faces, atlas, result.image)
+    fronts = result.fronts or [None] * len(cameras)
+
+    def score(cam: PinholeCamera, photo: np.ndarray, front: np.ndarray | None) -> float:
+        render, covered = render_atlas(cam, vertices, faces, atlas, result.image, front)
         mask = erode_distance(covered, outline_px) >= outline_px
         scale = 255.0 if photo.dtype == np.uint8 else 1.0
         return round(psnr(linear_to_srgb(render), photo[..., :3] / scale, mask), 3)
 
-    for cam, value in zip(cameras, thread_map(score, cameras, photos)):  # one camera per core
+    for cam, value in zip(cameras, thread_map(score, cameras, photos, fronts)):  # one camera per core
         report["psnr_db"][cam.name] = value
     return report
 

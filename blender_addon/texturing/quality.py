@@ -10,17 +10,22 @@ from .image import bilinear
 from .raster import depth_buffer
 
 
-def pixel_surface_points(camera: PinholeCamera, vertices: np.ndarray, faces: np.ndarray
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pixel_surface_points(camera: PinholeCamera, vertices: np.ndarray, faces: np.ndarray,
+                         front: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ray-cast each pixel centre onto the z-buffered front triangle.
 
     Returns (k,) flat pixel indices with a surface, (k,) triangle and (k,3) barycentrics of the
-    exact ray hit (perspective-correct, unlike screen-space barycentrics).
+    exact ray hit (perspective-correct, unlike screen-space barycentrics). ``front``: the camera's
+    (H,W) front-triangle map of this mesh where already rendered (the bake's z-buffer,
+    ``DepthMap.triangle``: the same rasterisation), else it is rendered here.
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    xy, z = camera.project(v)
-    _, front = depth_buffer(xy, z, f, camera.width, camera.height)
+    if front is None:
+        xy, z = camera.project(v)
+        _, front = depth_buffer(xy, z, f, camera.width, camera.height)
+    elif front.shape != (camera.height, camera.width):
+        raise ValueError(f"front map {front.shape} for a {camera.width}x{camera.height} camera")
     pixel = np.flatnonzero(front.ravel() >= 0)
     tri = front.ravel()[pixel]
     rows, cols = np.divmod(pixel, camera.width)
@@ -42,10 +47,11 @@ def pixel_surface_points(camera: PinholeCamera, vertices: np.ndarray, faces: np.
 
 
 def render_atlas(camera: PinholeCamera, vertices: np.ndarray, faces: np.ndarray, atlas: Atlas,
-                 image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 image: np.ndarray, front: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The mesh textured with ``image`` (R,R,C) seen by ``camera``: ((H,W,C) float32, (H,W) bool
-    coverage), bilinear texture lookup, one sample at each pixel centre."""
-    pixel, tri, bary = pixel_surface_points(camera, vertices, faces)
+    coverage), bilinear texture lookup, one sample at each pixel centre (``front``: see
+    :func:`pixel_surface_points`)."""
+    pixel, tri, bary = pixel_surface_points(camera, vertices, faces, front)
     uv = (atlas.uv[atlas.faces[tri]] * bary[:, :, None]).sum(axis=1)
     r = atlas.resolution
     colour = bilinear(image, np.stack([uv[:, 0] * r, (1.0 - uv[:, 1]) * r], axis=1))
