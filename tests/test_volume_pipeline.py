@@ -201,3 +201,23 @@ def test_cli_hull_and_bad_options(small_workspace, tmp_path, capsys):
     assert main(["hull", str(ws), "--silhouettes", "masks"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "mask_dir" in err[0]
+
+
+def test_loading_the_same_hull_again_reuses_it_until_a_file_changes(hulled, tmp_path):
+    """Cleanup and meshing both load the frame's hull: the second load of unchanged files is the first's
+    hull; a copy of the workspace with one silhouette rewritten builds its own."""
+    folder, _ = hulled
+    ws = DenseWorkspace(folder / "workspace")
+    first = load_workspace_hull(ws)
+    assert load_workspace_hull(ws) is first
+    assert load_workspace_hull(ws, replace(OPTIONS.hull, min_views=1)) is not first
+    copy = tmp_path / "workspace"
+    shutil.copytree(folder / "workspace", copy)
+    other = DenseWorkspace(copy)
+    name = next(iter(read_record(other)["images"]))
+    sil = saved_silhouette(other, name)
+    sil[: sil.shape[0] // 2] = False  # the top half cut away: a smaller hull
+    cv2.imwrite(str(copy / "hull" / "silhouettes" / f"{name}.png"), sil.astype(np.uint8) * 255)
+    changed = load_workspace_hull(other)
+    assert changed is not first and load_workspace_hull(other) is changed
+    assert not np.array_equal(changed._sdf, first._sdf)  # built from the rewritten silhouette

@@ -239,8 +239,31 @@ def saved_silhouette(ws: DenseWorkspace, name: str) -> np.ndarray | None:
     return read_mask(p, (view.height, view.width))
 
 
+# The last hull loaded, keyed by what it was built from: cleanup and meshing both load the frame's hull
+# in one run (each a second or more of building), and only query it (``contains``).
+_LOADED: list = []
+
+
+def _hull_files_key(ws: DenseWorkspace, options: HullStageOptions) -> tuple:
+    """The workspace, the options and the identity (size, modification time, inode) of every file a
+    loaded hull is built from: the stage's record and silhouettes and the workspace's cameras."""
+    files = [p for d in (hull_dir(ws), ws.path / "sparse") if d.is_dir() for p in sorted(d.rglob("*")) if p.is_file()]
+    return (str(ws.path.resolve()), options, tuple((str(p), st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino)
+                                                   for p in files for st in [p.stat()]))
+
+
 def load_workspace_hull(ws: DenseWorkspace, options: HullStageOptions = HullStageOptions()) -> VisualHull | None:
-    """The hull the stage built (from its saved silhouettes and record), or None when it built none."""
+    """The hull the stage built (from its saved silhouettes and record), or None when it built none.
+    Loading the same, unchanged files with the same options again returns the hull built the first time."""
+    key = _hull_files_key(ws, options)
+    if _LOADED and _LOADED[0] == key:
+        return _LOADED[1]
+    hull = _load_workspace_hull(ws, options)
+    _LOADED[:] = [key, hull]
+    return hull
+
+
+def _load_workspace_hull(ws: DenseWorkspace, options: HullStageOptions) -> VisualHull | None:
     record = read_record(ws)
     if record is None or "box_mm" not in record:
         return None
