@@ -72,6 +72,9 @@ def _keys_weights(t: np.ndarray) -> np.ndarray:
                      -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2], axis=1).astype(np.float32)
 
 
+BICUBIC_CHUNK = 32768  # points per pass: the passes' buffers (~2 MB) stay in cache between the 16 taps
+
+
 def bicubic(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Sample (H,W) or (H,W,C) ``image`` at image points uv (k,2) (pixel centres at +0.5) with the
     Catmull-Rom cubic, which passes through the pixel values and keeps their detail between them
@@ -79,13 +82,22 @@ def bicubic(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
     Taps outside the image take the nearest edge value; returns (k,) or (k,C) float32."""
     h, w = image.shape[:2]
     flat = np.asarray(image).reshape(h * w, -1).astype(np.float32, copy=False)  # uint8 -> float32 is exact
+    out = np.empty((len(uv), flat.shape[1]), np.float32)
+    # in chunks of points: each point's arithmetic is the same, its 16 taps' temporaries are reused
+    # while still in cache instead of streaming millions of them through memory once per tap
+    for s in range(0, len(uv), BICUBIC_CHUNK):
+        _bicubic_into(flat, h, w, uv[s:s + BICUBIC_CHUNK], out[s:s + BICUBIC_CHUNK])
+    return out[:, 0] if image.ndim == 2 else out
+
+
+def _bicubic_into(flat: np.ndarray, h: int, w: int, uv: np.ndarray, out: np.ndarray) -> None:
     x = np.clip(uv[:, 0] - 0.5, 0.0, w - 1.0)
     y = np.clip(uv[:, 1] - 0.5, 0.0, h - 1.0)
     x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
     wx, wy = _keys_weights((x - x0).astype(np.float32)), _keys_weights((y - y0).astype(np.float32))
-    out = np.zeros((len(uv), flat.shape[1]), np.float32)
+    out.fill(0.0)
     cols = [np.clip(x0 + d, 0, w - 1) for d in (-1, 0, 1, 2)]
-    # the 16 taps are millions of gathers each: reuse the buffers (no temporaries), same arithmetic
+    # the 16 taps are gathers each: reuse the buffers (no temporaries), same arithmetic
     line, tap, index, row = np.empty_like(out), np.empty_like(out), np.empty_like(x0), np.empty_like(y0)
     for j, dy in enumerate((-1, 0, 1, 2)):
         np.multiply(np.clip(y0 + dy, 0, h - 1, out=row), w, out=row)
@@ -94,7 +106,6 @@ def bicubic(image: np.ndarray, uv: np.ndarray) -> np.ndarray:
             np.take(flat, np.add(row, cols[i], out=index), axis=0, out=tap, mode="clip")  # in range already
             line += np.multiply(tap, wx[:, i:i + 1], out=tap)
         out += np.multiply(line, wy[:, j:j + 1], out=line)
-    return out[:, 0] if image.ndim == 2 else out
 
 
 def box_mean(image: np.ndarray, radius: int) -> np.ndarray:

@@ -70,10 +70,12 @@ class Projection:
     visible: np.ndarray
 
 
-def front_depth(depth_map: DepthMap, uv: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+def front_depth(depth_map: DepthMap, uv: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                plane_norm: np.ndarray | None = None) -> np.ndarray:
     """(k,) depth of the front surface along the rays through image points uv (k,2) lying in pixels
     (rows, cols): the front triangle's plane there (its z-buffer depth where that plane is seen
-    edge-on or unknown); inf on background pixels."""
+    edge-on or unknown); inf on background pixels. ``plane_norm``: the planes' normal lengths (m,),
+    where the caller has them (a chunked projection computes them once)."""
     # one flat index instead of (row, column) pairs: the same elements, gathered far faster
     flat = rows * depth_map.depth.shape[1] + cols
     tri = depth_map.triangle.ravel()[flat]
@@ -90,10 +92,14 @@ def front_depth(depth_map: DepthMap, uv: np.ndarray, rows: np.ndarray, cols: np.
     n = depth_map.plane_normal[front]
     denom = np.einsum("ij,ij->i", n, ray)
     # each triangle's normal length once, gathered per point (the same numbers as per point)
-    scale = np.linalg.norm(depth_map.plane_normal, axis=1)[front] * np.linalg.norm(ray, axis=1)
+    norms = np.linalg.norm(depth_map.plane_normal, axis=1) if plane_norm is None else plane_norm
+    scale = norms[front] * np.linalg.norm(ray, axis=1)
     ok = np.abs(denom) > 1e-3 * scale  # planes seen within ~0.06 degrees of edge-on keep the z-buffer depth
     out[hit[ok]] = depth_map.plane_offset[front[ok]] / denom[ok]
     return out
+
+
+PROJECT_CHUNK = 65536  # points per pass of project_points: its dozen temporaries stay in cache
 
 
 def project_points(depth_map: DepthMap, points: np.ndarray, normals: np.ndarray,
@@ -106,9 +112,24 @@ def project_points(depth_map: DepthMap, points: np.ndarray, normals: np.ndarray,
     (``face_normals`` (k,3), the points' triangles' outward normals; ``normals`` if not given) at
     more than ``min_cos``, and not deeper than the front surface at its pixel by more than
     ``tolerance_px`` footprints. ``cos`` is normal . view direction (signed).
+
+    Millions of points (an atlas's texels) go through in chunks: each point's arithmetic is its own,
+    and a chunk's temporaries are reused from cache instead of streamed through memory.
     """
-    cam = depth_map.camera
     points = np.asarray(points)
+    norms = None if depth_map.plane_normal is None else np.linalg.norm(depth_map.plane_normal, axis=1)
+    if len(points) <= PROJECT_CHUNK:
+        return _project_chunk(depth_map, points, normals, options, face_normals, norms)
+    parts = [_project_chunk(depth_map, points[s:s + PROJECT_CHUNK], normals[s:s + PROJECT_CHUNK], options,
+                            None if face_normals is None else face_normals[s:s + PROJECT_CHUNK], norms)
+             for s in range(0, len(points), PROJECT_CHUNK)]
+    return Projection(uv=np.concatenate([p.uv for p in parts]), z=np.concatenate([p.z for p in parts]),
+                      cos=np.concatenate([p.cos for p in parts]), visible=np.concatenate([p.visible for p in parts]))
+
+
+def _project_chunk(depth_map: DepthMap, points: np.ndarray, normals: np.ndarray, options: VisibilityOptions,
+                   face_normals: np.ndarray | None, plane_norm: np.ndarray | None) -> Projection:
+    cam = depth_map.camera
     uv, z = cam.project(points)
     view = cam.centre.astype(points.dtype) - points
     dist = np.sqrt(np.einsum("ij,ij->i", view, view))
@@ -120,7 +141,7 @@ def project_points(depth_map: DepthMap, points: np.ndarray, normals: np.ndarray,
     inside = (z > 0) & (facing > options.min_cos) & (col >= 0) & (row >= 0) & (col < cam.width) & (row < cam.height)
     idx = np.flatnonzero(inside)
     ci, ri = col[idx].astype(np.int64), row[idx].astype(np.int64)
-    front = front_depth(depth_map, uv[idx].astype(np.float64), ri, ci)
+    front = front_depth(depth_map, uv[idx].astype(np.float64), ri, ci, plane_norm)
     tol = z[idx] / cam.K[0, 0] * options.tolerance_px + 1e-6 * z[idx]
     visible = np.zeros(len(points), dtype=bool)
     visible[idx] = z[idx] <= front + tol
