@@ -14,6 +14,7 @@ reprojection tests then decide per pixel.
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -124,16 +125,24 @@ def build_fusion_workspace(workspace: str | Path | DenseWorkspace, out: str | Pa
         real_name[vname], matcher_of[vname] = name, m
     entries.sort(key=lambda e: e[0])
 
-    stats: dict[str, int] = {}
-    for name in dict.fromkeys(n for n, _ in sources):
+    def prepare(name: str) -> dict[str, int]:
         maps, s = combine({m: load_source(ws, name, m) for n, m in sources if n == name}, combine_options)
-        for k, v in s.items():
-            stats[k] = stats.get(k, 0) + v
         for m, sm in maps.items():
             vname = virtual_name(name, m, matchers[0])
             write_map(map_path(out, vname, "geometric"), sm.depth)
             write_map(map_path(out, vname, "geometric", "normal"), sm.normal)
             _link(ws.image_path(name), out / "images" / vname)
+        return s
+
+    # Each image's maps are read, combined and written on their own (numpy and file I/O, without the
+    # GIL): in threads, so the single-threaded fusion stage does this part on every core. The counts
+    # are summed in image order, as one loop would.
+    names = list(dict.fromkeys(n for n, _ in sources))
+    stats: dict[str, int] = {}
+    with ThreadPoolExecutor(max_workers=max(1, min(len(names), os.cpu_count() or 1))) as pool:
+        for s in pool.map(prepare, names):
+            for k, v in s.items():
+                stats[k] = stats.get(k, 0) + v
     cameras, images_txt, points = _model_text(rec, entries, link_all_views)
     for fname, text in (("cameras.txt", cameras), ("images.txt", images_txt), ("points3D.txt", points)):
         atomic.write_text(out / "sparse" / fname, text)
