@@ -34,10 +34,21 @@ def unique_edges(faces: np.ndarray) -> np.ndarray:
     return np.stack([key // n, key % n], axis=1)
 
 
+INTERPOLATE_CHUNK = 65536  # points per pass: the gathered (chunk,3,c) corner values stay in cache
+
+
 def interpolate(values: np.ndarray, faces: np.ndarray, triangle: np.ndarray, bary: np.ndarray,
                 dtype=np.float32) -> np.ndarray:
     """Per-vertex values (n,c) at points given by triangle (k,) and barycentrics (k,3) -> (k,c)."""
     # One gather per point from a per-triangle table (m,3,c), then one einsum: about 5x faster
-    # than gathering corner indices and then three vertex rows per point.
-    table = np.asarray(values, dtype=dtype)[np.asarray(faces)]
-    return np.einsum("kj,kjc->kc", np.asarray(bary, dtype=dtype), table[triangle])
+    # than gathering corner indices and then three vertex rows per point. Millions of points (an
+    # atlas's texels) go in chunks, each point's sum the same, so the gathered corners are not
+    # streamed through memory.
+    values = np.asarray(values, dtype=dtype)
+    table = values[np.asarray(faces)]
+    triangle, bary = np.asarray(triangle), np.asarray(bary, dtype=dtype)
+    out = np.empty((len(triangle),) + values.shape[1:], dtype)
+    for s in range(0, len(triangle), INTERPOLATE_CHUNK):
+        e = s + INTERPOLATE_CHUNK
+        np.einsum("kj,kjc->kc", bary[s:e], table[triangle[s:e]], out=out[s:e])
+    return out
