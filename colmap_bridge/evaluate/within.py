@@ -16,14 +16,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-MAX_CELLS = 1 << 25  # a sparse or huge sample box gets wider cells instead of a bigger table
+MAX_CELLS = 1 << 24  # a sparse or huge sample box gets wider cells instead of a bigger table (64 MB)
 CELL_SLACK = 1.0 + 1e-6  # cells a hair wider than the radius: rounding never moves a neighbour 2 cells off
 
 
 @njit(cache=True)
 def _cell_starts(keys, n_cells):
-    """Counting sort of the samples by cell: (start (n_cells + 1,), order (n,))."""
-    count = np.zeros(n_cells + 1, np.int64)
+    """Counting sort of the samples by cell: (start (n_cells + 1,), order (n,)); int32 starts (fewer
+    than 2^31 samples) keep the table at 4 bytes a cell."""
+    count = np.zeros(n_cells + 1, np.int32)
     for k in keys:
         count[k + 1] += 1
     for c in range(n_cells):
@@ -68,6 +69,8 @@ class SamplesWithin:
             raise ValueError(f"radius {radius!r}: expected a positive number")
         self.radius = float(radius)
         self.n = len(samples)
+        if self.n >= 2**31:
+            raise ValueError(f"{self.n} samples: at most 2^31 - 1")
         lo = samples.min(axis=0) if self.n else np.zeros(3)
         extent = (samples.max(axis=0) - lo) if self.n else np.zeros(3)
         cell = self.radius * CELL_SLACK
