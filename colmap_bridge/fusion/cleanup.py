@@ -1,5 +1,13 @@
 """Fused cloud cleanup (seed step 13): statistical outliers, optional voxel grid, normals.
 
+Each point is measured against the quadric (second-order surface) fitted through its nearest
+neighbours, itself left out: a plane has a curvature bias (on a nose or a chin true points stand
+off their neighbours' plane by more than the matching noise, and went as outliers), a quadric has
+none. The points that stay are moved onto that fit (moving least squares: the neighbours average
+the matching noise out along the normal, the surface's shape stays). Measured on the issue variant
+at full size (benchmarks/bench_matrix.py) against the plane test: accuracy 0.0395 -> 0.0378 mm,
+completeness within 1 mm 96.48 -> 96.56 %, F1 at 0.5 mm 96.98 -> 97.06 %.
+
 Normals are re-estimated from each point's neighbourhood (a plane fit is steadier than the
 average of per-pixel matcher normals that fusion stores) and turned towards the cameras that
 saw the point, so Poisson meshing gets a consistently oriented field.
@@ -17,9 +25,10 @@ from .cloud import FusedCloud
 
 @dataclass(frozen=True, kw_only=True)
 class CleanupOptions:
-    outlier_neighbours: int = 16  # k of the statistical outlier tests (0 = off)
+    # k of the statistical outlier tests (0 = off); a quadric has 6 terms, 24 points fit it 4 times over
+    outlier_neighbours: int = 24
     # Two statistics over the k nearest neighbours; a point goes when either is beyond mean + ratio * std:
-    # its distance off their fitted plane (the classic mean-distance test alone also removes the
+    # its distance off their fitted quadric (the classic mean-distance test alone also removes the
     # sparse but true points of surfaces seen at grazing angles: measured -6 % recall on the sample)
     outlier_std_ratio: float = 3.0
     # and, for isolated points, their mean distance (0 = off, the default). Sparse is not wrong: on the
@@ -28,6 +37,8 @@ class CleanupOptions:
     # surface only one pair sees (its points are sparser: one pair's pixels, often one matcher's); floating
     # clusters, which it cannot catch either, are meshing's small parts
     isolated_std_ratio: float = 0.0
+    # move the points that stay onto their neighbours' quadric (needs outlier_neighbours > 0)
+    project_to_fit: bool = True
     voxel_mm: float = 0.0  # keep one point per voxel of this size (0 = off)
     normal_neighbours: int = 16  # plane fit over this many neighbours (0 = keep fusion's normals)
     chunk: int = 100_000
@@ -44,22 +55,43 @@ class CleanupOptions:
         return asdict(self)
 
 
+def quadric_offsets(xyz: np.ndarray, k: int, tree: cKDTree | None = None,
+                    chunk: int = 100_000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per point: the signed height of the least-squares quadric through its k nearest neighbours
+    (itself left out) above the point, along their plane normal; that normal; the neighbours' mean distance.
+    ``xyz + normal * height`` is the point moved onto its neighbours' surface."""
+    tree = tree or cKDTree(xyz)
+    height, spread, normals = np.empty(len(xyz)), np.empty(len(xyz)), np.empty_like(xyz)
+    for s in range(0, len(xyz), chunk):
+        q = xyz[s:s + chunk]
+        d, idx = tree.query(q, k=k + 1, workers=-1)
+        nb = xyz[idx[:, 1:]]
+        n = _smallest_axis(nb - nb.mean(axis=1)[:, None])
+        helper = np.where(np.abs(n[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+        t1 = np.cross(n, helper)
+        t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+        rel = nb - q[:, None]
+        u, v, h = (np.einsum("pkc,pc->pk", rel, a) for a in (t1, np.cross(n, t1), n))
+        scale = np.sqrt(np.mean(u * u + v * v, axis=1))[:, None] + 1e-9  # conditioning
+        u, v = u / scale, v / scale
+        A = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+        At = A.transpose(0, 2, 1)
+        coef = np.linalg.solve(At @ A + 1e-6 * np.eye(6), At @ h[..., None])[..., 0]
+        height[s:s + chunk], normals[s:s + chunk] = coef[:, 0], n
+        spread[s:s + chunk] = d[:, 1:].mean(axis=1)
+    return height, normals, spread
+
+
 def statistical_outliers(xyz: np.ndarray, k: int, std_ratio: float, isolated_ratio: float,
-                         tree: cKDTree | None = None, chunk: int = 100_000) -> np.ndarray:
-    """(N,) bool: points unusually far off the plane of their k nearest neighbours (beyond mean + std_ratio
-    std of the points that are not), or (``isolated_ratio`` > 0) unusually isolated."""
+                         tree: cKDTree | None = None, chunk: int = 100_000,
+                         fit: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(N,) bool: points unusually far off the quadric of their k nearest neighbours (beyond mean + std_ratio
+    std of the points that are not), or (``isolated_ratio`` > 0) unusually isolated. ``fit``: what
+    :func:`quadric_offsets` returned for these points, if the caller has it."""
     if k <= 0 or len(xyz) <= k:
         return np.zeros(len(xyz), dtype=bool)
-    tree = tree or cKDTree(xyz)
-    off = np.empty(len(xyz))
-    spread = np.empty(len(xyz))
-    for s in range(0, len(xyz), chunk):
-        d, idx = tree.query(xyz[s:s + chunk], k=k + 1, workers=-1)
-        nb = xyz[idx[:, 1:]]
-        centre = nb.mean(axis=1)
-        normal = _smallest_axis(nb - centre[:, None])
-        off[s:s + chunk] = np.abs(np.einsum("ij,ij->i", xyz[s:s + chunk] - centre, normal))
-        spread[s:s + chunk] = d[:, 1:].mean(axis=1)
+    height, _, spread = fit if fit is not None else quadric_offsets(xyz, k, tree, chunk)
+    off = np.abs(height)
     # the outliers must not set their own threshold: a few hundred points mm off the surface inflate the
     # std they are measured against (and hide themselves), so the mean and std are taken again over the
     # points the first threshold keeps. Measured on the issue variant at full size: accuracy 0.0414 ->
@@ -125,9 +157,18 @@ def clean_cloud(cloud: FusedCloud, centres: np.ndarray, options: CleanupOptions 
     options.validate()
     stats = {"input_points": len(cloud)}
     tree = cKDTree(cloud.xyz)
+    fit = None
+    if options.outlier_neighbours > 0 and len(cloud) > options.outlier_neighbours:
+        fit = quadric_offsets(cloud.xyz, options.outlier_neighbours, tree, options.chunk)
     outliers = statistical_outliers(cloud.xyz, options.outlier_neighbours, options.outlier_std_ratio,
-                                    options.isolated_std_ratio, tree, options.chunk)
+                                    options.isolated_std_ratio, tree, options.chunk, fit)
     stats["outliers_removed"] = int(outliers.sum())
+    if fit is not None and options.project_to_fit:
+        height, normals, _ = fit
+        cloud = FusedCloud(cloud.xyz + normals * height[:, None], cloud.normals, cloud.colors, cloud.vis_offsets,
+                           cloud.vis_images)
+        stats["projected_mm_mean"] = float(np.mean(np.abs(height[~outliers]))) if (~outliers).any() else 0.0
+        tree = None
     if outliers.any():
         cloud = cloud.select(~outliers)
         tree = None

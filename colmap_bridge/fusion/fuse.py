@@ -118,8 +118,7 @@ def _restore_pair_checked(workspace: Path, fws: FusionWorkspace, cloud: FusedClo
     for job in pair_jobs(ws):
         a, b = ws.image_name(job.frame, job.ref), ws.image_name(job.frame, job.tgt)
         partners[a], partners[b] = b, a
-    return restore_pair_checked(ws, cloud, maps, partners, max_depth_error=options.max_depth_error,
-                                match_error_px=PAIR_MATCH_ERROR_PX,
+    return restore_pair_checked(ws, cloud, maps, partners, match_error_px=PAIR_MATCH_ERROR_PX,
                                 min_confidence=options.combine.override_confidence)
 
 

@@ -12,45 +12,50 @@ of the seed-and-grow pixels no fused point represents, 80 % lie within 1 mm of t
 beyond 2 mm, while of PatchMatch's 75-85 % lie beyond 1 mm (those fusion is right to drop, so
 only matchers that cross-check their own pair, ``writes_confidence`` in mvs/registry.py, count).
 
-A pixel comes back when no fused point projects into its 3x3 neighbourhood at its depth (within
-fusion's own relative depth limit), its confidence is at least the combine rule's
-``override_confidence`` (the level at which the matcher's word already outvotes PatchMatch), and
-it is not alone: at least half of its 8 neighbours carry a depth within what one pixel of disparity
-means for the pair's geometry at that point (the disparity-gradient limit: neighbours on one visible
-surface differ by less than a pixel of disparity; one wrong disparity is a speck, a true surface a
-patch). Outliers among them are the cleanup's to remove (off their neighbours' plane), as for every
-fused point. On the issue variant this brings back 1431 points and fused completeness within 1 mm
-95.25 -> 95.77 % before cleanup's second pass, points beyond 2 mm unchanged at 0.022 %.
+COLMAP's fusion also thins out what it keeps: it merges every pixel within its reprojection limit
+(2 px) of a cluster's reference point into one point, so where the views disagree by a pixel or two
+(surface one pair sees, foreshortened in its partner) one fused point stands for a patch of pixels.
+Measured on the issue variant at full size (benchmarks/bench_matrix.py, per pixel against the
+truth): of the pixels fusion drops, few have no fused point within 1 mm (~500 of 950k); 48k
+seed-and-grow pixels have none within their own footprint on the surface, and those are 99.4-99.9 %
+within 0.5 mm of the truth (0-0.1 % beyond 2 mm), while PatchMatch's are 70 % (5 % beyond 2 mm).
+Fused recall within 0.5 mm went 93.1 -> 95.1 % with them, precision unchanged.
+
+A pixel comes back when no fused point lies within its footprint on the surface (depth / focal
+length: the point of this pixel or of one of its neighbours would), its confidence is at least the
+combine rule's ``override_confidence`` (the level at which the matcher's word already outvotes
+PatchMatch), and it is not alone: at least one of its 8 neighbours carries a depth within what one
+pixel of disparity means for the pair's geometry at that point (the disparity-gradient limit:
+neighbours on one visible surface differ by less than a pixel of disparity; one wrong disparity is a
+speck, a true surface a patch). Asking for half of the neighbours instead (as before) kept out the
+rims of the matched regions, where the surface next to a hole is (measured: 0.2 points of
+completeness within 1 mm, the extra pixels 99 % within 0.5 mm). A free-space test (another camera's
+map seeing a surface behind the point) was measured too and left out: it rejected 0.5-4 % of the
+candidates, of which 97-100 % were within 0.5 mm (the other camera's map was wrong there, not the
+pair). Outliers among them are the cleanup's to remove (off their neighbours' surface), as for every
+fused point.
 """
 from __future__ import annotations
 
 import cv2
 import numpy as np
 from numba import njit, prange
+from scipy.spatial import cKDTree
 
 from ..workspace import View
 from .cloud import FusedCloud
 
 
-def represented(view: View, shape: tuple[int, int], xyz: np.ndarray, depth: np.ndarray,
-                max_depth_error: float) -> np.ndarray:
-    """(H, W) bool: a point of ``xyz`` projects into the pixel's 3x3 neighbourhood at the pixel's
-    depth within ``max_depth_error`` (relative, as COLMAP's fusion measures it)."""
-    h, w = shape
-    uv, z = view.project(xyz)
-    c = np.round(uv).astype(np.int64)
-    ok = (z > 0) & (c[:, 0] >= 0) & (c[:, 1] >= 0) & (c[:, 0] < w) & (c[:, 1] < h)
-    near = np.full((h, w), np.inf, np.float32)
-    far = np.full((h, w), -np.inf, np.float32)
-    np.minimum.at(near, (c[ok, 1], c[ok, 0]), z[ok].astype(np.float32))
-    np.maximum.at(far, (c[ok, 1], c[ok, 0]), z[ok].astype(np.float32))
-    box = np.ones((3, 3), np.uint8)
-    # the nearest and farthest point over the neighbourhood: represented when the pixel's depth lies
-    # within the tolerance of that span (one point or several at about its depth)
-    near = -cv2.dilate(-np.where(np.isfinite(near), near, 3.0e38).astype(np.float32), box)
-    far = cv2.dilate(np.where(np.isfinite(far), far, -3.0e38).astype(np.float32), box)
-    tol = max_depth_error * depth
-    return (depth > 0) & (near <= depth + tol) & (far >= depth - tol)
+def represented(view: View, depth: np.ndarray, tree: cKDTree) -> np.ndarray:
+    """(H, W) bool: a point of ``tree`` (the fused cloud) lies within the pixel's footprint on the
+    surface (its depth over the focal length) of the pixel's own point."""
+    keep = depth > 0
+    xyz, _, rows, cols = pixels_to_points(view, depth, np.zeros(depth.shape + (3,)), keep)
+    foot = depth[rows, cols] / view.K[0, 0]
+    d, _ = tree.query(xyz, distance_upper_bound=float(foot.max(initial=0.0)) * 1.001, workers=-1)
+    out = np.zeros(depth.shape, bool)
+    out[rows, cols] = d <= foot
+    return out
 
 
 @njit(cache=True, parallel=True)
@@ -111,7 +116,8 @@ def append_points(cloud: FusedCloud, xyz: np.ndarray, normals: np.ndarray, color
 
 
 def restore_pair_checked(ws, cloud: FusedCloud, maps: dict[tuple[str, str], "SourceMaps"], partners: dict[str, str],
-                         *, max_depth_error: float, match_error_px: float, min_confidence: float) -> tuple[FusedCloud, dict]:
+                         *, match_error_px: float, min_confidence: float,
+                         min_support: int = 1) -> tuple[FusedCloud, dict]:
     """``cloud`` (workspace image indices) with the pixels of ``maps`` ({(image, matcher): the maps
     fusion took, with confidence}) that fusion left out and their pair's own check keeps (module
     docstring); ``partners``: image -> its pair partner. Returns the cloud and the count per image."""
@@ -120,6 +126,7 @@ def restore_pair_checked(ws, cloud: FusedCloud, maps: dict[tuple[str, str], "Sou
     order = {v.name: i for i, v in enumerate(ws.views())}
     views = {v.name: v for v in ws.views()}
     add_xyz, add_n, add_c, add_i, stats = [], [], [], [], {}
+    tree = cKDTree(cloud.xyz) if len(cloud) else None
     for (image, _m), s in maps.items():
         if s.confidence is None or image not in partners or partners[image] not in views:
             continue
@@ -128,7 +135,8 @@ def restore_pair_checked(ws, cloud: FusedCloud, maps: dict[tuple[str, str], "Sou
         partner = views[partners[image]]
         depth = s.depth.astype(np.float64)
         candidate = (depth > 0) & (s.confidence >= min_confidence)
-        candidate &= ~represented(view, (h, w), cloud.xyz, depth, max_depth_error)
+        if tree is not None:
+            candidate &= ~represented(view, np.where(candidate, depth, 0.0), tree)
         if not candidate.any():
             stats[image] = 0
             continue
@@ -137,7 +145,7 @@ def restore_pair_checked(ws, cloud: FusedCloud, maps: dict[tuple[str, str], "Sou
                                np.where(depth > 0, depth, 1.0), match_error_px)
         support = np.empty((h, w), np.int64)
         _patch_support(depth, rel, support)
-        keep = candidate & (support >= 4)
+        keep = candidate & (support >= min_support)
         xyz, n, rows, cols = pixels_to_points(view, depth, s.normal, keep)
         path = ws.image_path(image)
         grey = read_grey(path) if path.is_file() else None
