@@ -131,7 +131,7 @@ def test_confidence_rules():
     assert depth[0, 0] == 800  # inputs untouched
 
 
-def test_cleanup_removes_outliers_and_orients_normals(clouds, matched):
+def test_cleanup_removes_outliers_and_orients_normals(clouds, matched, truth):
     cloud, _ = clouds[("patchmatch",)]
     rng = np.random.default_rng(0)
     n_out = 300
@@ -142,13 +142,40 @@ def test_cleanup_removes_outliers_and_orients_normals(clouds, matched):
     dirty.xyz[len(cloud):] += off * rng.uniform(4, 15, (n_out, 1))
     centres = DenseWorkspace(matched).centres()
     clean, stats = clean_cloud(dirty, centres)
-    tree = cKDTree(clean.xyz)
-    survivors = tree.query(dirty.xyz[len(cloud):], distance_upper_bound=1e-9)[0] == 0
-    assert survivors.mean() < 0.1, stats
+    # the cleanup moves the points it keeps onto their neighbours' surface, so what is left of the planted
+    # points is counted as clean points still off the true surface by more than half the least offset
+    v, f, _, _ = truth
+    surface, _ = sample_surface(v, f, 0.2, seed=0)
+    off_truth = cKDTree(surface).query(clean.xyz)[0]
+    assert np.sum(off_truth > 2.0) < 0.1 * n_out, stats
     assert stats["outliers_removed"] < n_out + 0.03 * len(cloud)
     true_n = Ellipsoid().normal(clean.xyz)
     angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", clean.normals, true_n), -1, 1)))
     assert np.median(angle) < 4 and np.percentile(angle, 95) < 15  # plane fits, facing out (towards the cameras)
+
+
+def test_cleanup_keeps_curved_skin_and_moves_points_onto_their_neighbours_surface():
+    """A nose-tip-sized sphere (radius 12 mm) sampled 0.3 mm apart with 0.03 mm noise along the normal,
+    and 0.5 % of the points planted 0.6-3 mm off it: the planted ones go, the curved true surface stays
+    (a plane through 24 neighbours stands 0.1 mm off a 12 mm sphere: three times the noise), and what
+    stays lies closer to the surface than before (the neighbours' fit averages the noise out)."""
+    from colmap_bridge.fusion.cloud import FusedCloud
+
+    rng = np.random.default_rng(3)
+    radius, n = 12.0, 20000
+    dirs = rng.normal(size=(n, 3))
+    dirs[:, 2] = np.abs(dirs[:, 2])  # the half facing the camera
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    dist = radius + rng.normal(0, 0.03, n)
+    planted = rng.random(n) < 0.005
+    dist[planted] += rng.uniform(0.6, 3.0, planted.sum()) * rng.choice([-1, 1], planted.sum())
+    cloud = FusedCloud(dirs * dist[:, None], dirs.copy(), np.full((n, 3), 128, np.uint8),
+                       np.arange(n + 1, dtype=np.int64), np.zeros(n, np.uint32))
+    clean, stats = clean_cloud(cloud, np.array([[0.0, 0.0, 1000.0]]))
+    err = np.abs(np.linalg.norm(clean.xyz, axis=1) - radius)
+    assert np.sum(err > 0.5) < 0.1 * planted.sum(), stats
+    assert stats["outliers_removed"] < planted.sum() + 0.01 * n, stats
+    assert np.mean(err) < 0.7 * np.mean(np.abs(dist[~planted] - radius)), (np.mean(err), stats)
 
 
 def test_voxel_grid_keeps_one_point_per_voxel(clouds, matched):

@@ -33,9 +33,14 @@ POISSON_BOX_SCALE = 1.1
 class MeshingOptions:
     depth: int | None = None  # Poisson octree depth; None = from the point spacing
     # wanted finest cell over the cloud's median point spacing. Poisson places a smooth surface well
-    # inside a cell: on the sample's fused cloud (0.29 mm spacing) depth 7 (1.8 mm cells) measured
-    # 0.03-0.04 mm mean error, depth 8 0.025-0.027 mm, at 4.3 s against 14 s (benchmarks/bench_reconstruct.py)
-    cell_spacing_ratio: float = 5.0
+    # inside a cell, but where it bridges a hole or runs past the cloud's border (up to the trim distance,
+    # in cells) its error grows with the cell: on the issue variant at full size (0.32 mm spacing,
+    # benchmarks/bench_matrix.py) the mesh within 0.25 mm of a fused point measured 0.038 mm, 0.5-1 mm
+    # away 0.19 mm, 2-3 mm away 0.39 mm. A ratio of 5 gave depth 7 (2.25 mm cells): mesh accuracy 0.059 mm,
+    # completeness 98.7 %; 3 gives depth 8 (1.13 mm cells): 0.048 mm / 97.95 %, and on the sample 0.039 ->
+    # 0.034 mm, 98.2 -> 97.0 %, with 3-4 % fewer faces (the refinement splits one level less), Poisson
+    # about 1.6x the time
+    cell_spacing_ratio: float = 3.0
     # Poisson gets one point per this share of a cell (the rest adds time, not accuracy); 0 = all
     points_per_cell_voxel: float = 0.5
     min_depth: int = 6
