@@ -326,3 +326,106 @@ def tangential_relaxation(points: np.ndarray, faces: np.ndarray, n_fixed: int, i
         points[ok] += step * move[ok]
     return points
 
+
+
+def _smallest_angle_around(xy: np.ndarray, tri: np.ndarray, p: int, at: np.ndarray) -> float:
+    """Smallest angle (deg) of the planar triangles ``tri`` with vertex p placed at ``at``; -1 when
+    one of them would turn over or vanish."""
+    from .topology import corner_angles
+
+    q = xy[tri]
+    q[tri == p] = at
+    d1, d2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
+    if ((d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) <= 0).any():
+        return -1.0
+    flat = np.c_[q.reshape(-1, 2), np.zeros(q.size // 2)]
+    return float(corner_angles(flat, np.arange(len(flat)).reshape(-1, 3)).min())
+
+
+def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, target_deg: float = 20.0,
+                        passes: int = 3) -> np.ndarray:
+    """Move free vertices (index >= n_fixed) of triangles with an angle under ``target_deg`` to
+    where the smallest angle of their own triangles is largest, among points on the way to the
+    centre of their link and to the apex of an equilateral triangle over the edge opposite them
+    in their worst triangle (a needle on a short rim edge wants its apex closer and centred).
+    Planar patches only (z = 0, faces counter-clockwise); a move never turns a triangle over.
+    Only the few vertices of bad triangles are visited, so the Python loop stays short."""
+    from .topology import corner_angles
+
+    points = np.array(points, dtype=np.float64)
+    faces = np.array(faces, np.int64)
+    if len(faces) == 0:
+        return points, faces
+    points, faces = _split_fixed_needles(points, faces, n_fixed, target_deg)
+    order = np.argsort(faces.ravel(), kind="stable")
+    starts = np.searchsorted(faces.ravel()[order], np.arange(len(points) + 1))
+    for _ in range(passes):
+        bad = corner_angles(points, faces).min(axis=1) < target_deg
+        movers = np.unique(faces[bad][faces[bad] >= n_fixed])
+        moved = False
+        xy = points[:, :2]
+        for p in movers.tolist():
+            tri = faces[order[starts[p]:starts[p + 1]] // 3]
+            here = xy[p].copy()
+            best, best_at = _smallest_angle_around(xy, tri, p, here), None
+            k = int(np.argmin(corner_angles(points, tri).min(axis=1)))
+            a, b = [int(x) for x in tri[k] if x != p]
+            mid, edge = 0.5 * (xy[a] + xy[b]), xy[b] - xy[a]
+            normal = np.array([-edge[1], edge[0]])
+            normal *= np.sign(np.dot(normal, here - mid)) or 1.0
+            for goal in (xy[np.unique(tri[tri != p])].mean(axis=0), mid + normal * (np.sqrt(3.0) / 2.0)):
+                for t in (0.25, 0.5, 0.75, 1.0):
+                    at = here + t * (goal - here)
+                    value = _smallest_angle_around(xy, tri, p, at)
+                    if value > best + 1e-6:
+                        best, best_at = value, at
+            if best_at is not None:
+                points[p, :2] = best_at
+                moved = True
+        if not moved:
+            break
+    return points, faces
+
+
+def _split_fixed_needles(points, faces, n_fixed, target_deg):
+    """Triangles under ``target_deg`` between three fixed vertices (rim to rim) have no vertex to
+    move: the longer interior edge at their smallest angle is split at its midpoint (both its
+    faces), giving the relocation a free vertex there."""
+    from .topology import corner_angles
+
+    angles = corner_angles(points, faces)
+    bad = np.flatnonzero((angles.min(axis=1) < target_deg) & (faces < n_fixed).all(axis=1))
+    if len(bad) == 0:
+        return points, faces
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    where = {(int(x), int(y)): h for h, (x, y) in enumerate(zip(a.tolist(), b.tolist()))}
+    used = np.zeros(len(faces), bool)
+    new_points, new_faces = [], []
+    for f in bad.tolist():
+        k = int(np.argmin(angles[f]))
+        best = None
+        for j in (k, (k + 2) % 3):  # this face's two edges at the apex, as it runs them: x -> y
+            x, y = int(faces[f, j]), int(faces[f, (j + 1) % 3])
+            across = where.get((y, x))
+            if across is None:
+                continue  # a rim edge
+            length = float(np.linalg.norm(points[x] - points[y]))
+            if best is None or length > best[0]:
+                best = (length, x, y, 3 * f + j, across)
+        if best is None:
+            continue
+        _, x, y, h1, h2 = best
+        f1, f2 = h1 // 3, h2 // 3
+        if used[f1] or used[f2]:
+            continue
+        used[f1] = used[f2] = True
+        m = len(points) + len(new_points)
+        new_points.append(0.5 * (points[x] + points[y]))
+        c1 = int(faces[f1, (h1 % 3 + 2) % 3])  # face f1 runs x -> y -> c1
+        c2 = int(faces[f2, (h2 % 3 + 2) % 3])  # face f2 runs y -> x -> c2
+        faces[f1] = [x, m, c1]
+        faces[f2] = [y, m, c2]
+        new_faces += [[m, y, c1], [m, x, c2]]
+    if not new_points:
+        return points, faces
+    return np.vstack([points, new_points]), np.vstack([faces, new_faces])

@@ -16,6 +16,10 @@ fix such rims without changing the scanned surface:
   short rim edges, were measured to make more needles, not fewer: the fill sizes its triangles
   by the rim's edge lengths.) Split vertices are points of the edge (a, b) at a fraction t.
 
+A merge or a split is made only where every face it changes or makes keeps all its angles at
+the fill's target (20 degrees): those faces count as new triangles. What merges cannot fix is
+trimmed (:mod:`.rim_trim`): the faces around a rim vertex are removed and the fill covers them.
+
 Original vertices keep their positions and indices. The edited face list is the input's in
 order without the removed faces, edited faces rewritten in place (a split face's first piece),
 then the further pieces of split faces (:class:`RimEdits` says which face each came from).
@@ -27,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import topology
+from .refine import DENSITY
+from .rim_trim import ANGLE_TARGET_DEG, trim_rims
 
 MERGE_RATIO = 0.35  # a fill triangle on a rim edge this short against its neighbours has an angle near 20 deg
 SURFACE_TOLERANCE = 2e-3  # of the local edge length: 2 um at 1 mm triangles, far below a scan's noise
@@ -44,6 +50,8 @@ class RimEdits:
     split_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     split_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     merged: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))  # (mover, kept) pairs
+    # rim vertices whose faces (their star) were trimmed away: the fill covers the star (.rim_trim)
+    trimmed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     changed_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input faces rewritten
     removed_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input faces dropped
     piece_of: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # input face of each appended piece
@@ -53,7 +61,12 @@ class RimEdits:
 
     @property
     def edited(self) -> bool:
-        return bool(len(self.split_t) or len(self.merged))
+        return bool(len(self.split_t) or len(self.merged) or len(self.trimmed))
+
+    @property
+    def unused_vertices(self) -> np.ndarray:
+        """Input vertices no edited face uses any more (merged-away and trimmed ones)."""
+        return np.concatenate([self.merged[:, 0], self.trimmed]).astype(np.int64)
 
     def face_source(self) -> np.ndarray:
         """Input face index of every edited face (the kept faces in order, then the pieces)."""
@@ -62,6 +75,7 @@ class RimEdits:
 
     def to_dict(self) -> dict:
         return {"split_vertices": len(self.split_t), "merged_vertices": len(self.merged),
+                "trimmed_vertices": len(self.trimmed), "trimmed": self.trimmed.tolist(),
                 "split_edges": self.split_edges.tolist(), "split_t": [float(t) for t in self.split_t],
                 "merged": self.merged.tolist(), "changed_faces": self.changed_faces.tolist(),
                 "removed_faces": self.removed_faces.tolist(), "piece_of": self.piece_of.tolist(),
@@ -134,8 +148,8 @@ def _merges(vertices, faces, loops, target, editable, on_loops):
             n_new = _unit(topology.face_normals(vertices, new, unit=False))
             if (np.einsum("ij,ij->i", n_old, n_new) < MAX_FLIP_COS).any():
                 continue
-            if topology.triangle_min_angles(vertices, new).min() < 0.5 * topology.triangle_min_angles(vertices, old).min():
-                continue  # a merge may not make its worst face much worse (slivers ruin the fairing's weights)
+            if topology.triangle_min_angles(vertices, new).min() < ANGLE_TARGET_DEG:
+                continue  # the faces a merge changes are new triangles too: as well shaped as the fill's
             deviation = float(np.abs(n_old @ (vertices[keep] - vertices[mover])).max())
             if deviation > SURFACE_TOLERANCE * h:
                 continue
@@ -185,16 +199,25 @@ def _splits(vertices, faces, loops, target, editable):
             if not editable[face] or boundary_count[face] != 1:
                 continue  # a rim ear (two rim edges) is left whole
             k = max(int(np.rint(length[j] / h[j])), 2)  # equal pieces near the local edge length
-            out.append((face, half % 3, np.arange(1, k) / k))
+            t = np.arange(1, k) / k
+            corner = half % 3
+            start, end, apex = faces[face, corner], faces[face, (corner + 1) % 3], faces[face, (corner + 2) % 3]
+            chain = np.vstack([vertices[start], (1 - t)[:, None] * vertices[start] + t[:, None] * vertices[end],
+                               vertices[end]])
+            pieces = np.stack([np.arange(k), np.arange(1, k + 1), np.full(k, k + 1)], axis=1)
+            if topology.triangle_min_angles(np.vstack([chain, vertices[apex]]), pieces).min() < ANGLE_TARGET_DEG:
+                continue  # the pieces are new triangles too: as well shaped as the fill's, or the edge stays
+            out.append((face, corner, t))
     return out
 
 
 def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarray], all_loops: list[np.ndarray],
-              target: np.ndarray, editable: np.ndarray | None = None):
-    """Merge and split along the rims of ``hole_loops`` (module doc).
+              target: np.ndarray, editable: np.ndarray | None = None, density: float = DENSITY):
+    """Merge, trim and split along the rims of ``hole_loops`` (module doc, :mod:`.rim_trim`).
 
     target : (n,) local target edge length per vertex; editable : (m,) bool, faces that may be
-    edited (default all). Returns (vertices (n + s, 3), faces, RimEdits).
+    edited (default all); density : the refinement's (it sets the fill's edge length the trims
+    judge rim edges against). Returns (vertices (n + s, 3), faces, RimEdits).
     """
     from .boundary import find_boundary_loops
 
@@ -206,19 +229,21 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
     on_loops = np.bincount(np.concatenate(all_loops), minlength=n)
     work = faces.copy()
     movers, kept, removed, worst = _merges(vertices, work, hole_loops, target, editable, on_loops)
-    removed = np.unique(np.asarray(removed, np.int64))
     keep_face = np.ones(m, bool)
     keep_face[removed] = False
-    changed = np.flatnonzero((work != faces).any(axis=1) & keep_face)
-    kept_index = np.flatnonzero(keep_face)
-    work, edit_ok = work[keep_face], editable[keep_face]
-    # the hole loops after the merges: the loops of the edited mesh through the holes' vertices
     hole_vertex = np.zeros(n, bool)
     hole_vertex[np.concatenate(hole_loops)] = True
     border_vertex = np.zeros(n, bool)
     border = [l for l in all_loops if not any(l is h for h in hole_loops)]
     if border:
         border_vertex[np.concatenate(border)] = True
+    # where no merge could fix a rim, the faces around a rim vertex go and the fill covers them
+    trimmed = trim_rims(vertices, work, keep_face, hole_vertex, border_vertex, target, editable, density)
+    removed = np.flatnonzero(~keep_face)
+    changed = np.flatnonzero((work != faces).any(axis=1) & keep_face)
+    kept_index = np.flatnonzero(keep_face)
+    work, edit_ok = work[keep_face], editable[keep_face]
+    # the hole loops after the merges and trims: the loops of the edited mesh through the holes' vertices
     loops = [l for l in find_boundary_loops(work, n) if hole_vertex[l].any() and not border_vertex[l].any()]
     splits = _splits(vertices, work, loops, target, edit_ok)
     new_points, split_edges, split_t, pieces, piece_of = [], [], [], [], []
@@ -245,6 +270,7 @@ def edit_rims(vertices: np.ndarray, faces: np.ndarray, hole_loops: list[np.ndarr
         edits.split_edges = np.asarray(split_edges, np.int64).reshape(-1, 2)
         edits.split_t = np.concatenate(split_t)
     edits.merged = np.stack([movers, kept], axis=1).astype(np.int64) if movers else edits.merged
+    edits.trimmed = np.asarray(trimmed, np.int64)
     edits.changed_faces, edits.removed_faces = changed.astype(np.int64), removed
     edits.piece_of = np.asarray(piece_of, np.int64)
     edits.surface_change_mm = worst
