@@ -27,11 +27,11 @@ combine rule's ``override_confidence`` (the level at which the matcher's word al
 PatchMatch), and it is not alone: at least one of its 8 neighbours carries a depth within what one
 pixel of disparity means for the pair's geometry at that point (the disparity-gradient limit:
 neighbours on one visible surface differ by less than a pixel of disparity; one wrong disparity is a
-speck, a true surface a patch). Asking for half of the neighbours instead (as before) kept out the
-rims of the matched regions, where the surface next to a hole is (measured: 0.2 points of
-completeness within 1 mm, the extra pixels 99 % within 0.5 mm). A free-space test (another camera's
-map seeing a surface behind the point) was measured too and left out: it rejected 0.5-4 % of the
-candidates, of which 97-100 % were within 0.5 mm (the other camera's map was wrong there, not the
+speck, a true surface a patch). Asking for two neighbours instead of one kept out more of the rims of
+the matched regions, next to the holes (measured: 0.2 points less completeness within 1 mm; the
+pixels it drops are 92-100 % within 0.5 mm). A free-space test (another camera's map seeing a
+surface behind the point) was measured too and left out: it rejected 1.4-3.8 % of the candidates,
+of which 99-100 % were within 0.5 mm (the other camera's map was wrong there, not the
 pair). Outliers among them are the cleanup's to remove (off their neighbours' surface), as for every
 fused point.
 """
