@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 
 from ..validation import at_least, check_fields, positive, require
 from .cloud import FusedCloud
+from .neighbourhood_fit import plane_normals_of, quadric_heights_of
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,23 +62,12 @@ def quadric_offsets(xyz: np.ndarray, k: int, tree: cKDTree | None = None,
     (itself left out) above the point, along their plane normal; that normal; the neighbours' mean distance.
     ``xyz + normal * height`` is the point moved onto its neighbours' surface."""
     tree = tree or cKDTree(xyz)
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64)
     height, spread, normals = np.empty(len(xyz)), np.empty(len(xyz)), np.empty_like(xyz)
     for s in range(0, len(xyz), chunk):
         q = xyz[s:s + chunk]
         d, idx = tree.query(q, k=k + 1, workers=-1)
-        nb = xyz[idx[:, 1:]]
-        n = _smallest_axis(nb - nb.mean(axis=1)[:, None])
-        helper = np.where(np.abs(n[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-        t1 = np.cross(n, helper)
-        t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-        rel = nb - q[:, None]
-        u, v, h = (np.einsum("pkc,pc->pk", rel, a) for a in (t1, np.cross(n, t1), n))
-        scale = np.sqrt(np.mean(u * u + v * v, axis=1))[:, None] + 1e-9  # conditioning
-        u, v = u / scale, v / scale
-        A = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
-        At = A.transpose(0, 2, 1)
-        coef = np.linalg.solve(At @ A + 1e-6 * np.eye(6), At @ h[..., None])[..., 0]
-        height[s:s + chunk], normals[s:s + chunk] = coef[:, 0], n
+        height[s:s + chunk], normals[s:s + chunk] = quadric_heights_of(xyz, q, np.ascontiguousarray(idx[:, 1:]))
         spread[s:s + chunk] = d[:, 1:].mean(axis=1)
     return height, normals, spread
 
@@ -105,12 +95,6 @@ def statistical_outliers(xyz: np.ndarray, k: int, std_ratio: float, isolated_rat
     return out
 
 
-def _smallest_axis(centred: np.ndarray) -> np.ndarray:
-    """(N, 3) unit direction of least spread of each (N, k, 3) neighbourhood (the plane normal)."""
-    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))
-    return vecs[:, :, 0]  # eigenvalues ascending
-
-
 def voxel_representatives(xyz: np.ndarray, voxel_mm: float) -> np.ndarray:
     """Indices of one point per occupied voxel: the one nearest the voxel's mean."""
     keys = np.floor(xyz / voxel_mm).astype(np.int64)
@@ -128,10 +112,11 @@ def voxel_representatives(xyz: np.ndarray, voxel_mm: float) -> np.ndarray:
 def plane_normals(xyz: np.ndarray, k: int, tree: cKDTree | None = None, chunk: int = 100_000) -> np.ndarray:
     """(N, 3) unit normals of the least-squares plane through each point's k nearest neighbours (unoriented)."""
     tree = tree or cKDTree(xyz)
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64)
     out = np.empty_like(xyz)
     for s in range(0, len(xyz), chunk):
         _, idx = tree.query(xyz[s:s + chunk], k=min(k, len(xyz)), workers=-1)
-        out[s:s + chunk] = _smallest_axis(xyz[idx] - xyz[idx].mean(axis=1, keepdims=True))
+        out[s:s + chunk] = plane_normals_of(xyz, np.ascontiguousarray(idx.reshape(len(idx), -1)))
     return out
 
 
