@@ -25,14 +25,15 @@ from ..kernel import spread_step
 Z = 1.28
 
 
-def jump_pixels(disparity: np.ndarray, max_step: float) -> np.ndarray:
+def jump_pixels(disparity: np.ndarray, max_step: float, missing_is_jump: bool = False) -> np.ndarray:
     """Grown pixels with a 4-neighbour whose disparity differs by more than ``max_step`` (the
     growth's own continuity limit: it never links such neighbours, so each side of the jump
-    was grown from its own surface)."""
+    was grown from its own surface); ``missing_is_jump``: a neighbour without a disparity counts too."""
     edge = np.zeros(disparity.shape, bool)
     with np.errstate(invalid="ignore"):
         for axis in (0, 1):
-            jump = np.abs(np.diff(disparity, axis=axis)) > max_step
+            step = np.abs(np.diff(disparity, axis=axis))
+            jump = ~(step <= max_step) if missing_is_jump else step > max_step
             if axis == 0:
                 edge[1:] |= jump
                 edge[:-1] |= jump

@@ -24,7 +24,7 @@ from ...workspace.maps import map_path
 from ...errors import WorkspaceError
 from ...progress import Progress, Steps
 from . import kernels
-from .edges import compete_at_edges
+from .edges import compete_at_edges, jump_pixels
 from .noise import noise_sigma, residual_sigma
 from .options import SeedGrowOptions
 from .outputs import KIND, camera_maps, rect_normals, write_camera_maps, write_pair_ply
@@ -316,15 +316,7 @@ def _reverse_job(state: PairState, options: SeedGrowOptions, levels) -> tuple[Gr
     inv_ncc = np.full(pair.shape, np.nan)
     kernels.invert_visible(state.disparity, state.ncc, inv, inv_ncc)
     covered = np.isfinite(inv)
-    edge = ~covered
-    for axis in (0, 1):
-        jump = ~(np.abs(np.diff(inv, axis=axis)) <= o.max_disparity_step)
-        if axis == 0:
-            edge[1:] |= jump
-            edge[:-1] |= jump
-        else:
-            edge[:, 1:] |= jump
-            edge[:, :-1] |= jump
+    edge = ~covered | jump_pixels(inv, o.max_disparity_step, missing_is_jump=True)
     reach = int((levels[:, 0] * levels[:, 1]).max())
     band = _square(edge, reach) & _square(covered, reach) & state.tgt_valid
     ys, xs = np.nonzero(covered & ~band & _square(band, 1))
