@@ -973,30 +973,39 @@ def _fmin(a, b):
     return a if a <= b else b
 
 
+@njit(cache=True, inline="always")
+def _differences(d, y, x, axis):
+    """(forward, backward) differences of the map ``d`` at (y, x) along x (axis 0) or y (axis 1);
+    nan where the neighbour lies outside the map (or either value is nan)."""
+    h, w = d.shape
+    ahead = np.nan
+    behind = np.nan
+    if axis == 0:
+        if x + 1 < w:
+            ahead = d[y, x + 1] - d[y, x]
+        if x >= 1:
+            behind = d[y, x] - d[y, x - 1]
+    else:
+        if y + 1 < h:
+            ahead = d[y + 1, x] - d[y, x]
+        if y >= 1:
+            behind = d[y, x] - d[y - 1, x]
+    return ahead, behind
+
+
 @njit(cache=True, parallel=True)
 def skew_errors(fit, out):
     """matcher.skew_error, compiled (the same arithmetic, bit for bit): per pixel the largest over
     the two axes of the smallest distance of the fitted warp from the disparity map's central,
     forward and backward differences; 0 where no axis has a neighbour."""
     h, w = fit.shape[:2]
+    s = fit[:, :, 0]
     for y in prange(h):
         for x in range(w):
-            s = fit[y, x, 0]
             e = np.nan
             for axis in range(2):
                 warp = fit[y, x, 1 + axis]
-                ahead = np.nan
-                behind = np.nan
-                if axis == 0:
-                    if x + 1 < w:
-                        ahead = fit[y, x + 1, 0] - s
-                    if x >= 1:
-                        behind = s - fit[y, x - 1, 0]
-                else:
-                    if y + 1 < h:
-                        ahead = fit[y + 1, x, 0] - s
-                    if y >= 1:
-                        behind = s - fit[y - 1, x, 0]
+                ahead, behind = _differences(s, y, x, axis)
                 central = 0.5 * (ahead + behind)
                 err = _fmin(abs(warp - central), _fmin(abs(warp - ahead), abs(warp - behind)))
                 e = err if axis == 0 else -_fmin(-e, -err)  # np.fmax
@@ -1011,18 +1020,7 @@ def slopes(d, gx, gy):
     for y in prange(h):
         for x in range(w):
             for axis in range(2):
-                ahead = np.nan
-                behind = np.nan
-                if axis == 0:
-                    if x + 1 < w:
-                        ahead = d[y, x + 1] - d[y, x]
-                    if x >= 1:
-                        behind = d[y, x] - d[y, x - 1]
-                else:
-                    if y + 1 < h:
-                        ahead = d[y + 1, x] - d[y, x]
-                    if y >= 1:
-                        behind = d[y, x] - d[y - 1, x]
+                ahead, behind = _differences(d, y, x, axis)
                 both = 0.5 * (ahead + behind)
                 g = both if np.isfinite(both) else (ahead if np.isfinite(ahead) else behind)
                 if not np.isfinite(g):
