@@ -276,11 +276,12 @@ def _finish(state: PairState, fit: np.ndarray, options: SeedGrowOptions, level: 
     grown = np.isfinite(fit[..., 0])
     keep = grown & (skew_error(fit) <= options.maxskewerror)
     state.stats["after_skew"] = int(keep.sum())
-    state.grown_z = np.where(grown, pair.depth_of_disparity(np.where(grown, fit[..., 0], 1.0)), np.nan).astype(np.float32)
+    z = np.where(grown, pair.depth_of_disparity(np.where(grown, fit[..., 0], 1.0)), np.nan)
+    state.grown_z = z.astype(np.float32)
     state.removed["skew"] = grown & ~keep
     state.disparity = np.where(keep, fit[..., 0], np.nan)
     state.ncc = np.where(keep, fit[..., 5], np.nan)
-    state.z = np.where(keep, pair.depth_of_disparity(np.where(keep, fit[..., 0], 1.0)), np.nan)
+    state.z = np.where(keep, z, np.nan)
     state.confidence = np.where(keep, np.clip(fit[..., 5], 0, 1), np.nan)
     state.chi2 = np.where(keep, fit[..., 4] / state.noise ** 2, np.nan)
 
