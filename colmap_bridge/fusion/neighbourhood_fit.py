@@ -20,17 +20,17 @@ def _normal(xyz, row):
     m0 /= k
     m1 /= k
     m2 /= k
-    c = np.zeros((3, 3))
+    c00 = c01 = c02 = c11 = c12 = c22 = 0.0
     for j in range(k):
         p = row[j]
         a, b, d = xyz[p, 0] - m0, xyz[p, 1] - m1, xyz[p, 2] - m2
-        c[0, 0] += a * a
-        c[0, 1] += a * b
-        c[0, 2] += a * d
-        c[1, 1] += b * b
-        c[1, 2] += b * d
-        c[2, 2] += d * d
-    return _smallest_eigenvector(c[0, 0], c[0, 1], c[0, 2], c[1, 1], c[1, 2], c[2, 2])
+        c00 += a * a
+        c01 += a * b
+        c02 += a * d
+        c11 += b * b
+        c12 += b * d
+        c22 += d * d
+    return _smallest_eigenvector(c00, c01, c02, c11, c12, c22)
 
 
 @njit(cache=True, inline="always")
