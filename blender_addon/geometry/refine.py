@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import topology
+from .rim_trim import ANGLE_TARGET_DEG
 
 DENSITY = np.sqrt(2.0)  # Liepa's density factor alpha
 
@@ -327,31 +328,26 @@ def tangential_relaxation(points: np.ndarray, faces: np.ndarray, n_fixed: int, i
     return points
 
 
-
 def _smallest_angle_around(xy: np.ndarray, tri: np.ndarray, p: int, at: np.ndarray) -> float:
     """Smallest angle (deg) of the planar triangles ``tri`` with vertex p placed at ``at``; -1 when
     one of them would turn over or vanish."""
-    from .topology import corner_angles
-
     q = xy[tri]
     q[tri == p] = at
     d1, d2 = q[:, 1] - q[:, 0], q[:, 2] - q[:, 0]
     if ((d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) <= 0).any():
         return -1.0
     flat = np.c_[q.reshape(-1, 2), np.zeros(q.size // 2)]
-    return float(corner_angles(flat, np.arange(len(flat)).reshape(-1, 3)).min())
+    return float(topology.corner_angles(flat, np.arange(len(flat)).reshape(-1, 3)).min())
 
 
-def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, target_deg: float = 20.0,
-                        passes: int = 3) -> np.ndarray:
+def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, target_deg: float = ANGLE_TARGET_DEG,
+                        passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Move free vertices (index >= n_fixed) of triangles with an angle under ``target_deg`` to
     where the smallest angle of their own triangles is largest, among points on the way to the
     centre of their link and to the apex of an equilateral triangle over the edge opposite them
     in their worst triangle (a needle on a short rim edge wants its apex closer and centred).
     Planar patches only (z = 0, faces counter-clockwise); a move never turns a triangle over.
     Only the few vertices of bad triangles are visited, so the Python loop stays short."""
-    from .topology import corner_angles
-
     points = np.array(points, dtype=np.float64)
     faces = np.array(faces, np.int64)
     if len(faces) == 0:
@@ -360,7 +356,7 @@ def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, tar
     order = np.argsort(faces.ravel(), kind="stable")
     starts = np.searchsorted(faces.ravel()[order], np.arange(len(points) + 1))
     for _ in range(passes):
-        bad = corner_angles(points, faces).min(axis=1) < target_deg
+        bad = topology.triangle_min_angles(points, faces) < target_deg
         movers = np.unique(faces[bad][faces[bad] >= n_fixed])
         moved = False
         xy = points[:, :2]
@@ -368,7 +364,7 @@ def relocate_for_angles(points: np.ndarray, faces: np.ndarray, n_fixed: int, tar
             tri = faces[order[starts[p]:starts[p + 1]] // 3]
             here = xy[p].copy()
             best, best_at = _smallest_angle_around(xy, tri, p, here), None
-            k = int(np.argmin(corner_angles(points, tri).min(axis=1)))
+            k = int(np.argmin(topology.triangle_min_angles(points, tri)))
             a, b = [int(x) for x in tri[k] if x != p]
             mid, edge = 0.5 * (xy[a] + xy[b]), xy[b] - xy[a]
             normal = np.array([-edge[1], edge[0]])
@@ -391,9 +387,7 @@ def _split_fixed_needles(points, faces, n_fixed, target_deg):
     """Triangles under ``target_deg`` between three fixed vertices (rim to rim) have no vertex to
     move: the longer interior edge at their smallest angle is split at its midpoint (both its
     faces), giving the relocation a free vertex there."""
-    from .topology import corner_angles
-
-    angles = corner_angles(points, faces)
+    angles = topology.corner_angles(points, faces)
     bad = np.flatnonzero((angles.min(axis=1) < target_deg) & (faces < n_fixed).all(axis=1))
     if len(bad) == 0:
         return points, faces

@@ -35,6 +35,14 @@ ROUNDS = 4
 SHORT_RATIO = 2.0 * np.tan(np.radians(ANGLE_TARGET_DEG / 2.0))
 
 
+def _rings(mark: np.ndarray, faces: np.ndarray, live: np.ndarray, rings: int) -> np.ndarray:
+    """The ``live`` faces touching the vertices ``mark`` (bool, grown in place) after it has grown by
+    ``rings`` rings of faces."""
+    for _ in range(rings):
+        mark[faces[live[mark[faces[live]].any(axis=1)]].ravel()] = True
+    return live[mark[faces[live]].any(axis=1)]
+
+
 class _Rim:
     """The live faces around the hole loops: per-vertex rim corners, face lists near the rims."""
 
@@ -52,9 +60,7 @@ class _Rim:
         mark = np.zeros(n, bool)
         if self.loops:
             mark[np.concatenate(self.loops)] = True
-        for _ in range(2):
-            mark[faces[live[mark[faces[live]].any(axis=1)]].ravel()] = True
-        rows = live[mark[faces[live]].any(axis=1)]
+        rows = _rings(mark, faces, live, 2)
         self.faces_of: dict[int, list[int]] = {}
         for f, tri in zip(rows.tolist(), faces[rows].tolist()):
             for v in tri:
@@ -195,10 +201,7 @@ def trim_rims(vertices, faces, alive, hole_vertex, border_vertex, target, editab
     # the faces within a few rings of the holes, wide enough that the trims (a ring per round at
     # most) never reach the cut: the rest of the scan cannot take part
     live = np.flatnonzero(alive)
-    mark = hole_vertex.copy()
-    for _ in range(2 * ROUNDS + 4):
-        mark[faces[live[mark[faces[live]].any(axis=1)]].ravel()] = True
-    region = live[mark[faces[live]].any(axis=1)]
+    region = _rings(hole_vertex.copy(), faces, live, 2 * ROUNDS + 4)
     faces, editable = faces[region], np.asarray(editable)[region]
     sub_alive = np.ones(len(region), bool)
     near = np.unique(faces)
