@@ -106,5 +106,6 @@ def run_carve(workspace: str | Path, options: CarveMatcherOptions = CarveMatcher
         ws.write_map(name, KIND, conf, "confidence")
         ws.write_map(name, KIND, depth)  # last: its presence marks the maps complete
         pixels += int((depth > 0).sum())
-    return {"voxel_mm": result.voxel_mm, "threshold": result.threshold, "noise": result.noise, "removed_per_pass": list(map(int, result.passes)),
+    return {"voxel_mm": result.voxel_mm, "threshold": result.threshold, "noise": result.noise,
+            "removed_per_pass": list(map(int, result.passes)),
             "voxels": int(result.occupancy.sum()), "carve_s": result.seconds, "pixels": pixels}
